@@ -1,0 +1,100 @@
+"""Safe, strict loading of state dicts from files and mappings.
+
+Shared by every weight loader (SEA-RAFT, TartanVO, our checkpoints):
+- pickles are read with `torch.load(weights_only=True)`, so a file that carries code is refused;
+- safetensors files are read with `safetensors.torch.load_file`;
+- loading into a module is strict: missing and unexpected keys and shape mismatches raise `WeightsError`
+  listing them (never `strict=False`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import torch
+
+from cuvo.errors import UserError
+
+
+class WeightsError(UserError):
+    """A weights file or mapping does not fit the model, or cannot be read safely."""
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def read_tensor_file(path: str | Path) -> dict:
+    """Read a `.safetensors`, `.pth`, `.pt`, `.pkl` or `.ckpt` file without executing any code in it.
+
+    Returns the loaded object (for safetensors, a flat `{name: Tensor}` dict). Raises `WeightsError` for a
+    missing file, a corrupt file, or a pickle that needs code to load.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"{path}: weights file not found")
+    if path.suffix == ".safetensors":
+        from safetensors.torch import load_file
+
+        try:
+            return dict(load_file(str(path), device="cpu"))
+        except Exception as exc:  # safetensors raises several types for bad headers
+            raise WeightsError(f"{path}: not a readable safetensors file ({exc})") from None
+    try:
+        return torch.load(str(path), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unsafe content"
+        raise WeightsError(
+            f"{path}: refused to load: the pickle holds objects other than tensors and plain containers "
+            f"(loading it would run code). {first}"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise WeightsError(f"{path}: cannot read weights file ({exc.__class__.__name__}: {exc})") from None
+
+
+def unwrap_state_dict(obj, keys: Iterable[str] = ("state_dict", "model", "model_state_dict", "weights")) -> dict:
+    """Return the flat `{name: Tensor}` mapping inside `obj` (a checkpoint dict may nest it under a key)."""
+    if isinstance(obj, Mapping):
+        if obj and all(isinstance(v, torch.Tensor) for v in obj.values()):
+            return dict(obj)
+        for key in keys:
+            inner = obj.get(key)
+            if isinstance(inner, Mapping) and inner and all(isinstance(v, torch.Tensor) for v in inner.values()):
+                return dict(inner)
+    raise WeightsError("no state dict (a mapping of names to tensors) found in the weights")
+
+
+def strip_prefix(state_dict: Mapping[str, torch.Tensor], prefix: str) -> dict:
+    """Keys starting with `prefix`, with the prefix removed; other keys are dropped."""
+    return {k[len(prefix):]: v for k, v in state_dict.items() if k.startswith(prefix)}
+
+
+def load_strict(module: torch.nn.Module, state_dict: Mapping[str, torch.Tensor], what: str = "model") -> None:
+    """Copy `state_dict` into `module`, failing loudly on any missing/unexpected key or shape mismatch.
+
+    The error lists up to 10 offending names of each kind and their total counts.
+    """
+    expected = module.state_dict()
+    missing = sorted(set(expected) - set(state_dict))
+    unexpected = sorted(set(state_dict) - set(expected))
+    mismatched = sorted(
+        f"{k}: file {tuple(state_dict[k].shape)} vs model {tuple(expected[k].shape)}"
+        for k in set(expected) & set(state_dict)
+        if tuple(state_dict[k].shape) != tuple(expected[k].shape)
+    )
+    problems = []
+    for label, names in (("missing keys", missing), ("unexpected keys", unexpected), ("shape mismatches", mismatched)):
+        if names:
+            shown = ", ".join(names[:10]) + (f", ... ({len(names) - 10} more)" if len(names) > 10 else "")
+            problems.append(f"{len(names)} {label}: {shown}")
+    if problems:
+        raise WeightsError(f"weights do not fit the {what}: " + "; ".join(problems))
+    module.load_state_dict(dict(state_dict), strict=True)
