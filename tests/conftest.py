@@ -1,0 +1,19 @@
+"""Shared test fixtures: where `../shared` lives (read-only data and reference vectors)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("CUVO_SHARED", REPO_ROOT.parent / "shared"))
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """The read-only `shared/` folder (data + reference vectors). Tests never write into it."""
+    if not SHARED.is_dir():
+        raise RuntimeError(f"shared data folder not found at {SHARED}; set CUVO_SHARED")
+    return SHARED
