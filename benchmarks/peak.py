@@ -1,0 +1,65 @@
+"""The machine's measured matrix-multiply peak, the yardstick of every "fraction of peak" figure.
+
+    from peak import measure_matmul_peak_gflops      # (benchmarks/ on sys.path)
+    peak = measure_matmul_peak_gflops()              # GFLOP/s, float32, current thread count
+
+It times several large square matmuls (2*n^3 FLOPs each) and returns the best rate: the highest throughput
+the BLAS reaches on this machine, which a network of convolutions and matmuls cannot exceed.
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+
+def measure_matmul_peak_gflops(
+    dtype: torch.dtype = torch.float32,
+    threads: int | None = None,
+    sizes: tuple[int, ...] = (1024, 2048, 3072),
+    repeats: int = 5,
+    device: str | torch.device = "cpu",
+    min_seconds: float = 0.05,
+) -> float:
+    """Best GFLOP/s of square matmuls of the given sizes on `device`.
+
+    Args:
+        dtype: element type (float32 by default; bfloat16/float16 measure the low-precision peak).
+        threads: intra-op threads for the measurement (CPU; restored afterwards); default the current setting.
+        sizes: matrix sides tried; repeats: timed runs per size (each runs the matmul until `min_seconds`).
+    """
+    device = torch.device(device)
+    previous_threads = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    try:
+        best = 0.0
+        for n in sizes:
+            a = torch.randn(n, n, device=device).to(dtype)
+            b = torch.randn(n, n, device=device).to(dtype)
+            out = torch.empty(n, n, device=device, dtype=dtype)
+            torch.matmul(a, b, out=out)  # warm-up
+            _sync(device)
+            for _ in range(repeats):
+                calls, start = 0, time.perf_counter()
+                while True:
+                    torch.matmul(a, b, out=out)
+                    calls += 1
+                    _sync(device)
+                    elapsed = time.perf_counter() - start
+                    if elapsed >= min_seconds:
+                        break
+                best = max(best, 2.0 * n**3 * calls / elapsed / 1e9)
+        return best
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+if __name__ == "__main__":
+    print(f"matmul peak float32: {measure_matmul_peak_gflops():.1f} GFLOP/s ({torch.get_num_threads()} threads)")

@@ -1,0 +1,527 @@
+"""The plain-tensor core of analogy augmentation (DESIGN §4): motions, flows, intrinsics, maps and images.
+
+Everything is batched and stateless; the `PairSample` transforms (`reversal`, `mirror`, `rotation`) are thin
+wrappers around these functions, and external checks may call them directly.
+
+Conventions (DESIGN §2): `T` is (B,4,4) `T_c0_c1` (pose of camera 1 in camera 0) in the OpenCV frame
+(x right, y down, z forward); flow is (B,2,H,W) with channel 0 = u (along the width), `flow = x1 - x0` on
+frame 0's grid; intrinsics `K` are (B,4) `fx, fy, cx, cy` with pixel centres at integer coordinates;
+`size` is (H, W); `axis` is ``"horizontal"`` (mirror u: x -> W-1-x) or ``"vertical"`` (mirror v); angles are
+radians and a positive `theta` turns the picture counter-clockwise as displayed (image y axis down).
+
+Image-space resampling uses an affine map `A` (B,2,3), float64, from input pixel coordinates to output pixel
+coordinates: `p_out = A[:, :, :2] @ p_in + A[:, :, 2]` (`cuvo.augment.rotation.rotation_affine` builds it for
+rotate + crop + resize in one map).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from cuvo.augment.splat import forward_splat, invert_flow_splat, splat_mask
+from cuvo.errors import UserError
+from cuvo.geometry.camera import backproject
+from cuvo.geometry.flow import in_view, rigid_flow
+from cuvo.geometry.se3 import pose6_to_transform, se3_inverse, transform_points, transform_to_pose6
+
+__all__ = [
+    "affine_intrinsics",
+    "affine_roll",
+    "backward_flow_from_depth",
+    "forward_splat",
+    "invert_flow_splat",
+    "mirror_intrinsics",
+    "mirror_intrinsics_layer",
+    "mirror_map",
+    "mirror_matrix",
+    "mirror_flow",
+    "mirror_motion",
+    "motion_boundary_blocks",
+    "reverse_flow_paper",
+    "reverse_motion",
+    "roll_matrix",
+    "rotate_flow",
+    "rotate_motion",
+    "source_coordinates",
+    "splat_mask",
+    "tartanvo_layer",
+    "warp_field",
+    "warp_images",
+]
+
+AXES = ("horizontal", "vertical")
+
+
+# ----------------------------------------------------------------------------------------------- checks
+
+
+def _check_T(T: torch.Tensor) -> None:
+    if not isinstance(T, torch.Tensor) or T.ndim != 3 or T.shape[-2:] != (4, 4):
+        shape = tuple(T.shape) if isinstance(T, torch.Tensor) else type(T).__name__
+        raise UserError(f"T must be (B,4,4) T_c0_c1, got {shape}")
+
+
+def _check_flow(flow: torch.Tensor) -> None:
+    if not isinstance(flow, torch.Tensor) or flow.ndim != 4 or flow.shape[1] != 2:
+        shape = tuple(flow.shape) if isinstance(flow, torch.Tensor) else type(flow).__name__
+        raise UserError(f"flow must be (B,2,H,W), got {shape}")
+
+
+def _check_K(K: torch.Tensor) -> None:
+    if not isinstance(K, torch.Tensor) or K.ndim != 2 or K.shape[1] != 4:
+        shape = tuple(K.shape) if isinstance(K, torch.Tensor) else type(K).__name__
+        raise UserError(f"intrinsics must be (B,4) fx, fy, cx, cy, got {shape}")
+
+
+def _axis_index(axis: str) -> int:
+    """0 for a horizontal mirror (acts on x / u / width), 1 for a vertical one (y / v / height)."""
+    if axis not in AXES:
+        raise UserError(f"mirror axis must be 'horizontal' or 'vertical', got {axis!r}")
+    return AXES.index(axis)
+
+
+def _check_A(A: torch.Tensor, batch: int) -> torch.Tensor:
+    if not isinstance(A, torch.Tensor) or A.shape[-2:] != (2, 3):
+        raise UserError(f"affine map must be (B,2,3) or (2,3), got {getattr(A, 'shape', type(A).__name__)}")
+    A = A.to(torch.float64)
+    if A.ndim == 2:
+        A = A.unsqueeze(0)
+    if A.shape[0] == 1 and batch > 1:
+        A = A.expand(batch, 2, 3)
+    if A.shape[0] != batch:
+        raise UserError(f"affine map batch {A.shape[0]} does not match the data batch {batch}")
+    return A
+
+
+# ----------------------------------------------------------------------------------------------- motion
+
+
+def reverse_motion(T: torch.Tensor, mode: str = "exact") -> torch.Tensor:
+    """Motion of the time-reversed pair (frame 1 becomes frame 0).
+
+    Args:
+        T: (B,4,4) `T_c0_c1`, OpenCV frame.
+        mode: ``"exact"``: `T⁻¹ = [Rᵀ, -Rᵀ t]`. ``"paper"``: the transform of the negated 6-vector
+            `[-t, -r]` (the paper's `T_1 = -I_6`), i.e. `[Rᵀ, -t]`: right in rotation, off by `(I - Rᵀ) t` in
+            translation (first order in the rotation angle).
+    Returns:
+        (B,4,4) `T_c0'_c1'` with c0' = c1, c1' = c0.
+    """
+    _check_T(T)
+    if mode == "exact":
+        return se3_inverse(T)
+    if mode == "paper":
+        return pose6_to_transform(-transform_to_pose6(T))
+    raise UserError(f"reversal mode must be 'exact' or 'paper', got {mode!r}")
+
+
+def mirror_matrix(axis: str, dtype: torch.dtype = torch.float64, device=None) -> torch.Tensor:
+    """(4,4) homogeneous reflection of the camera frame: diag(-1,1,1,1) (horizontal) or diag(1,-1,1,1)."""
+    M = torch.eye(4, dtype=dtype, device=device)
+    M[_axis_index(axis), _axis_index(axis)] = -1
+    return M
+
+
+def mirror_motion(T: torch.Tensor, axis: str) -> torch.Tensor:
+    """Motion seen by the mirrored camera pair: conjugation `M T M` (M its own inverse), still a proper rigid
+    motion. Horizontal: t -> (-tx, ty, tz), rotation vector r -> (rx, -ry, -rz); vertical: t -> (tx, -ty, tz),
+    r -> (-rx, ry, -rz).
+
+    Args:
+        T: (B,4,4) `T_c0_c1`, OpenCV frame.
+        axis: ``"horizontal"`` (image u flipped) or ``"vertical"`` (v flipped).
+    """
+    _check_T(T)
+    M = mirror_matrix(axis, T.dtype, T.device)
+    return M @ T @ M
+
+
+def roll_matrix(theta, dtype: torch.dtype = torch.float64, device=None) -> torch.Tensor:
+    """(B,3,3) `Q` mapping old camera coordinates to the rolled camera's (X' = Q X) for a picture turned by
+    `theta` counter-clockwise as displayed: `Q = [[cos, sin, 0], [-sin, cos, 0], [0, 0, 1]]`, i.e. the camera
+    turned by +theta about its optical axis z (x towards y). `theta`: float or (B,) tensor, radians."""
+    theta = torch.as_tensor(theta, dtype=dtype, device=device).reshape(-1)
+    c, s = torch.cos(theta), torch.sin(theta)
+    Q = torch.zeros(theta.shape[0], 3, 3, dtype=dtype, device=device)
+    Q[:, 0, 0], Q[:, 0, 1], Q[:, 1, 0], Q[:, 1, 1], Q[:, 2, 2] = c, s, -s, c, 1
+    return Q
+
+
+def rotate_motion(T: torch.Tensor, theta) -> torch.Tensor:
+    """Motion seen by the rolled camera pair of a picture rotation: `Q T Qᵀ` (t -> Q t, r -> Q r).
+
+    Args:
+        T: (B,4,4) `T_c0_c1`, OpenCV frame.
+        theta: float or (B,) tensor, radians; positive turns the picture counter-clockwise as displayed.
+    """
+    _check_T(T)
+    Q = roll_matrix(theta, T.dtype, T.device)
+    if Q.shape[0] not in (1, T.shape[0]):
+        raise UserError(f"theta has {Q.shape[0]} angles for a batch of {T.shape[0]} motions")
+    Q4 = torch.zeros(Q.shape[0], 4, 4, dtype=T.dtype, device=T.device)
+    Q4[:, :3, :3] = Q
+    Q4[:, 3, 3] = 1
+    return Q4 @ T @ Q4.transpose(-1, -2)
+
+
+# ------------------------------------------------------------------------------------- mirrors (pixels)
+
+
+def mirror_map(x: torch.Tensor, axis: str) -> torch.Tensor:
+    """Flip any (...,H,W) image, mask or depth map: horizontal flips the last (width) dimension."""
+    return torch.flip(x, dims=[-1 if _axis_index(axis) == 0 else -2])
+
+
+def mirror_flow(flow: torch.Tensor, axis: str) -> torch.Tensor:
+    """Flow of the mirrored pair: horizontal `F'(W-1-x, y) = (-u, v)`, vertical `F'(x, H-1-y) = (u, -v)`.
+
+    Args:
+        flow: (B,2,H,W). Returns a new (B,2,H,W) tensor.
+    """
+    _check_flow(flow)
+    i = _axis_index(axis)
+    out = mirror_map(flow, axis)
+    sign = torch.ones(2, dtype=flow.dtype, device=flow.device)
+    sign[i] = -1
+    return out * sign.view(1, 2, 1, 1)
+
+
+def mirror_intrinsics(K: torch.Tensor, size: tuple[int, int], axis: str) -> torch.Tensor:
+    """Intrinsics of the mirrored images: `cx' = W-1-cx` (horizontal) or `cy' = H-1-cy` (vertical).
+
+    Args:
+        K: (B,4) `fx, fy, cx, cy`; size: (H, W) of the images the intrinsics belong to.
+    """
+    _check_K(K)
+    H, W = size
+    i = _axis_index(axis)
+    out = K.clone()
+    out[:, 2 + i] = (W - 1 if i == 0 else H - 1) - K[:, 2 + i]
+    return out
+
+
+def mirror_intrinsics_layer(layer: torch.Tensor, axis: str) -> torch.Tensor:
+    """TartanVO intrinsics layer (B,2,h,w) of the mirrored images: flipped with the same pixel map, and the
+    matching channel negated (K_x for horizontal, K_y for vertical).
+
+    TartanVO builds `K_x = (u - cx + 0.5)/fx`: this is its construction applied to the mirrored camera in its
+    own half-pixel convention (`cx' = W - cx`); against our integer-centre `cx' = W-1-cx` it differs by the
+    constant `1/fx` of the original camera (the +0.5 is not mirror-symmetric).
+    """
+    if layer.ndim != 4 or layer.shape[1] != 2:
+        raise UserError(f"intrinsics layer must be (B,2,h,w), got shape {tuple(layer.shape)}")
+    i = _axis_index(axis)
+    out = mirror_map(layer, axis)
+    sign = torch.ones(2, dtype=layer.dtype, device=layer.device)
+    sign[i] = -1
+    return out * sign.view(1, 2, 1, 1)
+
+
+# ------------------------------------------------------------------------------------------- reversal
+
+
+def reverse_flow_paper(flow: torch.Tensor) -> torch.Tensor:
+    """The paper's reversed flow `M_1 F = -F`, left on frame 0's grid (an approximation of the backward flow:
+    the true one is `-F(x0)` placed at `x1 = x0 + F(x0)`)."""
+    _check_flow(flow)
+    return -flow
+
+
+def backward_flow_from_depth(
+    depth1: torch.Tensor,
+    T_c0_c1: torch.Tensor,
+    K: torch.Tensor,
+    depth0: torch.Tensor | None = None,
+    occlusion_tolerance: float = 0.03,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Exact backward flow (frame 1 -> frame 0) of a static scene: the rigid flow of (depth 1, T⁻¹, K).
+
+    Args:
+        depth1: (B,H,W) z-depth of frame 1.
+        T_c0_c1: (B,4,4) forward motion (the function inverts it).
+        K: (B,4) intrinsics of both frames.
+        depth0: optional (B,H,W) depth of frame 0 for the occlusion test: a frame-1 pixel whose point lies
+            farther in frame 0 than `(1 + occlusion_tolerance)` x the nearest depth0 around its target is
+            hidden there (invalid).
+    Returns:
+        (flow (B,2,H,W) x0 - x1 on frame 1's grid, valid (B,H,W): in front of camera 0, inside image 0,
+        finite positive depth, not occluded).
+    """
+    _check_T(T_c0_c1)
+    _check_K(K)
+    if depth1.ndim != 3:
+        raise UserError(f"depth1 must be (B,H,W), got shape {tuple(depth1.shape)}")
+    T_c1_c0 = se3_inverse(T_c0_c1)
+    flow, valid = rigid_flow(depth1, T_c1_c0, K)
+    valid = valid & in_view(flow) & torch.isfinite(flow).all(1)
+    if depth0 is not None:
+        B, H, W = depth1.shape
+        points0 = transform_points(T_c0_c1.to(depth1.dtype), backproject(depth1, K).reshape(B, H * W, 3))
+        z0 = points0[..., 2].reshape(B, H, W)
+        u, v = torch.meshgrid(torch.arange(W, dtype=flow.dtype), torch.arange(H, dtype=flow.dtype), indexing="xy")
+        x, y = u + flow[:, 0], v + flow[:, 1]
+        x = torch.nan_to_num(x, nan=-1.0).clamp(-1, W)
+        y = torch.nan_to_num(y, nan=-1.0).clamp(-1, H)
+        x0, y0 = torch.floor(x).long(), torch.floor(y).long()
+        d0 = torch.where(torch.isfinite(depth0) & (depth0 > 0), depth0, torch.full_like(depth0, float("inf")))
+        flat = d0.reshape(B, H * W)
+        nearest = torch.full_like(z0, float("inf"))
+        for dy in (0, 1):
+            for dx in (0, 1):
+                xi, yi = x0 + dx, y0 + dy
+                inside = (xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)
+                idx = (yi.clamp(0, H - 1) * W + xi.clamp(0, W - 1)).reshape(B, -1)
+                d = flat.gather(1, idx).reshape(B, H, W).to(z0.dtype)
+                nearest = torch.minimum(nearest, torch.where(inside, d, torch.full_like(d, float("inf"))))
+        valid = valid & (z0 <= nearest * (1 + occlusion_tolerance))
+    return torch.where(valid.unsqueeze(1), flow, torch.zeros_like(flow)), valid
+
+
+# ------------------------------------------------------------------------------------ affine resampling
+
+
+def source_coordinates(A: torch.Tensor, out_size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B,Ho,Wo) float64 x and y, in input pixels, of every output pixel centre of the affine map `A`."""
+    A = _check_A(A, A.shape[0] if A.ndim == 3 else 1)
+    L, b = A[:, :, :2], A[:, :, 2:]
+    Li = torch.linalg.inv(L)
+    c = -(Li @ b)[..., 0]
+    Ho, Wo = out_size
+    u = torch.arange(Wo, dtype=torch.float64).view(1, 1, Wo)
+    v = torch.arange(Ho, dtype=torch.float64).view(1, Ho, 1)
+    x = Li[:, 0, 0, None, None] * u + Li[:, 0, 1, None, None] * v + c[:, 0, None, None]
+    y = Li[:, 1, 0, None, None] * u + Li[:, 1, 1, None, None] * v + c[:, 1, None, None]
+    return x, y
+
+
+def _normalised_grid(A: torch.Tensor, in_size: tuple[int, int], out_size: tuple[int, int], dtype) -> torch.Tensor:
+    """(B,Ho,Wo,2) `grid_sample` grid (align_corners=False) of the affine map, built in one pass per axis."""
+    H, W = in_size
+    Ho, Wo = out_size
+    L, b = A[:, :, :2], A[:, :, 2:]
+    Li = torch.linalg.inv(L)
+    c = -(Li @ b)[..., 0]
+    # normalised x_n = (2 x + 1)/W - 1 with x = Li p + c: fold the scaling into the coefficients (float64)
+    scale = torch.tensor([2.0 / W, 2.0 / H], dtype=torch.float64).view(1, 2, 1)
+    Ln = Li * scale
+    cn = c * scale[..., 0] + torch.tensor([1.0 / W - 1, 1.0 / H - 1], dtype=torch.float64)
+    u = torch.arange(Wo, dtype=dtype).view(1, 1, Wo)
+    v = torch.arange(Ho, dtype=dtype).view(1, Ho, 1)
+    Ln, cn = Ln.to(dtype), cn.to(dtype)
+    grid = torch.empty(A.shape[0], Ho, Wo, 2, dtype=dtype)
+    for k in range(2):
+        torch.add(Ln[:, k, 0, None, None] * u, Ln[:, k, 1, None, None] * v + cn[:, k, None, None], out=grid[..., k])
+    return grid
+
+
+def warp_images(images: torch.Tensor, A: torch.Tensor, out_size: tuple[int, int], fill: str = "border") -> torch.Tensor:
+    """Resample (B,C,H,W) images with the affine map `A` (input -> output pixels), bilinear, one pass.
+
+    Args:
+        images: (B,C,H,W) float; several images of one sample can be stacked along C to share the grid.
+        A: (B,2,3) or (2,3) float64 affine map; out_size: (Ho, Wo).
+        fill: ``"border"`` (replicate the edge; right for outputs inside the input's support, where sample
+            points can fall in the half-pixel rim) or ``"zeros"`` (outside the input is 0).
+    """
+    if images.ndim != 4:
+        raise UserError(f"images must be (B,C,H,W), got shape {tuple(images.shape)}")
+    A = _check_A(A, images.shape[0])
+    dtype = images.dtype if images.dtype in (torch.float32, torch.float64) else torch.float32
+    grid = _normalised_grid(A, tuple(images.shape[-2:]), out_size, dtype)
+    return F.grid_sample(images.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False)
+
+
+def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int) -> torch.Tensor:
+    """Edge flag of every neighbour pair along `dim` (-1: (j, j+1), -2: (i, i+1)): the pair's difference
+    departs from both adjacent pairs' differences by more than `threshold` (a second difference)."""
+    n = f.shape[dim]
+    d = f.narrow(dim, 1, n - 1) - f.narrow(dim, 0, n - 1)  # (B,C,...) pair differences
+    pair_ok = ok.narrow(dim, 1, n - 1) & ok.narrow(dim, 0, n - 1)  # (B,...)
+    inf = torch.tensor(float("inf"), dtype=f.dtype)
+    m = n - 1
+    second = (d.narrow(dim, 1, m - 1) - d.narrow(dim, 0, m - 1)).abs().amax(1)  # pair j vs pair j-1, j=1..m-1
+    cmp_ok = pair_ok.narrow(dim, 1, m - 1) & pair_ok.narrow(dim, 0, m - 1)
+    second = torch.where(cmp_ok, second, inf)
+    pad_shape = list(second.shape)
+    pad_shape[dim] = 1
+    pad = torch.full(pad_shape, float("inf"), dtype=f.dtype)
+    left = torch.cat([pad, second], dim=dim)  # pair j vs j-1 (inf for j = 0)
+    right = torch.cat([second, pad], dim=dim)  # pair j vs j+1 (inf for j = m-1)
+    indicator = torch.minimum(left, right)
+    if relative:
+        scale = 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs()).amax(1)
+        limit = threshold * scale
+    else:
+        limit = torch.full_like(indicator, threshold)
+    return pair_ok & (indicator > limit)
+
+
+def motion_boundary_blocks(
+    field: torch.Tensor, valid: torch.Tensor | None = None, threshold: float = 0.25, relative: bool = False
+) -> torch.Tensor:
+    """(B,H,W) bool: the 2x2 block with top-left pixel (i, j) straddles a discontinuity of `field`.
+
+    A neighbour pair is an edge when its difference departs from the differences of *both* adjacent pairs
+    along the same line by more than `threshold` (absolute, or relative to the pair's magnitude): affine and
+    gently curved fields pass, a jump between the two pixels does not. A block is flagged when any of its four
+    pairs is. Used to stop bilinear interpolation from smearing across motion (or depth) boundaries.
+
+    Args:
+        field: (B,C,H,W) (flow: C = 2; inverse depth with `relative=True`: C = 1).
+        valid: (B,H,W) bool; pairs touching invalid pixels are ignored.
+    """
+    if field.ndim != 4:
+        raise UserError(f"field must be (B,C,H,W), got shape {tuple(field.shape)}")
+    B, _, H, W = field.shape
+    f = field.to(torch.float32 if field.dtype != torch.float64 else field.dtype)
+    ok = torch.isfinite(f).all(1)
+    if valid is not None:
+        ok = ok & valid.bool()
+    f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
+    blocks = torch.zeros(B, H + 1, W + 1, dtype=torch.bool)
+    if W >= 3:
+        fx = _pair_flags(f, ok, threshold, relative, dim=-1)  # (B,H,W-1): pair (j, j+1) in row i
+        blocks[:, :H, : W - 1] |= fx
+        blocks[:, 1 : H + 1, : W - 1] |= fx  # block (i-1, j) also contains row i
+    if H >= 3:
+        fy = _pair_flags(f, ok, threshold, relative, dim=-2)  # (B,H-1,W): pair (i, i+1) in column j
+        blocks[:, : H - 1, :W] |= fy
+        blocks[:, : H - 1, 1 : W + 1] |= fy  # block (i, j-1) also contains column j
+    return blocks[:, :H, :W].contiguous()
+
+
+def warp_field(
+    field: torch.Tensor,
+    A: torch.Tensor,
+    out_size: tuple[int, int],
+    valid: torch.Tensor | None = None,
+    edges: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Resample a dense (B,C,H,W) field (flow, depth) with the affine map `A`, without smearing edges.
+
+    Each output pixel takes the bilinear average of the *valid* input pixels around its source point,
+    except in 2x2 blocks flagged in `edges` (see `motion_boundary_blocks`), where it takes the nearest input
+    pixel instead. Values are not transformed (rotate flow vectors with `rotate_flow`).
+
+    Args:
+        field: (B,C,H,W) float; A: (B,2,3) or (2,3); out_size: (Ho, Wo).
+        valid: (B,H,W) bool validity of the input (None = all valid).
+        edges: (B,H,W) bool block flags, or None.
+    Returns:
+        (field (B,C,Ho,Wo), valid (B,Ho,Wo)): an output pixel is valid when its source point lies inside the
+        input image (pixel-centre support [-0.5, W-0.5] x [-0.5, H-0.5]) and its nearest input pixel is valid.
+    """
+    if field.ndim != 4:
+        raise UserError(f"field must be (B,C,H,W), got shape {tuple(field.shape)}")
+    B, C, H, W = field.shape
+    A = _check_A(A, B)
+    xs, ys = source_coordinates(A, out_size)
+    Ho, Wo = out_size
+    N = Ho * Wo
+    eps = 1e-6
+    support = (xs >= -0.5 - eps) & (xs <= W - 0.5 + eps) & (ys >= -0.5 - eps) & (ys <= H - 0.5 + eps)
+    wdtype = field.dtype if field.dtype == torch.float64 else torch.float32
+    x0f, y0f = torch.floor(xs), torch.floor(ys)
+    fx, fy = (xs - x0f).to(wdtype), (ys - y0f).to(wdtype)
+    x0, y0 = x0f.long(), y0f.long()
+    flat = field.to(wdtype).reshape(B, C, H * W)
+    vflat = None if valid is None else valid.bool().reshape(B, H * W)
+    acc = torch.zeros(B, C, N, dtype=wdtype)
+    wsum = torch.zeros(B, N, dtype=wdtype)
+    for dy, dx, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+        xi, yi = x0 + dx, y0 + dy
+        inside = ((xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)).reshape(B, N)
+        idx = (yi.clamp(0, H - 1) * W + xi.clamp(0, W - 1)).reshape(B, N)
+        if vflat is not None:
+            inside = inside & vflat.gather(1, idx)
+        wk = torch.where(inside, w.reshape(B, N), torch.zeros((), dtype=wdtype))
+        acc += wk.unsqueeze(1) * flat.gather(2, idx.unsqueeze(1).expand(B, C, N))
+        wsum += wk
+    interp = acc / wsum.clamp_min(1e-12).unsqueeze(1)
+    xn = torch.round(xs).long().clamp(0, W - 1)
+    yn = torch.round(ys).long().clamp(0, H - 1)
+    nidx = (yn * W + xn).reshape(B, N)
+    nearest = flat.gather(2, nidx.unsqueeze(1).expand(B, C, N))
+    nvalid = support.reshape(B, N) if vflat is None else support.reshape(B, N) & vflat.gather(1, nidx)
+    use_nearest = wsum <= 0
+    if edges is not None:
+        bidx = (y0.clamp(0, H - 1) * W + x0.clamp(0, W - 1)).reshape(B, N)
+        use_nearest = use_nearest | edges.bool().reshape(B, H * W).gather(1, bidx)
+    out = torch.where(use_nearest.unsqueeze(1), nearest, interp)
+    out = torch.where(nvalid.unsqueeze(1), out, torch.zeros((), dtype=wdtype))
+    return out.reshape(B, C, Ho, Wo).to(field.dtype), nvalid.reshape(B, Ho, Wo)
+
+
+def rotate_flow(
+    flow: torch.Tensor,
+    A: torch.Tensor,
+    out_size: tuple[int, int],
+    valid: torch.Tensor | None = None,
+    edges: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flow of a pair whose two images are both resampled by the affine map `A`: the field is resampled
+    (`warp_field`, edge-aware) and its vectors mapped by the linear part, `F'(A x) = L F(x)`.
+
+    Returns (flow (B,2,Ho,Wo), valid (B,Ho,Wo)).
+    """
+    _check_flow(flow)
+    A = _check_A(A, flow.shape[0])
+    out, ok = warp_field(flow, A, out_size, valid, edges)
+    L = A[:, :, :2].to(out.dtype)
+    out = torch.einsum("bij,bjhw->bihw", L, out)
+    return out, ok
+
+
+def affine_intrinsics(K: torch.Tensor, A: torch.Tensor, tolerance: float = 1e-9) -> torch.Tensor:
+    """Intrinsics of images resampled by the affine map `A`, which must turn the camera's pixel grid into a
+    square-pixel rotated one: `A_L diag(fx, fy) = f' P` with P a rotation. Then `fx' = fy' = f'` and the
+    principal point maps like a pixel, `(cx', cy') = A (cx, cy)`.
+
+    Raises UserError when `A` does not preserve the pinhole model (e.g. fx != fy under a rotation without the
+    compensating anisotropic scaling).
+    """
+    _check_K(K)
+    A = _check_A(A, K.shape[0])
+    Kd = K.to(torch.float64)
+    L = A[:, :, :2]
+    Mf = L * Kd[:, None, :2]  # L @ diag(fx, fy)
+    det = torch.linalg.det(Mf)
+    if not bool((det > 0).all()):
+        raise UserError("affine intrinsics: the map reflects the image; use the mirror transforms for that")
+    f = det.sqrt()
+    P = Mf / f.view(-1, 1, 1)
+    err = (P.transpose(-1, -2) @ P - torch.eye(2, dtype=torch.float64)).abs().amax()
+    if float(err) > tolerance * 1e3 + 1e-9:
+        raise UserError(
+            "affine intrinsics: the map does not keep square pixels for this camera (fx != fy needs the "
+            f"compensating anisotropic scaling); orthogonality error {float(err):.3g}"
+        )
+    pp = (L @ Kd[:, 2:, None])[..., 0] + A[:, :, 2]
+    return torch.stack([f, f, pp[:, 0], pp[:, 1]], dim=-1).to(K.dtype)
+
+
+def affine_roll(K: torch.Tensor, A: torch.Tensor) -> torch.Tensor:
+    """(B,) roll angle theta (radians, picture counter-clockwise positive) of the camera behind the affine map:
+    `A_L diag(fx, fy) / f' = P = [[cos, sin], [-sin, cos]]`."""
+    _check_K(K)
+    A = _check_A(A, K.shape[0])
+    Mf = A[:, :, :2] * K.to(torch.float64)[:, None, :2]
+    return torch.atan2(Mf[:, 0, 1] - Mf[:, 1, 0], Mf[:, 0, 0] + Mf[:, 1, 1])
+
+
+def tartanvo_layer(K: torch.Tensor, size: tuple[int, int], layer_size: tuple[int, int]) -> torch.Tensor:
+    """TartanVO's intrinsics layer (B,2,h,w) for images of `size` with intrinsics `K`: `K_x = (u - cx + 0.5)/fx`
+    at (H, W), resized bilinearly (cv2 `INTER_LINEAR` / half-pixel centres) to `layer_size` — closed form
+    (the layer is linear, so the resize samples it exactly at `(d + 0.5)·W/w - 0.5`, clamped to the image).
+    Equal to `cuvo.models.pose.intrinsics_layer` for integer downscales."""
+    _check_K(K)
+    H, W = size
+    h, w = layer_size
+    k = K.to(torch.float64)
+    fx, fy, cx, cy = (k[:, i].view(-1, 1, 1) for i in range(4))
+    u = ((torch.arange(w, dtype=torch.float64) + 0.5) * (W / w) - 0.5).clamp(0, W - 1)
+    v = ((torch.arange(h, dtype=torch.float64) + 0.5) * (H / h) - 0.5).clamp(0, H - 1)
+    k_x = ((u.view(1, 1, w) - cx + 0.5) / fx).expand(-1, h, w)
+    k_y = ((v.view(1, h, 1) - cy + 0.5) / fy).expand(-1, h, w)
+    return torch.stack([k_x, k_y], dim=1).to(torch.float32)

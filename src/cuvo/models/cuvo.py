@@ -1,0 +1,199 @@
+"""The full CUVO model (paper Fig. 1): frozen SEA-RAFT -> flow, uncertainty U, context C -> pose network.
+
+    model = CUVO(CUVOConfig(variant="full"))                  # or flow_net=cuvo.weights.load_searaft(...)
+    model.init_pose_from("stage1.pt")                         # stage 2: encoder + global heads from stage 1
+    out = model(image0, image1, intrinsics)                   # (B,3,448,640) in [0,255], (B,4)
+    out.pose (B,6) network encoding; out.T_c0_c1 (B,4,4) OpenCV frame, translation up to scale
+
+Pose-network inputs from the SEA-RAFT outputs (DESIGN §2.1, §3.1):
+- flow: the final flow (B,2,H,W) resized bilinearly to 1/4 (TartanVO's `DownscaleFlow` rule), × 0.05;
+- K^c: TartanVO's intrinsics layer for the (H,W) images, at 1/4;
+- U: `mol_uncertainty(infos[-1], mode)` (B,1,H,W), average-pooled to 1/4;
+- C: SEA-RAFT's `hidden` (recurrent state after the last update, 128 x H/8 x W/8), or its `context`.
+SEA-RAFT runs under `torch.no_grad()` with `requires_grad=False` parameters and stays in eval mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torch import nn
+
+from cuvo.errors import UserError
+from cuvo.models.pose.config import VARIANTS, PoseNetConfig
+from cuvo.models.pose.encoding import encoding_to_motion
+from cuvo.models.pose.inputs import DOWNSCALE, flow_input, intrinsics_layer, uncertainty_input
+from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
+
+CONTEXT_SOURCES = ("hidden", "context")
+UNCERTAINTY_MODES = ("paper", "exact")
+
+
+@dataclass(frozen=True)
+class CUVOConfig:
+    """The full CUVO model."""
+
+    variant: str = "full"
+    """Table VI variant: "baseline", "context" (+C), "uncertainty" (+U) or "full"."""
+    flow_variant: str = "S"
+    """SEA-RAFT variant ("S": the paper's 8.8 M flow network, or "M")."""
+    flow_iters: int = 4
+    """SEA-RAFT refinement iterations."""
+    uncertainty_mode: str = "paper"
+    """U from the MoL head: "paper" (Eq. 1 as written) or "exact" (mixture variance)."""
+    context_source: str = "hidden"
+    """C: "hidden" (SEA-RAFT's final recurrent state, the paper's "final output feature") or "context"."""
+    pose: PoseNetConfig | None = None
+    """Pose-network options; None = `PoseNetConfig.for_variant(variant)`. Its +C/+U switches must match."""
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise UserError(f"unknown CUVO variant {self.variant!r}; choose one of {VARIANTS}")
+        if self.context_source not in CONTEXT_SOURCES:
+            raise UserError(f"context_source must be one of {CONTEXT_SOURCES}, got {self.context_source!r}")
+        if self.uncertainty_mode not in UNCERTAINTY_MODES:
+            raise UserError(f"uncertainty_mode must be one of {UNCERTAINTY_MODES}, got {self.uncertainty_mode!r}")
+        if self.pose is None:
+            object.__setattr__(self, "pose", PoseNetConfig.for_variant(self.variant))
+        elif self.pose.variant != self.variant:
+            raise UserError(f"pose config is the {self.pose.variant!r} variant but the model is {self.variant!r}")
+
+
+@dataclass
+class CUVOOutput:
+    """What `CUVO.forward` returns (B = batch; H x W = flow input; pose input H/4 x W/4)."""
+
+    pose: torch.Tensor
+    """(B,6) final pose in the network encoding (NED axes / POSE_STD)."""
+    T_c0_c1: torch.Tensor
+    """(B,4,4) the motion in the OpenCV frame (maps frame-1 points into frame 0), translation up to scale."""
+    pose_global: torch.Tensor
+    """(B,6) global-branch pose."""
+    pose_local: torch.Tensor | None
+    """(B,6) uncertainty-selected local pose (None for baseline / context)."""
+    pixel_pose: torch.Tensor | None
+    """(B,6,H/4,W/4) decoder output `[T_P, R_P]` (None for baseline / context)."""
+    uncertainty_T: torch.Tensor | None
+    """(B,3,H/4,W/4) `U^T` (None for baseline / context)."""
+    uncertainty_R: torch.Tensor | None
+    """(B,3,H/4,W/4) `U^R` (None for baseline / context)."""
+    patch_weights: torch.Tensor | None
+    """(B,6,H/4k,W/4k) selection weights, translation then rotation (None for baseline / context)."""
+    flow: torch.Tensor
+    """(B,2,H,W) SEA-RAFT's final flow (pixels)."""
+    flows: list[torch.Tensor]
+    """SEA-RAFT's per-iteration flows (index 0 = initial regressed flow)."""
+    infos: list[torch.Tensor]
+    """SEA-RAFT's per-iteration MoL heads (B,4,H,W)."""
+    uncertainty: torch.Tensor
+    """(B,1,H,W) U at full resolution."""
+    context: torch.Tensor
+    """(B,128,H/8,W/8) C (the selected SEA-RAFT feature)."""
+    flow_input: torch.Tensor
+    """(B,2,H/4,W/4) the pose network's flow input (× 0.05)."""
+    intrinsics_layer: torch.Tensor
+    """(B,2,H/4,W/4) K^c."""
+    pose_output: PoseNetOutput = field(repr=False, default=None)
+    """The pose network's full output."""
+
+
+class CUVO(nn.Module):
+    """SEA-RAFT (frozen) + CUVO pose network.
+
+    Args:
+        config: a `CUVOConfig` (default: the full model with SEA-RAFT-S).
+        flow_net: a prebuilt SEA-RAFT (e.g. `cuvo.weights.load_searaft(path)`); default: a fresh one of
+            `config.flow_variant`. It is frozen here.
+    """
+
+    def __init__(self, config: CUVOConfig | None = None, flow_net: nn.Module | None = None):
+        super().__init__()
+        self.config = config = config or CUVOConfig()
+        if flow_net is None:
+            from cuvo.models.flow import SEARAFT
+
+            flow_net = SEARAFT(config.flow_variant)
+        self.flow_net = flow_net
+        self.flow_net.requires_grad_(False)
+        self.flow_net.eval()
+        self.pose_net = PoseNet(config.pose)
+
+    @property
+    def variant(self) -> str:
+        """`baseline`, `context`, `uncertainty` or `full`."""
+        return self.config.variant
+
+    def train(self, mode: bool = True) -> CUVO:
+        """Set the pose network's mode; SEA-RAFT always stays in eval mode (it is frozen)."""
+        super().train(mode)
+        self.flow_net.eval()
+        return self
+
+    def trainable_parameters(self):
+        """The pose network's parameters (SEA-RAFT is frozen)."""
+        return self.pose_net.parameters()
+
+    def init_pose_from(self, source) -> None:
+        """Stage-2 initialisation: encoder + global heads from a stage-1 checkpoint or TartanVO's weights (path
+        or mapping; see `PoseNet.load_global_from`). The new modules keep their initialisation."""
+        self.pose_net.load_global_from(source)
+
+    def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,
+                flow_iters: int | None = None) -> CUVOOutput:
+        """image0, image1 (B,3,H,W) RGB in [0,255] at the network size (paper: 448x640; H, W multiples of 4,
+        of 32 for the +U variants, and a 1/4 size the FC heads take); intrinsics (B,4) `fx, fy, cx, cy` of
+        these images. Returns a `CUVOOutput`."""
+        for name, image in (("image0", image0), ("image1", image1)):
+            if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
+                shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
+                raise UserError(f"CUVO: {name} must be (B,3,H,W) RGB in [0,255], got {shape}")
+        if image0.shape != image1.shape:
+            raise UserError(f"CUVO: image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} differ in shape")
+        B, _, H, W = image0.shape
+        if not isinstance(intrinsics, torch.Tensor) or tuple(intrinsics.shape) != (B, 4):
+            shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
+            raise UserError(f"CUVO: intrinsics must be ({B},4) fx, fy, cx, cy, got {shape}")
+        if H % DOWNSCALE or W % DOWNSCALE:
+            raise UserError(f"CUVO: image size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
+        from cuvo.models.flow import mol_uncertainty
+        from cuvo.models.pose.heads import check_pose_input_size
+
+        check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
+        k = self.pose_net.config.patch_size
+        if self.pose_net.config.use_uncertainty and ((H // DOWNSCALE) % k or (W // DOWNSCALE) % k):
+            raise UserError(f"CUVO: the {H // DOWNSCALE}x{W // DOWNSCALE} pose input of {H}x{W} images does not split "
+                            f"into {k}x{k} selection patches (H, W must be multiples of {DOWNSCALE * k})")
+
+        iters = self.config.flow_iters if flow_iters is None else flow_iters
+        with torch.no_grad():
+            flow_out = self.flow_net(image0, image1, iters=iters)
+            U = mol_uncertainty(flow_out.infos[-1], mode=self.config.uncertainty_mode)
+        context = flow_out.hidden if self.config.context_source == "hidden" else flow_out.context
+
+        dtype = next(self.pose_net.parameters()).dtype
+        f_in = flow_input(flow_out.flow.to(dtype))
+        k_in = intrinsics_layer(intrinsics, (H, W), dtype=dtype).to(f_in.device)
+        pose_out = self.pose_net(
+            f_in, k_in,
+            context=context.to(dtype) if self.pose_net.config.use_context else None,
+            uncertainty=uncertainty_input(U.to(dtype)) if self.pose_net.config.use_uncertainty else None,
+        )
+        return CUVOOutput(
+            pose=pose_out.pose,
+            T_c0_c1=encoding_to_motion(pose_out.pose),
+            pose_global=pose_out.pose_global,
+            pose_local=pose_out.pose_local,
+            pixel_pose=pose_out.pixel_pose,
+            uncertainty_T=pose_out.uncertainty_T,
+            uncertainty_R=pose_out.uncertainty_R,
+            patch_weights=pose_out.patch_weights,
+            flow=flow_out.flow,
+            flows=flow_out.flows,
+            infos=flow_out.infos,
+            uncertainty=U,
+            context=context,
+            flow_input=f_in,
+            intrinsics_layer=k_in,
+            pose_output=pose_out,
+        )

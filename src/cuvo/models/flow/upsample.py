@@ -1,0 +1,42 @@
+"""Convex upsampling from the 1/8 grid to full resolution (RAFT/SEA-RAFT).
+
+Each full-resolution pixel of an 8x8 cell is a convex combination (softmax over 9 weights) of the 3x3
+coarse neighbourhood of its cell. Flow is multiplied by 8 (1/8-grid pixels -> pixels); the MoL `info` is
+upsampled with the same weights but not scaled.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+class UpsampleWeightHead(nn.Sequential):
+    """hidden (B, dim, h, w) -> (B, 576, h, w) mask logits (9 neighbours x 8 x 8 sub-pixels).
+
+    Official names `upsample_weight.0/2`; the caller multiplies the output by 0.25 as the official code does.
+    """
+
+    def __init__(self, dim: int = 128):
+        super().__init__(
+            nn.Conv2d(dim, 2 * dim, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(2 * dim, 64 * 9, 1),
+        )
+
+
+def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Upsample flow (B, 2, h, w) and info (B, C, h, w) with mask logits (B, 576, h, w).
+
+    The mask channel index is `k * 64 + sy * 8 + sx` (k = 3x3 neighbour, (sy, sx) the sub-pixel).
+    Returns flow (B, 2, 8h, 8w) in full-resolution pixels and info (B, C, 8h, 8w).
+    """
+    batch, _, height, width = flow_8x.shape
+    weights = torch.softmax(mask.view(batch, 1, 9, 8, 8, height, width), dim=2)
+    values = torch.cat([8 * flow_8x, info_8x], dim=1)
+    channels = values.shape[1]
+    neighbours = F.unfold(values, [3, 3], padding=1).view(batch, channels, 9, 1, 1, height, width)
+    upsampled = torch.sum(weights * neighbours, dim=2)  # (B, C, 8, 8, h, w)
+    upsampled = upsampled.permute(0, 1, 4, 2, 5, 3).reshape(batch, channels, 8 * height, 8 * width)
+    return upsampled[:, :2], upsampled[:, 2:]

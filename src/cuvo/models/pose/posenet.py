@@ -1,0 +1,170 @@
+"""CUVO's pose network (paper §III-A-2, Fig. 1; DESIGN §3.2), with the Table VI ablation switches.
+
+    x        = [flow·0.05 @1/4, K^c @1/4]                      (B,4,112,160)
+    F^1..F^6 = encoder(x), F_PACA at `context_stage` if +C       (TartanVO firstconv, layer1..layer5)
+    T_g, R_g = voflow_trans(F^6), voflow_rot(F^6)               global pose
+    T_P, R_P = decoder(F^1..F^6, x)                             pixel-wise pose (+U)
+    U^T, U^R = conv_T(U), conv_R(U)
+    T_l, R_l = uncertainty selection over k x k patches
+    T, R     = α_g (T_g, R_g) + α_l (T_l, R_l)
+
+The encoder and global heads keep TartanVO's parameter names at the top level of the state dict, so a
+TartanVO checkpoint loads into the `baseline` variant unchanged and stage 2 copies them from stage 1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from cuvo.errors import UserError
+from cuvo.models.pose.attention import ContextAttention
+from cuvo.models.pose.config import PoseNetConfig
+from cuvo.models.pose.decoder import UNetDecoder
+from cuvo.models.pose.encoder import STAGE_CHANNELS, STAGES, stage_size
+from cuvo.models.pose.fusion import fuse_poses
+from cuvo.models.pose.heads import global_pose
+from cuvo.models.pose.selection import select_by_uncertainty
+from cuvo.models.pose.tartanvo import TartanVOPoseNet, check_pose_input
+from cuvo.models.pose.uncertainty import UncertaintyMaps
+from cuvo.weights.safe_load import load_strict
+from cuvo.weights.tartanvo import GLOBAL_PREFIXES, posenet_state_dict
+
+
+@dataclass
+class PoseNetOutput:
+    """Outputs of `PoseNet.forward` (B = batch, H x W = pose input, h x w = patch grid H/k x W/k)."""
+
+    pose: torch.Tensor
+    """(B,6) final pose `[T, R]` in the network encoding (= `pose_global` without the local branch)."""
+    pose_global: torch.Tensor
+    """(B,6) `[T_g, R_g]` from the FC heads."""
+    pose_local: torch.Tensor | None = None
+    """(B,6) `[T_l, R_l]` from the uncertainty selection; None without the +U branch."""
+    pixel_pose: torch.Tensor | None = None
+    """(B,6,H,W) `[T_P, R_P]` from the decoder; None without +U."""
+    uncertainty_T: torch.Tensor | None = None
+    """(B,3,H,W) `U^T`; None without +U."""
+    uncertainty_R: torch.Tensor | None = None
+    """(B,3,H,W) `U^R`; None without +U."""
+    patch_weights: torch.Tensor | None = None
+    """(B,6,h,w) softmax patch weights, channels 0–2 translation, 3–5 rotation; None without +U."""
+    selected_pose: torch.Tensor | None = None
+    """(B,6,h,w) the selected `t_n`, `r_n` of each patch; None without +U."""
+
+
+class PoseNet(TartanVOPoseNet):
+    """CUVO's pose network: TartanVO encoder + global heads, with optional context attention (+C) and local
+    pose through a U-Net decoder and uncertainty selection (+U)."""
+
+    def __init__(self, config: PoseNetConfig | None = None):
+        super().__init__()
+        self.config = config = config or PoseNetConfig()
+        if config.use_context:
+            stride = 2 ** STAGES.index(config.context_stage)
+            self.context_attention = ContextAttention(
+                STAGE_CHANNELS[config.context_stage], config.context_channels, stride, config.attention_reduction
+            )
+        else:
+            self.context_attention = None
+        if config.use_uncertainty:
+            self.decoder = UNetDecoder(tuple(STAGE_CHANNELS[s] for s in STAGES), config.decoder_channels)
+            self.uncertainty_maps = UncertaintyMaps(config.uncertainty_kernel_size, config.uncertainty_init)
+        else:
+            self.decoder = None
+            self.uncertainty_maps = None
+
+    @property
+    def variant(self) -> str:
+        """`baseline`, `context`, `uncertainty` or `full`."""
+        return self.config.variant
+
+    def forward(self, flow_input: torch.Tensor, intrinsics_layer: torch.Tensor, context: torch.Tensor | None = None,
+                uncertainty: torch.Tensor | None = None) -> PoseNetOutput:
+        """Pose from flow (and context features and uncertainty when the variant uses them).
+
+        flow_input (B,2,H,W): flow at 1/4 resolution, full-resolution pixels × 0.05 (paper: H, W = 112, 160);
+        intrinsics_layer (B,2,H,W): K^c at the same resolution;
+        context (B,128,ceil(H/2),ceil(W/2)) or None: SEA-RAFT features C at 1/8 of the flow input (56x80);
+        uncertainty (B,1,H,W) or None: SEA-RAFT's U average-pooled to the pose input.
+        Inputs a variant does not use are ignored; a missing one it uses follows `missing_context` /
+        `missing_uncertainty`. Returns a `PoseNetOutput`.
+        """
+        check_pose_input(flow_input, 2, "flow_input")
+        check_pose_input(intrinsics_layer, 2, "intrinsics_layer")
+        if intrinsics_layer.shape != flow_input.shape:
+            raise UserError(f"intrinsics_layer {tuple(intrinsics_layer.shape)} must match flow_input "
+                            f"{tuple(flow_input.shape)}")
+        B, _, H, W = flow_input.shape
+        x = torch.cat([flow_input, intrinsics_layer], dim=1)
+
+        fuse = None
+        if self.context_attention is not None:
+            context = self._check_context(context, B, H, W)
+            if context is not None:
+                fuse = {self.config.context_stage: lambda feature: self.context_attention(feature, context)}
+        features = self.encode(x, fuse)
+        pose_global = global_pose(self.voflow_trans, self.voflow_rot, features[-1])
+        if self.decoder is None:
+            return PoseNetOutput(pose=pose_global, pose_global=pose_global)
+
+        uncertainty = self._check_uncertainty(uncertainty, flow_input)
+        pixel_pose = self.decoder(features, x)
+        u_T, u_R = self.uncertainty_maps(uncertainty)
+        k, weighting = self.config.patch_size, self.config.weighting
+        sel_T = select_by_uncertainty(pixel_pose[:, :3], u_T, k, weighting)
+        sel_R = select_by_uncertainty(pixel_pose[:, 3:], u_R, k, weighting)
+        pose_local = torch.cat([sel_T.local, sel_R.local], dim=1)
+        pose = fuse_poses(pose_global, pose_local, self.config.alpha_global, self.config.alpha_local)
+        return PoseNetOutput(
+            pose=pose, pose_global=pose_global, pose_local=pose_local, pixel_pose=pixel_pose,
+            uncertainty_T=u_T, uncertainty_R=u_R,
+            patch_weights=torch.cat([sel_T.weights, sel_R.weights], dim=1),
+            selected_pose=torch.cat([sel_T.values, sel_R.values], dim=1),
+        )
+
+    def _check_context(self, context, B: int, H: int, W: int):
+        if context is None:
+            if self.config.missing_context == "error":
+                raise UserError(f"the {self.variant} pose network needs context features C (missing_context='error')")
+            return None
+        expected = (B, self.config.context_channels, stage_size(H, "firstconv"), stage_size(W, "firstconv"))
+        if not isinstance(context, torch.Tensor) or tuple(context.shape) != expected:
+            shape = tuple(context.shape) if isinstance(context, torch.Tensor) else type(context).__name__
+            raise UserError(f"context must be {expected} (1/8 of the flow input) for a {H}x{W} pose input, got {shape}")
+        return context
+
+    def _check_uncertainty(self, uncertainty, flow_input: torch.Tensor) -> torch.Tensor:
+        B, _, H, W = flow_input.shape
+        k = self.config.patch_size
+        if H % k or W % k:
+            raise UserError(f"a {H}x{W} pose input does not split into {k}x{k} selection patches")
+        if uncertainty is None:
+            if self.config.missing_uncertainty == "error":
+                raise UserError(f"the {self.variant} pose network needs an uncertainty map (missing_uncertainty='error')")
+            return flow_input.new_full((B, 1, H, W), self.config.uncertainty_value)
+        if not isinstance(uncertainty, torch.Tensor) or tuple(uncertainty.shape) != (B, 1, H, W):
+            shape = tuple(uncertainty.shape) if isinstance(uncertainty, torch.Tensor) else type(uncertainty).__name__
+            raise UserError(f"uncertainty must be {(B, 1, H, W)} (U pooled to the pose input), got {shape}")
+        return uncertainty.to(flow_input.dtype)
+
+    def global_state_dict(self) -> dict[str, torch.Tensor]:
+        """The encoder + global-head entries of the state dict (TartanVO's names)."""
+        return {k: v for k, v in self.state_dict().items() if k.startswith(GLOBAL_PREFIXES)}
+
+    def load_global_from(self, source: Mapping[str, torch.Tensor] | str | Path) -> None:
+        """Stage-2 initialisation: copy the encoder and global heads from a stage-1 checkpoint (our `PoseNet` or
+        `CUVO` state dict, possibly nested under `state_dict`/`model` and prefixed) or a TartanVO checkpoint
+        (official names, or `tartanvo_1914.pkl` with its `module.flowPoseNet.` prefix). Every encoder/head
+        entry must be present (strict, `WeightsError` otherwise); the context attention, decoder and
+        uncertainty convolutions keep their current (initial) values.
+        """
+        donor = TartanVOPoseNet()
+        load_strict(donor, posenet_state_dict(source, extra="ignore"), what="encoder and global pose heads")
+        own = self.state_dict()
+        with torch.no_grad():
+            for name, value in donor.state_dict().items():
+                own[name].copy_(value)

@@ -1,0 +1,120 @@
+"""Parameter counts and FLOPs of the CUVO variants (the paper's Tables V–VI), without running real compute.
+
+    from cuvo.models.summary import model_summary
+    model_summary("full")["pose_params"]     # 19,232,217
+
+FLOPs come from `torch.utils.flop_counter.FlopCounterMode` on the `meta` device (shapes only, no weights or
+arithmetic), batch 1, and count a multiply-add as 2 FLOPs. Only convolutions and matrix products are counted
+(elementwise ops, pooling, interpolation and grid sampling are not). The paper's "FLOPs" are multiply-accumulates
+(MACs): TartanVO's pose network alone is 0.94 GMAC = 1.87 GFLOP at 112x160, already above the paper's 1.59 G for
+the whole CUVO pose network, so compare the paper's numbers with `*_macs`.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from cuvo.models.pose.config import VARIANTS, PoseNetConfig
+from cuvo.models.pose.inputs import DOWNSCALE, NETWORK_SIZE
+
+PAPER = {"pose_params": 19.92e6, "flow_params": 8.80e6, "total_params": 28.72e6, "pose_flops": 1.59e9,
+         "flow_flops": 144.42e9, "total_flops": 146.01e9}
+"""Table V of the paper (CUVO, full variant; its "FLOPs" are MACs)."""
+
+
+def _count(module: torch.nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+def _flops(fn) -> int:
+    counter = FlopCounterMode(display=False)
+    with counter, torch.no_grad():
+        fn()
+    return int(counter.get_total_flops())
+
+
+def pose_parts(net) -> dict[str, int]:
+    """Parameters of each block of a `PoseNet`: encoder, global heads, context attention, decoder, U convs."""
+    encoder = sum(_count(getattr(net, s)) for s in ("firstconv", "layer1", "layer2", "layer3", "layer4", "layer5"))
+    return {
+        "encoder": encoder,
+        "global_heads": _count(net.voflow_trans) + _count(net.voflow_rot),
+        "context_attention": _count(net.context_attention) if net.context_attention is not None else 0,
+        "decoder": _count(net.decoder) if net.decoder is not None else 0,
+        "uncertainty_convs": _count(net.uncertainty_maps) if net.uncertainty_maps is not None else 0,
+    }
+
+
+def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, int] = NETWORK_SIZE,
+                  flow_iters: int = 4, include_flow: bool = True, pose_config: PoseNetConfig | None = None) -> dict:
+    """Parameters and FLOPs of one variant (`baseline`, `context`, `uncertainty`, `full`).
+
+    `image_size` is the flow-network input (H, W); the pose network runs at 1/4 of it. Returns a dict with
+    `variant`, `pose_params`, `pose_parts` (per block), `pose_flops`, `pose_macs`, `pose_input`, and with
+    `include_flow` also `flow_variant`, `flow_params`, `flow_flops`, `flow_macs`, `flow_iters`, `flow_input`,
+    `total_params`, `total_flops`, `total_macs`; `paper` holds Table V for comparison.
+    """
+    from cuvo.models.pose.posenet import PoseNet
+
+    config = pose_config or PoseNetConfig.for_variant(variant)
+    if config.variant != variant:
+        raise ValueError(f"pose_config is the {config.variant!r} variant, not {variant!r}")
+    H, W = image_size
+    h, w = H // DOWNSCALE, W // DOWNSCALE
+    with torch.device("meta"):
+        net = PoseNet(config).eval()
+        flow = torch.zeros(1, 2, h, w)
+        k_layer = torch.zeros(1, 2, h, w)
+        context = torch.zeros(1, config.context_channels, (h + 1) // 2, (w + 1) // 2)
+        uncertainty = torch.zeros(1, 1, h, w)
+    pose_flops = _flops(lambda: net(flow, k_layer, context, uncertainty))
+    result = {
+        "variant": variant,
+        "pose_input": (h, w),
+        "pose_params": _count(net),
+        "pose_parts": pose_parts(net),
+        "pose_flops": pose_flops,
+        "pose_macs": pose_flops // 2,
+        "paper": dict(PAPER),
+    }
+    if include_flow:
+        from cuvo.models.flow import SEARAFT
+
+        with torch.device("meta"):
+            flow_net = SEARAFT(flow_variant).eval()
+            image = torch.zeros(1, 3, H, W)
+        flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters))
+        result.update(
+            flow_variant=flow_variant,
+            flow_input=(H, W),
+            flow_iters=flow_iters,
+            flow_params=_count(flow_net),
+            flow_flops=flow_flops,
+            flow_macs=flow_flops // 2,
+            total_params=result["pose_params"] + _count(flow_net),
+            total_flops=pose_flops + flow_flops,
+            total_macs=(pose_flops + flow_flops) // 2,
+        )
+    return result
+
+
+def summary_table(variants=VARIANTS, **kwargs) -> str:
+    """A plain-text table of `model_summary` for each variant (parameters in M, FLOPs/MACs in G)."""
+    rows = [model_summary(v, **kwargs) for v in variants]
+    lines = [
+        f"{'variant':<12}{'pose params':>13}{'flow params':>13}{'total params':>14}"
+        f"{'pose GFLOP':>12}{'pose GMAC':>11}{'flow GMAC':>11}{'total GMAC':>12}",
+    ]
+    for r in rows:
+        lines.append(
+            f"{r['variant']:<12}{r['pose_params'] / 1e6:>12.3f}M{r.get('flow_params', 0) / 1e6:>12.3f}M"
+            f"{r.get('total_params', r['pose_params']) / 1e6:>13.3f}M{r['pose_flops'] / 1e9:>12.3f}"
+            f"{r['pose_macs'] / 1e9:>11.3f}{r.get('flow_macs', 0) / 1e9:>11.2f}{r.get('total_macs', 0) / 1e9:>12.2f}"
+        )
+    p = PAPER
+    lines.append(
+        f"{'paper full':<12}{p['pose_params'] / 1e6:>12.2f}M{p['flow_params'] / 1e6:>12.2f}M{p['total_params'] / 1e6:>13.2f}M"
+        f"{'':>12}{p['pose_flops'] / 1e9:>11.2f}{p['flow_flops'] / 1e9:>11.2f}{p['total_flops'] / 1e9:>12.2f}"
+    )
+    return "\n".join(lines)

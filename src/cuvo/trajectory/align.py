@@ -1,0 +1,210 @@
+"""Aligning an estimate to its ground truth: Umeyama SE(3)/Sim(3), origin alignment, TartanVO's Horn
+variant, and the per-frame ground-truth scale of TartanVO's monocular test script.
+
+Every function takes two trajectories of matched poses (same length, k-th poses belong together, see
+`cuvo.trajectory.associate`) and returns an `Alignment` (a similarity x -> s R x + t of the estimate's world)
+or a new trajectory. Nothing is changed in place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cuvo.errors import UserError
+from cuvo.geometry import se3_inverse
+from cuvo.trajectory.trajectory import Trajectory
+
+#: TartanVO ignores ground-truth steps shorter than this (m) when it estimates its RPE/KITTI scale
+TARTANVO_MIN_STEP = 1e-4
+
+
+class AlignmentError(UserError):
+    """The trajectories cannot be aligned (too few or degenerate positions)."""
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """A similarity applied to the estimate: positions `s R p + t`, rotations `R @ R_i`."""
+
+    method: str
+    rotation: np.ndarray
+    translation: np.ndarray
+    scale: float = 1.0
+
+    def apply(self, traj: Trajectory) -> Trajectory:
+        """The aligned copy of `traj` (a new trajectory)."""
+        return traj.sim3_transformed(self.rotation, self.translation, self.scale)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """4x4 similarity matrix [[s R, t], [0, 1]]."""
+        M = np.eye(4)
+        M[:3, :3] = self.scale * self.rotation
+        M[:3, 3] = self.translation
+        return M
+
+    def to_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "rotation": self.rotation.tolist(),
+            "translation": self.translation.tolist(),
+            "scale": float(self.scale),
+        }
+
+
+def identity_alignment(method: str = "none") -> Alignment:
+    return Alignment(method, np.eye(3), np.zeros(3), 1.0)
+
+
+def _check_pair(est: Trajectory, gt: Trajectory, need: int = 1) -> None:
+    if est.num_poses != gt.num_poses:
+        raise ValueError(f"alignment needs matched trajectories, got {est.num_poses} and {gt.num_poses} poses")
+    if est.num_poses < need:
+        raise AlignmentError(f"alignment needs at least {need} matched poses, got {est.num_poses}")
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares similarity (Umeyama 1991) with `dst ≈ s R src + t`, for (N,3) point sets.
+
+    Same formulas as evo's `umeyama_alignment`: covariance `1/n Σ (y - ȳ)(x - x̄)^T = U D V^T`,
+    `R = U S V^T` (S flips the last axis on a reflection), `s = tr(D S) / σ_x²` (1 without scale),
+    `t = ȳ - s R x̄`.
+    """
+    x = np.asarray(src, dtype=np.float64)
+    y = np.asarray(dst, dtype=np.float64)
+    n = x.shape[0]
+    mean_x = x.mean(axis=0)
+    mean_y = y.mean(axis=0)
+    xc = x - mean_x
+    yc = y - mean_y
+    sigma_x = float((xc * xc).sum()) / n
+    cov = yc.T @ xc / n
+    U, D, Vt = np.linalg.svd(cov)
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0.0:
+        S[2, 2] = -1.0
+    R = U @ S @ Vt
+    if with_scale:
+        if sigma_x <= 0.0:
+            raise AlignmentError("cannot estimate a scale: all estimated positions are identical")
+        s = float(np.trace(np.diag(D) @ S)) / sigma_x
+        if not s > 0:
+            raise AlignmentError(f"degenerate Sim(3) alignment (scale {s})")
+    else:
+        s = 1.0
+    t = mean_y - s * R @ mean_x
+    return R, t, s
+
+
+def _check_spread(est: Trajectory, gt: Trajectory) -> None:
+    for name, traj in (("estimate", est), ("ground truth", gt)):
+        if np.ptp(traj.positions, axis=0).max() == 0.0:
+            raise AlignmentError(f"cannot align: all matched {name} positions are identical")
+
+
+def align_se3(est: Trajectory, gt: Trajectory) -> Alignment:
+    """Rigid Umeyama alignment of the estimate's positions to the ground truth's (evo `-a`)."""
+    _check_pair(est, gt, 2)
+    _check_spread(est, gt)
+    R, t, _ = umeyama(est.positions, gt.positions, with_scale=False)
+    return Alignment("se3", R, t, 1.0)
+
+
+def align_sim3(est: Trajectory, gt: Trajectory) -> Alignment:
+    """Umeyama alignment with scale (evo `-as`, kitti-odom-eval `--align 7dof`)."""
+    _check_pair(est, gt, 2)
+    _check_spread(est, gt)
+    R, t, s = umeyama(est.positions, gt.positions, with_scale=True)
+    return Alignment("sim3", R, t, s)
+
+
+def align_origin(est: Trajectory, gt: Trajectory, with_scale: bool = False, index: int = 0) -> Alignment:
+    """Make pose `index` of the estimate coincide with that of the ground truth (`T = G_k inv(E_k)`).
+
+    With `with_scale`, the positions relative to that pose are also scaled by the least-squares factor
+    `s = Σ p·q / Σ p·p` (p, q: estimated / true positions in the frame of pose `index`), which is
+    kitti-odom-eval's `--align scale`.
+    """
+    _check_pair(est, gt, 1)
+    E = est.T_w_c[index]
+    G = gt.T_w_c[index]
+    E_inv = se3_inverse(torch.from_numpy(E.copy())).numpy()
+    G_inv = se3_inverse(torch.from_numpy(G.copy())).numpy()
+    R = G[:3, :3] @ E_inv[:3, :3]
+    if with_scale:
+        p = est.positions @ E_inv[:3, :3].T + E_inv[:3, 3]
+        q = gt.positions @ G_inv[:3, :3].T + G_inv[:3, 3]
+        denom = float((p * p).sum())
+        if denom <= 0.0:
+            raise AlignmentError("cannot estimate a scale: all estimated positions are identical")
+        s = float((p * q).sum()) / denom
+        if not s > 0:
+            raise AlignmentError(f"degenerate scale alignment (scale {s})")
+    else:
+        s = 1.0
+    t = G[:3, 3] - s * R @ E[:3, 3]
+    return Alignment("origin-scale" if with_scale else "origin", R, t, s)
+
+
+def align_horn_tartanvo(est: Trajectory, gt: Trajectory) -> Alignment:
+    """TartanVO's ATE alignment (`evaluate_ate_scale.align(gt, est, calc_scale=True)`).
+
+    The rotation is Horn's/Umeyama's; the scale is applied to the estimate and is
+    `s = Σ|g̃|² / Σ ẽ·(Rᵀ g̃)` (centred positions g̃, ẽ), the inverse of the least-squares factor that maps the
+    ground truth onto the estimate. It differs from Umeyama's Sim(3) scale `Σ g̃·(R ẽ) / Σ|ẽ|²` unless the
+    fit is exact. Errors come out in ground-truth units.
+    """
+    _check_pair(est, gt, 2)
+    _check_spread(est, gt)
+    R, _, _ = umeyama(est.positions, gt.positions, with_scale=False)
+    e = est.positions
+    g = gt.positions
+    ec = e - e.mean(axis=0)
+    gc = g - g.mean(axis=0)
+    dots = float((ec * (gc @ R)).sum())  # Σ ẽ · (Rᵀ g̃)
+    if not dots > 0:
+        raise AlignmentError(f"degenerate TartanVO alignment (Σ e·Rᵀg = {dots})")
+    s = float((gc * gc).sum()) / dots
+    t = g.mean(axis=0) - s * R @ e.mean(axis=0)
+    return Alignment("horn-tartanvo", R, t, s)
+
+
+def tartanvo_scale(est: Trajectory, gt: Trajectory, min_step: float = TARTANVO_MIN_STEP) -> float:
+    """The factor TartanVO applies to the estimate before its RPE and KITTI metrics.
+
+    `1 / mean(|Δp_est| / |Δp_gt|)` over consecutive steps whose ground-truth length exceeds `min_step`
+    (`trajectory_transform.rescale`).
+    """
+    _check_pair(est, gt, 2)
+    d_est = est.step_lengths
+    d_gt = gt.step_lengths
+    mask = d_gt > min_step
+    if not mask.any():
+        raise AlignmentError(f"cannot estimate a scale: no ground-truth step is longer than {min_step} m")
+    ratio = float(np.mean(d_est[mask] / d_gt[mask]))
+    if not ratio > 0:
+        raise AlignmentError("cannot estimate a scale: the estimate does not move")
+    return 1.0 / ratio
+
+
+def rescale_per_frame(est: Trajectory, gt: Trajectory) -> Trajectory:
+    """`--gt-scale per-frame`: give every estimated step the length of the ground-truth step.
+
+    Each consecutive motion `inv(E_i) E_(i+1)` keeps its rotation and translation direction, its translation
+    is rescaled to `|t_gt|` (TartanVO's test script for monocular runs), and the motions are recomposed from
+    the first estimated pose. A step of zero estimated length stays zero (it has no direction).
+    """
+    _check_pair(est, gt, 1)
+    if est.num_poses == 1:
+        return est
+    m_est = est.relative_motions(1)
+    m_gt = gt.relative_motions(1)
+    n_est = np.linalg.norm(m_est[:, :3, 3], axis=1)
+    n_gt = np.linalg.norm(m_gt[:, :3, 3], axis=1)
+    factor = np.divide(n_gt, n_est, out=np.zeros_like(n_gt), where=n_est > 0)
+    m_new = m_est.copy()
+    m_new[:, :3, 3] *= factor[:, None]
+    return Trajectory.from_motions(m_new, T_w_c0=est.T_w_c[0], timestamps=est.timestamps)

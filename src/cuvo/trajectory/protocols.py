@@ -1,0 +1,333 @@
+"""Named evaluation protocols and the single-pair evaluation that `cuvo eval` (and multi-sequence reports)
+build on.
+
+A protocol says how the estimate is brought into the ground truth's frame and scale before the metrics:
+
+| protocol | alignment of the estimate | RPE / KITTI computed on |
+|---|---|---|
+| `none` | none (the files share a world frame) | the estimate as given |
+| `origin` | first matched poses made equal (`G_0 inv(E_0)`) | the aligned estimate |
+| `origin-scale` | `origin` + least-squares scale of the positions relative to the first pose (kitti-odom-eval `--align scale`) | the aligned estimate |
+| `se3` | Umeyama rigid (evo `-a`, kitti-odom-eval `6dof`) | the aligned estimate |
+| `sim3` | Umeyama with scale (evo `-as`, kitti-odom-eval `7dof`) | the aligned estimate |
+| `tartanvo` | TartanVO's evaluator: Horn rotation + scale applied to the estimate, for the ATE | the estimate scaled by TartanVO's mean step ratio; RPE over all pose pairs (TartanVO's `evaluate_rpe`); KITTI `tartanvo` variant by default |
+
+Independently, `gt_scale="per-frame"` first gives every estimated step the ground-truth step length
+(TartanVO's monocular test script). Every `EvalResult` records its protocol and gt-scale option.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cuvo.errors import UserError
+from cuvo.trajectory.align import (
+    Alignment,
+    align_horn_tartanvo,
+    align_origin,
+    align_se3,
+    align_sim3,
+    identity_alignment,
+    rescale_per_frame,
+    tartanvo_scale,
+)
+from cuvo.trajectory.associate import DEFAULT_MAX_DIFF, associate, match_by_index, matched_pair
+from cuvo.trajectory.metrics import (
+    KITTI_LENGTHS,
+    KITTI_VARIANTS,
+    ErrorStats,
+    KittiResult,
+    RpeResult,
+    ate,
+    kitti_metrics,
+    rpe,
+    rpe_tartanvo,
+)
+from cuvo.trajectory.trajectory import Trajectory
+
+PROTOCOLS = ("none", "origin", "origin-scale", "se3", "sim3", "tartanvo")
+GT_SCALES = ("none", "per-frame")
+RPE_ANGLES = ("log", "trace")
+
+#: one-line descriptions (table headers, docs)
+PROTOCOL_DESCRIPTIONS = {
+    "none": "no alignment",
+    "origin": "first poses aligned",
+    "origin-scale": "first poses aligned + least-squares scale",
+    "se3": "Umeyama SE(3) alignment",
+    "sim3": "Umeyama Sim(3) alignment (with scale)",
+    "tartanvo": "TartanVO evaluator (Horn alignment, scale applied to the estimate)",
+}
+
+#: the KITTI metrics are reported when the matched ground truth is at least this long (m)
+KITTI_MIN_LENGTH = 100.0
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """The result of evaluating one estimate against its ground truth under a named protocol."""
+
+    protocol: str
+    gt_scale: str
+    num_poses: int  # poses in the estimate
+    num_gt_poses: int
+    matched: int
+    ate: ErrorStats
+    rpe: RpeResult
+    kitti: KittiResult | None
+    alignment: Alignment
+    rpe_angle: str
+    est_aligned: Trajectory = field(repr=False)
+    gt_matched: Trajectory = field(repr=False)
+    ate_errors: np.ndarray = field(repr=False)
+
+    def to_dict(self) -> dict:
+        """The `--json` record: exactly `protocol, gt_scale, num_poses, matched, ate, rpe[, kitti]`."""
+        out = {
+            "protocol": self.protocol,
+            "gt_scale": self.gt_scale,
+            "num_poses": self.num_poses,
+            "matched": self.matched,
+            "ate": self.ate.to_dict(),
+            "rpe": self.rpe.to_dict(),
+        }
+        if self.kitti is not None:
+            out["kitti"] = self.kitti.to_dict()
+        return _json_safe(out)
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return None if not np.isfinite(obj) else float(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def check_options(protocol: str, gt_scale: str = "none", kitti: str | None = None, rpe_angle: str | None = None):
+    if protocol not in PROTOCOLS:
+        raise UserError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
+    if gt_scale not in GT_SCALES:
+        raise UserError(f"unknown gt-scale option {gt_scale!r}; choose one of {', '.join(GT_SCALES)}")
+    if kitti is not None and kitti not in KITTI_VARIANTS:
+        raise UserError(f"unknown KITTI variant {kitti!r}; choose one of {', '.join(KITTI_VARIANTS)}")
+    if rpe_angle is not None and rpe_angle not in RPE_ANGLES:
+        raise UserError(f"unknown RPE angle {rpe_angle!r}; choose one of {', '.join(RPE_ANGLES)}")
+
+
+def align_for_protocol(est: Trajectory, gt: Trajectory, protocol: str) -> Alignment:
+    """The alignment a protocol applies to the (matched) estimate before its ATE."""
+    if protocol == "none":
+        return identity_alignment("none")
+    if protocol == "origin":
+        return align_origin(est, gt, with_scale=False)
+    if protocol == "origin-scale":
+        return align_origin(est, gt, with_scale=True)
+    if protocol == "se3":
+        return align_se3(est, gt)
+    if protocol == "sim3":
+        return align_sim3(est, gt)
+    if protocol == "tartanvo":
+        return align_horn_tartanvo(est, gt)
+    raise UserError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
+
+
+def _auto_frame_ids(gt: Trajectory):
+    """Ground-truth frame numbers for the KITTI devkit starts, when the timestamps are frame indices."""
+    t = gt.timestamps
+    if np.all(t >= 0) and np.all(t == np.round(t)):
+        return t.astype(np.int64)
+    return None
+
+
+def evaluate_matched(
+    est: Trajectory,
+    gt: Trajectory,
+    *,
+    protocol: str = "sim3",
+    gt_scale: str = "none",
+    rpe_delta: int | None = None,
+    kitti: str | None = None,
+    rpe_angle: str | None = None,
+    kitti_lengths=KITTI_LENGTHS,
+    kitti_frame_ids="auto",
+    num_poses: int | None = None,
+    num_gt_poses: int | None = None,
+) -> EvalResult:
+    """Evaluate matched trajectories (same length, k-th poses belong together).
+
+    `rpe_delta`: frame delta (default 1; under `tartanvo` the default is TartanVO's all-pairs RPE).
+    `kitti`: `devkit` or `tartanvo` (default: `tartanvo` under the `tartanvo` protocol, else `devkit`);
+    reported only when the matched ground truth is at least 100 m long. `rpe_angle`: `log` (evo, default)
+    or `trace` (kitti-odom-eval / TUM scripts; always used by `tartanvo`). `kitti_frame_ids`: frame numbers
+    for the devkit's "every 10 frames" starts; "auto" uses the ground-truth timestamps when they are frame
+    indices (KITTI files), else the matched order.
+    """
+    check_options(protocol, gt_scale, kitti, rpe_angle)
+    if est.num_poses != gt.num_poses:
+        raise ValueError(f"evaluate_matched needs matched trajectories, got {est.num_poses} and {gt.num_poses}")
+    if est.num_poses < 2:
+        raise UserError(f"only {est.num_poses} matched pose(s); at least 2 are needed for an evaluation")
+    if gt_scale == "per-frame":
+        est = rescale_per_frame(est, gt)
+    alignment = align_for_protocol(est, gt, protocol)
+    est_aligned = alignment.apply(est)
+    ate_res = ate(est_aligned, gt)
+    if protocol == "tartanvo":
+        est_rel = est.scaled(tartanvo_scale(est, gt))  # RPE/KITTI: TartanVO's step-ratio scale, no alignment
+        rpe_res = rpe_tartanvo(est_rel, gt, delta=rpe_delta)
+        angle = "trace"
+        kitti_variant = kitti or "tartanvo"
+    else:
+        est_rel = est_aligned
+        angle = rpe_angle or "log"
+        rpe_res = rpe(est_rel, gt, 1 if rpe_delta is None else int(rpe_delta), "frames", angle=angle)
+        kitti_variant = kitti or "devkit"
+    kitti_res = None
+    if gt.length_m >= min(float(x) for x in kitti_lengths):
+        frame_ids = _auto_frame_ids(gt) if isinstance(kitti_frame_ids, str) and kitti_frame_ids == "auto" else kitti_frame_ids
+        kitti_res = kitti_metrics(est_rel, gt, kitti_variant, kitti_lengths, frame_ids)
+    return EvalResult(
+        protocol=protocol,
+        gt_scale=gt_scale,
+        num_poses=int(est.num_poses if num_poses is None else num_poses),
+        num_gt_poses=int(gt.num_poses if num_gt_poses is None else num_gt_poses),
+        matched=int(est.num_poses),
+        ate=ate_res.stats,
+        rpe=rpe_res,
+        kitti=kitti_res,
+        alignment=alignment,
+        rpe_angle=angle,
+        est_aligned=est_aligned,
+        gt_matched=gt,
+        ate_errors=ate_res.errors,
+    )
+
+
+def evaluate_pair(
+    est: Trajectory,
+    gt: Trajectory,
+    *,
+    protocol: str = "sim3",
+    gt_scale: str = "none",
+    max_diff: float = DEFAULT_MAX_DIFF,
+    offset: float = 0.0,
+    match: str = "time",
+    rpe_delta: int | None = None,
+    kitti: str | None = None,
+    rpe_angle: str | None = None,
+    est_name: str = "estimate",
+    gt_name: str = "ground truth",
+    **kwargs,
+) -> EvalResult:
+    """Associate `est` with `gt` and evaluate under `protocol` (see `evaluate_matched`).
+
+    `match="time"`: nearest timestamps within `max_diff` s after adding `offset` to the estimate's
+    (evo's association); `match="index"`: pose by pose, for files without time (both must have the same
+    number of poses).
+    """
+    check_options(protocol, gt_scale, kitti, rpe_angle)
+    if match == "index":
+        assoc = match_by_index(est, gt, est_name=est_name, gt_name=gt_name)
+    elif match == "time":
+        assoc = associate(est, gt, max_diff, offset, est_name=est_name, gt_name=gt_name, min_matches=2)
+    else:
+        raise ValueError(f"match must be 'time' or 'index', got {match!r}")
+    e, g = matched_pair(est, gt, assoc)
+    return evaluate_matched(
+        e,
+        g,
+        protocol=protocol,
+        gt_scale=gt_scale,
+        rpe_delta=rpe_delta,
+        kitti=kitti,
+        rpe_angle=rpe_angle,
+        num_poses=est.num_poses,
+        num_gt_poses=gt.num_poses,
+        **kwargs,
+    )
+
+
+def format_table(result: EvalResult, est_name: str | None = None, gt_name: str | None = None) -> str:
+    """A short text table of one result, with the protocol in its header."""
+    lines = [
+        f"protocol: {result.protocol} ({PROTOCOL_DESCRIPTIONS[result.protocol]}), gt-scale: {result.gt_scale}",
+    ]
+    if est_name or gt_name:
+        lines.append(f"estimate: {est_name}  ground truth: {gt_name}")
+    lines.append(
+        f"matched {result.matched} of {result.num_poses} estimated poses "
+        f"(ground truth: {result.num_gt_poses} poses, {result.gt_matched.length_m:.2f} m matched)"
+    )
+    if result.alignment.method != "none":
+        lines.append(f"alignment: {result.alignment.method}, scale {result.alignment.scale:.6g}")
+    rp = result.rpe
+    if rp.unit == "pairs":
+        rpe_label = f"{rp.delta} pose pairs"
+    else:
+        rpe_label = f"delta {rp.delta} {'frame' if rp.unit == 'frames' and rp.delta == 1 else rp.unit}"
+    header = f"{'metric':<22}" + "".join(f"{k:>11}" for k in ("rmse", "mean", "median", "std", "min", "max"))
+    lines.append(header)
+    for label, st in (
+        ("ATE [m]", result.ate),
+        (f"RPE trans [m]", rp.trans),
+        (f"RPE rot [deg]", rp.rot_deg),
+    ):
+        lines.append(f"{label:<22}" + "".join(f"{v:>11.6f}" for v in st.to_dict().values()))
+    lines.append(f"RPE over {rpe_label}, rotation angle: {result.rpe_angle}")
+    if result.kitti is not None:
+        k = result.kitti
+        lines.append(
+            f"KITTI ({k.variant}, {k.num_segments} segments of 100-800 m): "
+            f"t_rel {k.t_rel_pct:.4f} %  r_rel {k.r_rel_deg_per_100m:.4f} deg/100m"
+        )
+    else:
+        lines.append(f"KITTI: not computed (matched ground truth shorter than {KITTI_MIN_LENGTH:g} m)")
+    return "\n".join(lines)
+
+
+def load_trajectory(path, fmt: str | None = None, *, times_path=None) -> tuple[Trajectory, str, bool]:
+    """Read `path` (format guessed from its content when `fmt` is None).
+
+    Returns (trajectory, format name, timestamps_are_frame_indices).
+    """
+    from cuvo.trajectory import io
+
+    name = fmt or io.guess_format(path)
+    if name is None:
+        io.read_tum(path)  # raises the precise DataFormatError for an unreadable/empty/malformed file
+        raise UserError(f"{path}: cannot tell the trajectory format; give it with --format")
+    kwargs = {"times_path": times_path} if times_path is not None and name == "kitti" else {}
+    if times_path is not None and name != "kitti":
+        raise UserError(f"a times file is only used with the kitti format, not {name}")
+    traj = io.read_trajectory(path, name, **kwargs)
+    implicit = times_path is None and io.timestamps_are_frame_indices(path, name)
+    return traj, name, implicit
+
+
+def evaluate_files(
+    est_path,
+    gt_path,
+    *,
+    fmt: str | None = None,
+    est_fmt: str | None = None,
+    est_times=None,
+    gt_times=None,
+    **options,
+) -> EvalResult:
+    """Read an estimate and its ground truth and evaluate them (`evaluate_pair` options in `options`).
+
+    `fmt` is the ground truth's format and, unless `est_fmt` is given, the estimate's; None guesses each
+    from its content. Files without time on both sides (KITTI without times file, TartanAir) are matched
+    pose by pose and must have the same length; otherwise the poses are associated by timestamp.
+    """
+    est, _, est_implicit = load_trajectory(est_path, est_fmt or fmt, times_path=est_times)
+    gt, _, gt_implicit = load_trajectory(gt_path, fmt, times_path=gt_times)
+    match = "index" if (est_implicit and gt_implicit) else "time"
+    return evaluate_pair(est, gt, match=match, est_name=str(est_path), gt_name=str(gt_path), **options)

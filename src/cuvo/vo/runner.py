@@ -1,0 +1,484 @@
+"""The VO runner: frames in, trajectory out.
+
+    from cuvo.vo import VORunner
+    from cuvo.weights.bundled import load_cuvo
+
+    runner = VORunner(load_cuvo("cuvo_synthetic"), intrinsics=(fx, fy, cx, cy), scale="unit")
+    # live camera: one frame at a time
+    for timestamp, image in camera:                 # (H,W,3) uint8 RGB, (H,W) gray, or (3,H,W) tensor
+        T_w_c = runner.step(image, timestamp)       # (4,4) float64 camera-to-world, identity at frame 0
+    # a whole sequence: feature reuse + batched pairs, written to disk as it goes
+    result = runner.run(frames, writer=RunWriter("out/"))   # frames yields (timestamp, image)
+    result.trajectory                               # cuvo.trajectory.Trajectory
+
+Per frame the runner centre-crops the image to the network size (448x640 by default; an image smaller than
+that is upscaled first, TartanVO's `CropCenter`), updating the intrinsics the same way, then runs SEA-RAFT and
+the pose network and integrates `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
+
+Sequence mode (`run`) computes each frame's SEA-RAFT feature-encoder output once and reuses it as the
+second image of one pair and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go
+through the context encoder, the refinement and the pose network as one batch. The context encoder sees both
+images of a pair and cannot be shared. Streaming (`step`) reuses the previous frame's features the same way.
+Results are equal to calling the model pair by pair (up to float rounding of batched convolutions).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from cuvo.errors import UserError
+from cuvo.vo.scale import ScalePolicy, parse_scale
+
+NETWORK_SIZE = (448, 640)
+
+
+# -- frames --------------------------------------------------------------------------------------------
+
+
+def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
+    """"fx,fy,cx,cy" -> 4 floats (positive focal lengths); raises `UserError` with the reason."""
+    parts = [p for p in str(text).replace(" ", ",").split(",") if p != ""]
+    if len(parts) != 4:
+        raise UserError(f"--intrinsics must be four numbers fx,fy,cx,cy; got {text!r} ({len(parts)} values)")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise UserError(f"--intrinsics must be four numbers fx,fy,cx,cy; got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise UserError(f"--intrinsics values must be finite; got {text!r}")
+    if values[0] <= 0 or values[1] <= 0:
+        raise UserError(f"--intrinsics focal lengths fx, fy must be positive; got {text!r}")
+    return values
+
+
+def image_to_rgb_array(image) -> np.ndarray:
+    """(H,W) gray / (H,W,1) / (H,W,3) RGB array (uint8, or float in [0,255]) or a (3,H,W) tensor -> (H,W,3)
+    float32 RGB in [0,255]."""
+    if isinstance(image, torch.Tensor):
+        array = image.detach().cpu()
+        if array.ndim == 4 and array.shape[0] == 1:
+            array = array[0]
+        if array.ndim == 3 and array.shape[0] in (1, 3):
+            array = array.permute(1, 2, 0)
+        array = array.numpy()
+    else:
+        array = np.asarray(image)
+    if array.ndim == 2:
+        array = array[:, :, None]
+    if array.ndim != 3 or array.shape[2] not in (1, 3) or array.shape[0] < 2 or array.shape[1] < 2:
+        raise UserError(f"a frame must be (H,W), (H,W,3) or (3,H,W); got shape {tuple(array.shape)}")
+    if array.shape[2] == 1:
+        array = np.repeat(array, 3, axis=2)
+    if array.dtype == np.uint16:
+        array = array.astype(np.float32) / 257.0
+    return np.ascontiguousarray(array, dtype=np.float32)
+
+
+def crop_geometry(height: int, width: int, size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """TartanVO `CropCenter`: (resized H, resized W, top, left) for a (height, width) image and a crop `size`."""
+    from cuvo.models.pose.inputs import center_crop_size
+
+    return center_crop_size(height, width, size)
+
+
+def prepare_frame(image, intrinsics, size: tuple[int, int] = NETWORK_SIZE) -> tuple[torch.Tensor, torch.Tensor]:
+    """One frame at the network size.
+
+    Args:
+        image: see `image_to_rgb_array`.
+        intrinsics: `fx, fy, cx, cy` of `image` (pixel centres at integer coordinates).
+        size: (H, W) of the network input.
+
+    Returns:
+        (3,H,W) float32 RGB in [0,255] and (4,) float64 intrinsics of that crop. An image smaller than `size`
+        in either direction is upscaled (bilinear) by the smallest factor that covers `size`, then the centre
+        is cut; the intrinsics follow (`f' = f·s`, `c' = (c + 0.5)·s − 0.5 − offset`).
+    """
+    array = image_to_rgb_array(image)
+    height, width = array.shape[:2]
+    new_h, new_w, top, left = crop_geometry(height, width, size)
+    fx, fy, cx, cy = (float(v) for v in np.asarray(intrinsics, dtype=np.float64).reshape(4))
+    if (new_h, new_w) != (height, width):
+        array = cv2.resize(array, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
+        sx, sy = new_w / width, new_h / height
+        fx, fy, cx, cy = fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
+    crop = array[top:top + size[0], left:left + size[1]]
+    tensor = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))
+    return tensor, torch.tensor([fx, fy, cx - left, cy - top], dtype=torch.float64)
+
+
+def unpack_frame(item, index: int) -> tuple[float, object, object]:
+    """A sequence item -> (timestamp, image, intrinsics or None).
+
+    Accepted: `(timestamp, image)`, `(timestamp, image, intrinsics)`, an image alone (timestamp = index), or an
+    object with `.image` and optional `.timestamp` / `.intrinsics` attributes.
+    """
+    if hasattr(item, "image"):
+        return float(getattr(item, "timestamp", index)), item.image, getattr(item, "intrinsics", None)
+    if isinstance(item, tuple):
+        if len(item) == 2:
+            return float(item[0]), item[1], None
+        if len(item) == 3:
+            return float(item[0]), item[1], item[2]
+        raise UserError(f"a frame must be (timestamp, image[, intrinsics]); got a tuple of {len(item)}")
+    return float(index), item, None
+
+
+# -- results -------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PairEstimate:
+    """The estimate for pair (k, k+1), k = `index`."""
+
+    index: int
+    timestamp: float
+    """Timestamp of the pair's second frame."""
+    T_c0_c1: np.ndarray
+    """(4,4) the network's motion (OpenCV axes), translation as predicted."""
+    T_c0_c1_scaled: np.ndarray
+    """(4,4) after the scale policy: what was integrated."""
+    pose_uncertainty: np.ndarray | None
+    """(6,) patch-weighted selected uncertainty of `[t, r]` (network-encoding axes); None without +U."""
+    flow_uncertainty: float
+    """Mean of SEA-RAFT's U over the image."""
+
+
+@dataclass
+class RunResult:
+    """What `VORunner.run` returns."""
+
+    trajectory: object
+    """`cuvo.trajectory.Trajectory` (N poses)."""
+    pairs: list[PairEstimate]
+    """N-1 pair estimates."""
+    seconds: float
+    """Wall time of the whole run (frame decoding and writing included)."""
+    model_seconds: float = 0.0
+    """Time spent in the networks (and pre/post-processing on the device)."""
+    frames: int = 0
+    scale: str = ""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def motions(self) -> np.ndarray:
+        """(N-1,4,4) raw network motions."""
+        return np.stack([p.T_c0_c1 for p in self.pairs]) if self.pairs else np.zeros((0, 4, 4))
+
+    @property
+    def pose_uncertainty(self) -> np.ndarray:
+        """(N-1,6), NaN where not given."""
+        rows = [p.pose_uncertainty if p.pose_uncertainty is not None else np.full(6, np.nan) for p in self.pairs]
+        return np.stack(rows) if rows else np.zeros((0, 6))
+
+    @property
+    def flow_uncertainty(self) -> np.ndarray:
+        """(N-1,)."""
+        return np.array([p.flow_uncertainty for p in self.pairs], dtype=np.float64)
+
+
+# -- the pose part of CUVO on precomputed flow -----------------------------------------------------------
+
+
+def pose_from_flow(model, flow_out, intrinsics: torch.Tensor, image_size: tuple[int, int]):
+    """CUVO's pose network on SEA-RAFT outputs computed elsewhere (sequence mode) -> `CUVOOutput`.
+
+    The same computation as the second half of `CUVO.forward` (U from the last MoL head, flow and K^c at 1/4,
+    C = hidden or context).
+    """
+    from cuvo.models.cuvo import CUVOOutput
+    from cuvo.models.flow import mol_uncertainty
+    from cuvo.models.pose.encoding import encoding_to_motion
+    from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
+
+    config = model.config
+    U = mol_uncertainty(flow_out.infos[-1], mode=config.uncertainty_mode)
+    context = flow_out.hidden if config.context_source == "hidden" else flow_out.context
+    dtype = next(model.pose_net.parameters()).dtype
+    f_in = flow_input(flow_out.flow.to(dtype))
+    k_in = intrinsics_layer(intrinsics, image_size, dtype=dtype).to(f_in.device)
+    pose_cfg = model.pose_net.config
+    pose_out = model.pose_net(
+        f_in, k_in,
+        context=context.to(dtype) if pose_cfg.use_context else None,
+        uncertainty=uncertainty_input(U.to(dtype)) if pose_cfg.use_uncertainty else None,
+    )
+    return CUVOOutput(
+        pose=pose_out.pose, T_c0_c1=encoding_to_motion(pose_out.pose.double()), pose_global=pose_out.pose_global,
+        pose_local=pose_out.pose_local, pixel_pose=pose_out.pixel_pose, uncertainty_T=pose_out.uncertainty_T,
+        uncertainty_R=pose_out.uncertainty_R, patch_weights=pose_out.patch_weights, flow=flow_out.flow,
+        flows=flow_out.flows, infos=flow_out.infos, uncertainty=U, context=context, flow_input=f_in,
+        intrinsics_layer=k_in, pose_output=pose_out,
+    )
+
+
+def pose_uncertainty(output, patch_size: int) -> torch.Tensor | None:
+    """(B,6) per-pair pose uncertainty: Σ_n W_n · min_{patch n} U^δ for each of the 6 channels (the expected
+    uncertainty of the selected pixels under the selection weights); None for variants without +U."""
+    if output.uncertainty_T is None or output.patch_weights is None:
+        return None
+    u = torch.cat([output.uncertainty_T, output.uncertainty_R], dim=1).float()
+    u_min = -F.max_pool2d(-u, patch_size)
+    return (output.patch_weights.float() * u_min).flatten(2).sum(-1)
+
+
+# -- the runner ------------------------------------------------------------------------------------------
+
+
+class VORunner:
+    """Monocular VO with a CUVO model: streaming (`step`) and sequence mode (`run`).
+
+    Args:
+        model: a `cuvo.models.cuvo.CUVO` (see `cuvo.weights.bundled.load_cuvo`); put in eval mode here.
+        intrinsics: `fx, fy, cx, cy` of the input frames (pixels of the original images); frames may also carry
+            their own (`(timestamp, image, intrinsics)`).
+        scale: a `ScalePolicy` or spec (`unit`, `raw`, `fixed:S`, `gt` with `ground_truth`).
+        ground_truth: (N,4,4) poses (or a `Trajectory`) for `scale="gt"`.
+        device: "cpu", "cuda", "cuda:1", ... (or a torch.device).
+        size: (H, W) of the network input (448x640 in the paper; the pose network needs 260..512 x 516..768, and
+            multiples of 32 for the +U variants).
+        batch_size: pairs per batch in sequence mode.
+        flow_iters: SEA-RAFT iterations (default: the model's config).
+        amp: bf16 autocast for the networks (default: on for CUDA, off on CPU); geometry stays float64.
+        channels_last: NHWC memory format for the convolutions.
+    """
+
+    def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
+                 device: str | torch.device = "cpu", size: tuple[int, int] = NETWORK_SIZE, batch_size: int = 4,
+                 flow_iters: int | None = None, amp: bool | None = None, channels_last: bool = False):
+        self.device = resolve_device(device)
+        self.model = model.to(self.device).eval()
+        if channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self.channels_last = channels_last
+        self.intrinsics = None if intrinsics is None else tuple(float(v) for v in np.asarray(intrinsics).reshape(4))
+        self.scale = parse_scale(scale, ground_truth)
+        self.size = (int(size[0]), int(size[1]))
+        if batch_size < 1:
+            raise UserError(f"batch size must be at least 1, got {batch_size}")
+        self.batch_size = int(batch_size)
+        self.flow_iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
+        self.amp = (self.device.type == "cuda") if amp is None else bool(amp)
+        self.patch_size = model.pose_net.config.patch_size
+        self._check_size()
+        self.padder = model.flow_net.padder_for(self.size)
+        self.reset()
+
+    # -- state -----------------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Start a new trajectory (the next frame is frame 0, at the identity)."""
+        self._previous = None  # (prepared (1,3,H',W'), features (1,C,h,w) | None, intrinsics (4,))
+        self._pose = np.eye(4)
+        self._index = 0
+        self.model_seconds = 0.0
+        self.last: PairEstimate | None = None
+        self.last_output = None
+
+    @property
+    def frames_seen(self) -> int:
+        return self._index
+
+    def _check_size(self) -> None:
+        from cuvo.models.pose.heads import check_pose_input_size
+        from cuvo.models.pose.inputs import DOWNSCALE
+
+        H, W = self.size
+        if H % DOWNSCALE or W % DOWNSCALE:
+            raise UserError(f"network size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
+        check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
+        k = self.model.pose_net.config.patch_size * DOWNSCALE
+        if self.model.pose_net.config.use_uncertainty and (H % k or W % k):
+            raise UserError(f"network size {H}x{W} must be a multiple of {k} for the {self.model.variant} model")
+
+    def _autocast(self):
+        if self.amp:
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    # -- frames ----------------------------------------------------------------------------------------
+
+    def _prepare(self, image, intrinsics) -> tuple[torch.Tensor, torch.Tensor]:
+        intrinsics = intrinsics if intrinsics is not None else self.intrinsics
+        if intrinsics is None:
+            raise UserError("no camera intrinsics: pass intrinsics=(fx, fy, cx, cy) or give them with each frame")
+        tensor, k = prepare_frame(image, intrinsics, self.size)
+        return tensor, k
+
+    def _to_device(self, images: torch.Tensor) -> torch.Tensor:
+        images = images.to(self.device, non_blocking=True)
+        flow_net = self.model.flow_net
+        prepared = flow_net.prepare_image(images, self.padder)
+        if self.channels_last:
+            prepared = prepared.contiguous(memory_format=torch.channels_last)
+        return prepared
+
+    def _encode(self, prepared: torch.Tensor) -> torch.Tensor | None:
+        if self.flow_iters == 0:
+            return None
+        return self.model.flow_net.encode_features(prepared)
+
+    def _pairs(self, first, second, feat_first, feat_second, intrinsics: torch.Tensor):
+        """Batched pairs (B,...) -> CUVOOutput."""
+        flow_out = self.model.flow_net.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters)
+        return pose_from_flow(self.model, flow_out, intrinsics.to(self.device), self.size)
+
+    def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
+        """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
+        motions = output.T_c0_c1.detach().double().cpu().numpy()
+        u_pose = pose_uncertainty(output, self.patch_size)
+        u_pose = None if u_pose is None else u_pose.detach().double().cpu().numpy()
+        u_flow = output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy()
+        estimates = []
+        for b, timestamp in enumerate(timestamps):
+            pair_index = self._index - 1
+            scaled = self.scale.apply(pair_index, motions[b])
+            self._pose = self._pose @ scaled
+            estimates.append((PairEstimate(pair_index, float(timestamp), motions[b], scaled,
+                                           None if u_pose is None else u_pose[b], float(u_flow[b])),
+                              self._pose.copy()))
+            self._index += 1
+        return estimates
+
+    # -- streaming -------------------------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def step(self, image, timestamp: float | None = None, intrinsics=None) -> np.ndarray:
+        """Feed one frame; returns its pose `T_w_c` (4,4) float64 (the identity for the first frame).
+
+        The pair's details are in `self.last` (a `PairEstimate`, None after the first frame) and the model's
+        full output in `self.last_output`.
+        """
+        timestamp = float(self._index if timestamp is None else timestamp)
+        tensor, k = self._prepare(image, intrinsics)
+        with self._autocast():
+            prepared = self._to_device(tensor[None])
+            features = self._encode(prepared)
+            if self._previous is None:
+                self._previous = (prepared, features, k)
+                self._index = 1
+                self._pose = np.eye(4)
+                self.last, self.last_output = None, None
+                return self._pose.copy()
+            prev_prepared, prev_features, prev_k = self._previous
+            output = self._pairs(prev_prepared, prepared, prev_features, features, prev_k[None])
+        self._previous = (prepared, features, k)
+        self.last = self._integrate(output, [timestamp])[0][0]
+        self.last_output = output
+        return self._pose.copy()
+
+    # -- sequence mode ---------------------------------------------------------------------------------
+
+    def iter_run(self, frames: Iterable, max_frames: int | None = None,
+                 on_output: Callable | None = None) -> Iterator[tuple[float, np.ndarray, PairEstimate | None]]:
+        """Sequence mode as a generator: yields `(timestamp, T_w_c, pair estimate or None)` per frame, in
+        order, as soon as each batch is done (so a caller can write and flush each pose).
+
+        `on_output(first_pair_index, CUVOOutput)` is called for every batch (e.g. to keep maps for figures).
+        """
+        self.reset()
+        iterator = iter(frames)
+        pending: list[tuple[float, torch.Tensor, torch.Tensor]] = []
+        index = 0
+        exhausted = False
+        while not exhausted:
+            while len(pending) < self.batch_size:
+                if max_frames is not None and index >= max_frames:
+                    exhausted = True
+                    break
+                try:
+                    item = next(iterator)
+                except StopIteration:
+                    exhausted = True
+                    break
+                timestamp, image, k = unpack_frame(item, index)
+                tensor, k = self._prepare(image, k)
+                index += 1
+                if self._previous is None and not pending:
+                    start = time.perf_counter()
+                    with torch.inference_mode(), self._autocast():
+                        prepared = self._to_device(tensor[None])
+                        self._previous = (prepared, self._encode(prepared), k)
+                    self.model_seconds += time.perf_counter() - start
+                    self._index = 1
+                    yield timestamp, self._pose.copy(), None
+                    continue
+                pending.append((timestamp, tensor, k))
+            if not pending:
+                break
+            yield from self._run_batch(pending, on_output)
+            pending = []
+
+    def _run_batch(self, pending, on_output):
+        start = time.perf_counter()
+        timestamps = [p[0] for p in pending]
+        images = torch.stack([p[1] for p in pending])
+        prev_prepared, prev_features, prev_k = self._previous
+        with torch.inference_mode(), self._autocast():
+            prepared = self._to_device(images)
+            features = self._encode(prepared)
+            first = torch.cat([prev_prepared, prepared[:-1]])
+            feat_first = None if features is None else torch.cat([prev_features, features[:-1]])
+            intrinsics = torch.stack([prev_k] + [p[2] for p in pending[:-1]])
+            output = self._pairs(first, prepared, feat_first, features, intrinsics)
+        self._previous = (prepared[-1:], None if features is None else features[-1:], pending[-1][2])
+        if on_output is not None:
+            on_output(self._index - 1, output)
+        results = self._integrate(output, timestamps)
+        self.model_seconds += time.perf_counter() - start
+        self.last, self.last_output = results[-1][0], output
+        for estimate, T_w_c in results:
+            yield estimate.timestamp, T_w_c, estimate
+
+    def run(self, frames: Iterable, writer=None, progress: Callable | None = None, max_frames: int | None = None,
+            on_output: Callable | None = None) -> RunResult:
+        """Sequence mode over `frames` (items as in `unpack_frame`) -> `RunResult`.
+
+        Args:
+            writer: a `cuvo.vo.writer.RunWriter` (or anything with `write_frame`): every pose is written and
+                flushed as soon as it is computed.
+            progress: called with the number of frames done after each frame (e.g. a tqdm's `update`).
+            max_frames: stop after this many frames.
+            on_output: see `iter_run`.
+        """
+        from cuvo.vo.baselines import make_trajectory
+
+        timestamps, poses, pairs = [], [], []
+        start = time.perf_counter()
+        for timestamp, T_w_c, estimate in self.iter_run(frames, max_frames=max_frames, on_output=on_output):
+            if writer is not None:
+                if estimate is None:
+                    writer.write_frame(timestamp, T_w_c, first=True)
+                else:
+                    writer.write_frame(timestamp, T_w_c, estimate.pose_uncertainty, estimate.flow_uncertainty)
+            timestamps.append(timestamp)
+            poses.append(T_w_c)
+            if estimate is not None:
+                pairs.append(estimate)
+            if progress is not None:
+                progress(1)
+        if not poses:
+            raise UserError("the input has no frames")
+        seconds = time.perf_counter() - start
+        return RunResult(make_trajectory(timestamps, np.stack(poses)), pairs, seconds, self.model_seconds,
+                         frames=len(poses), scale=self.scale.describe())
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """A torch.device, with a clear `UserError` when CUDA is asked for but not available."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise UserError(f"unknown device {device!r} (use cpu or cuda)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise UserError("--device cuda: no CUDA device is available on this machine (use --device cpu)")
+    return dev

@@ -1,0 +1,278 @@
+"""The bundled CUVO weights (a registry by name, sha256-checked at load) and loading CUVO checkpoints.
+
+    from cuvo.weights.bundled import load_cuvo
+    model = load_cuvo("cuvo_synthetic")                   # bundled: file + sha256 check + model card
+    model = load_cuvo("runs/stage2/best.safetensors")     # one of our checkpoints
+    model = load_cuvo("random")                           # randomly initialised (tests, profiling)
+    model = load_cuvo(path, flow_weights="Tartan-C-T-TSKH-spring540x960-S.pth")   # official SEA-RAFT
+
+The bundled files live in `cuvo/weights/bundled/` (package data): `<name>.safetensors` and `MODEL_CARD.md`.
+Their sha256 is written here in code, so a replaced or corrupt file is refused before it is read.
+`CUVO_BUNDLED_DIR` points the registry at another folder (for tests, or a checkout without the files).
+
+CUVO checkpoint (safetensors) = the `CUVO` state dict (`flow_net.*` SEA-RAFT, `pose_net.*` pose network;
+a `model.`/`module.`/`_orig_mod.` prefix is removed) with the model configuration as JSON in the metadata
+entry `cuvo_config` (`CUVOConfig` fields, `pose` nested). Without that entry the variant is inferred from the
+keys. A checkpoint without `flow_net.*` entries (pose network only) needs `flow_weights`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from cuvo.errors import UserError
+from cuvo.weights.safe_load import WeightsError, load_strict, read_tensor_file, sha256_file, unwrap_state_dict
+
+CHECKPOINT_FORMAT = "cuvo.model"
+PREFIXES = ("module.", "_orig_mod.", "model.")
+RANDOM = "random"
+"""`--weights random`: a randomly initialised model (seeded), for tests and profiling only."""
+
+
+@dataclass(frozen=True)
+class BundledWeights:
+    """One entry of the registry."""
+
+    name: str
+    filename: str
+    sha256: str | None
+    """Hex sha256 of the file; None until the lead has trained and registered it (loading is refused)."""
+    card: str = "MODEL_CARD.md"
+    description: str = ""
+
+
+REGISTRY: dict[str, BundledWeights] = {
+    "cuvo_synthetic": BundledWeights(
+        name="cuvo_synthetic",
+        filename="cuvo_synthetic.safetensors",
+        sha256=None,  # set when the file is added (sha256sum src/cuvo/weights/bundled/cuvo_synthetic.safetensors)
+        description="CUVO (full, SEA-RAFT-S) trained on the synthetic generator; for the demo, not for benchmarks",
+    ),
+}
+DEFAULT_BUNDLED = "cuvo_synthetic"
+
+
+def bundled_dir() -> Path:
+    """The folder holding the bundled files (`CUVO_BUNDLED_DIR` or the package's `weights/bundled/`)."""
+    override = os.environ.get("CUVO_BUNDLED_DIR")
+    return Path(override) if override else Path(__file__).resolve().parent / "bundled"
+
+
+def bundled_path(name: str = DEFAULT_BUNDLED) -> Path:
+    """Path of a bundled weights file (it may not exist)."""
+    return bundled_dir() / _entry(name).filename
+
+
+def model_card_path(name: str = DEFAULT_BUNDLED) -> Path:
+    """Path of a bundled model's card."""
+    return bundled_dir() / _entry(name).card
+
+
+def is_bundled_available(name: str = DEFAULT_BUNDLED) -> bool:
+    """True when the file is present and a sha256 is registered for it (the hash itself is checked at load)."""
+    entry = _entry(name)
+    return entry.sha256 is not None and bundled_path(name).is_file()
+
+
+def _entry(name: str) -> BundledWeights:
+    if name not in REGISTRY:
+        raise UserError(f"unknown bundled weights {name!r}; available: {', '.join(sorted(REGISTRY))}")
+    return REGISTRY[name]
+
+
+def verify_file(path: str | Path, expected_sha256: str) -> None:
+    """Raise `WeightsError` unless the file's sha256 equals `expected_sha256` (hex, case-insensitive)."""
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"{path}: weights file not found")
+    actual = sha256_file(path)
+    if actual.lower() != expected_sha256.strip().lower():
+        raise WeightsError(
+            f"{path}: sha256 mismatch (expected {expected_sha256.strip().lower()[:16]}..., file has {actual[:16]}...): "
+            "the file is corrupt or not the expected weights"
+        )
+
+
+def resolve_bundled(name: str = DEFAULT_BUNDLED) -> Path:
+    """Path of a bundled file after checking that it exists and matches its registered sha256."""
+    entry = _entry(name)
+    path = bundled_path(name)
+    if not path.is_file():
+        raise WeightsError(
+            f"bundled weights {name!r} are not installed (no {path}); pass --weights PATH to a CUVO checkpoint"
+        )
+    if entry.sha256 is None:
+        raise WeightsError(f"bundled weights {name!r}: no sha256 registered in cuvo/weights/bundled.py; refusing to load {path}")
+    verify_file(path, entry.sha256)
+    return path
+
+
+# -- checkpoints ------------------------------------------------------------------------------------
+
+
+def config_to_dict(config) -> dict:
+    """`CUVOConfig` -> JSON-able dict (the nested `PoseNetConfig` under "pose")."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def config_from_dict(data: Mapping):
+    """dict (from `config_to_dict`) -> `CUVOConfig`; unknown keys are an error."""
+    from cuvo.models.cuvo import CUVOConfig
+    from cuvo.models.pose.config import PoseNetConfig
+
+    data = dict(data)
+    pose = data.pop("pose", None)
+    try:
+        pose_config = PoseNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in pose.items()}) if pose else None
+        return CUVOConfig(**data, pose=pose_config)
+    except TypeError as exc:
+        raise WeightsError(f"checkpoint configuration does not fit this version of cuvo ({exc})") from None
+
+
+def save_cuvo_checkpoint(model, path: str | Path, metadata: Mapping[str, str] | None = None,
+                         include_flow: bool = True) -> Path:
+    """Write a `CUVO` model as a safetensors checkpoint (config in the metadata), atomically. Returns the path."""
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
+             if include_flow or not k.startswith("flow_net.")}
+    meta = {"format": CHECKPOINT_FORMAT, "cuvo_config": json.dumps(config_to_dict(model.config))}
+    meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(state, str(tmp), metadata=meta)
+    os.replace(tmp, path)
+    return path
+
+
+def _read_checkpoint(path: Path) -> tuple[dict, dict]:
+    """(state dict without wrapper prefixes, metadata) of a CUVO checkpoint file."""
+    metadata: dict = {}
+    if path.suffix == ".safetensors":
+        state = read_tensor_file(path)
+        try:
+            from safetensors import safe_open
+
+            with safe_open(str(path), framework="pt") as handle:
+                metadata = dict(handle.metadata() or {})
+        except Exception:  # already read above; a metadata problem only loses the config
+            metadata = {}
+    else:
+        obj = read_tensor_file(path)
+        if isinstance(obj, Mapping):
+            for key in ("cuvo_config", "config"):
+                if isinstance(obj.get(key), Mapping):
+                    metadata["cuvo_config"] = json.dumps(obj[key])
+                    break
+        try:
+            state = unwrap_state_dict(obj)
+        except WeightsError as exc:
+            raise WeightsError(f"{path}: {exc}") from None
+    changed = True
+    while changed:
+        changed = False
+        for prefix in PREFIXES:
+            if state and all(k.startswith(prefix) for k in state):
+                state = {k[len(prefix):]: v for k, v in state.items()}
+                changed = True
+    return state, metadata
+
+
+def infer_config(state_dict: Mapping[str, torch.Tensor]):
+    """A `CUVOConfig` guessed from checkpoint keys (variant from the pose-network modules present, SEA-RAFT
+    variant from its block names)."""
+    from cuvo.models.cuvo import CUVOConfig
+    from cuvo.weights.searaft import guess_variant
+
+    has_context = any(k.startswith("pose_net.context_attention.") for k in state_dict)
+    has_local = any(k.startswith("pose_net.decoder.") for k in state_dict)
+    variant = {(False, False): "baseline", (True, False): "context", (False, True): "uncertainty",
+               (True, True): "full"}[(has_context, has_local)]
+    flow_keys = {k[len("flow_net."):]: v for k, v in state_dict.items() if k.startswith("flow_net.")}
+    flow_variant = guess_variant(flow_keys) or "S"
+    return CUVOConfig(variant=variant, flow_variant=flow_variant)
+
+
+def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | None = None,
+              expected_sha256: str | None = None, config=None, seed: int = 0):
+    """A `CUVO` model in eval mode (CPU) from a bundled name, a checkpoint path or `"random"`.
+
+    Args:
+        source: a registry name (`cuvo_synthetic`), a path to a CUVO checkpoint (.safetensors, or a .pt/.pth
+            holding plain containers), or "random" (seeded random initialisation, for tests only).
+        flow_weights: official SEA-RAFT weights (.pth / HF model.safetensors) replacing the checkpoint's flow net.
+        expected_sha256: checked against a checkpoint path (a `<path>.sha256` file next to it is used when given).
+        config: `CUVOConfig` for "random" (default: the full model), or to override a checkpoint's stored one.
+        seed: seed for "random".
+
+    Raises:
+        WeightsError (a `UserError`): missing file, hash mismatch, unsafe pickle, keys that do not fit.
+    """
+    from cuvo.models.cuvo import CUVO, CUVOConfig
+
+    text = str(source)
+    if text == RANDOM:
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            model = CUVO(config or CUVOConfig())
+        model.weights_info = {"source": RANDOM, "seed": seed}
+    else:
+        if text in REGISTRY:
+            path = resolve_bundled(text)
+            sha = REGISTRY[text].sha256
+        else:
+            path = Path(text)
+            if not path.is_file():
+                hint = f"; bundled weights: {', '.join(sorted(REGISTRY))}" if not path.suffix else ""
+                raise WeightsError(f"{path}: weights file not found{hint}")
+            sidecar = path.with_name(path.name + ".sha256")
+            if expected_sha256 is None and sidecar.is_file():
+                expected_sha256 = sidecar.read_text().split()[0] if sidecar.read_text().split() else None
+            if expected_sha256:
+                verify_file(path, expected_sha256)
+            sha = sha256_file(path)
+        state, metadata = _read_checkpoint(path)
+        if config is None and "cuvo_config" in metadata:
+            try:
+                config = config_from_dict(json.loads(metadata["cuvo_config"]))
+            except json.JSONDecodeError:
+                raise WeightsError(f"{path}: the checkpoint's cuvo_config metadata is not valid JSON") from None
+        config = config or infer_config(state)
+        model = CUVO(config)
+        flow_state = {k[len("flow_net."):]: v for k, v in state.items() if k.startswith("flow_net.")}
+        pose_state = {k[len("pose_net."):]: v for k, v in state.items() if k.startswith("pose_net.")}
+        other = sorted(k for k in state if not k.startswith(("flow_net.", "pose_net.")))
+        if other:
+            shown = ", ".join(other[:5]) + (" ..." if len(other) > 5 else "")
+            raise WeightsError(f"{path}: not a CUVO checkpoint ({len(other)} entries outside flow_net./pose_net.: {shown})")
+        if not pose_state:
+            raise WeightsError(f"{path}: the checkpoint holds no pose-network (pose_net.*) weights")
+        try:
+            load_strict(model.pose_net, pose_state, what=f"CUVO pose network ({config.variant})")
+        except WeightsError as exc:
+            raise WeightsError(f"{path}: {exc}") from None
+        if flow_state:
+            from cuvo.weights.searaft import fill_aliases
+
+            try:
+                load_strict(model.flow_net, fill_aliases(flow_state, model.flow_net), what="SEA-RAFT flow network")
+            except WeightsError as exc:
+                raise WeightsError(f"{path}: {exc}") from None
+        elif flow_weights is None:
+            raise WeightsError(f"{path}: the checkpoint holds no flow-network weights; pass --flow-weights (official SEA-RAFT)")
+        model.weights_info = {"source": str(path), "sha256": sha, "variant": config.variant,
+                              "flow_variant": config.flow_variant}
+    if flow_weights is not None:
+        from cuvo.weights import load_searaft
+
+        flow_net = load_searaft(flow_weights, variant=model.config.flow_variant)
+        model.flow_net.load_state_dict(flow_net.state_dict(), strict=True)
+        model.weights_info["flow_weights"] = {"source": str(flow_weights), "sha256": sha256_file(flow_weights)}
+    return model.eval()

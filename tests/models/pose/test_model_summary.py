@@ -1,0 +1,57 @@
+"""Parameter counts and FLOPs of every variant against hand counts and the paper's Table V."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cuvo.models.summary import model_summary
+
+# TartanVO's pose network at 112x160, counted by hand (multiply-accumulates per output pixel × pixels):
+# firstconv 87.7 M, layer1 229.4 M, layer2 312.0 M, layer3 125.0 M, layer4 159.9 M, layer5 21.6 M, heads 0.4 M
+TARTANVO_MACS = 935_609_920 + 401_600
+
+
+def test_baseline_flops_by_hand():
+    conv = 4480 * (4 * 32 * 9 + 2 * 32 * 32 * 9)
+    conv += 1120 * (32 * 64 * 9 + 64 * 64 * 9 + 32 * 64 + 2 * 2 * 64 * 64 * 9)
+    conv += 280 * (64 * 128 * 9 + 128 * 128 * 9 + 64 * 128 + 3 * 2 * 128 * 128 * 9)
+    conv += 70 * (128 * 128 * 9 * 2 + 128 * 128 + 5 * 2 * 128 * 128 * 9)
+    conv += 20 * (128 * 256 * 9 + 256 * 256 * 9 + 128 * 256 + 6 * 2 * 256 * 256 * 9)
+    conv += 6 * (256 * 256 * 9 * 2 + 256 * 256 + 2 * 2 * 256 * 256 * 9)
+    fc = 2 * (1536 * 128 + 128 * 32 + 32 * 3)
+    assert conv + fc == TARTANVO_MACS
+    s = model_summary("baseline", include_flow=False)
+    assert s["pose_macs"] == TARTANVO_MACS
+    assert s["pose_flops"] == 2 * TARTANVO_MACS
+    assert s["pose_params"] == 15_135_142
+
+
+@pytest.mark.slow  # the SEA-RAFT count runs a meta-device forward at 448x640 for each variant
+def test_every_variant_within_ten_percent_of_the_paper():
+    rows = {v: model_summary(v) for v in ("baseline", "context", "uncertainty", "full")}
+    full = rows["full"]
+    assert full["pose_params"] == 19_232_217
+    assert abs(full["pose_params"] - 19.92e6) / 19.92e6 < 0.10
+    assert full["flow_params"] == 8_883_460
+    assert abs(full["total_params"] - 28.72e6) / 28.72e6 < 0.10
+    assert abs(full["pose_macs"] - 1.59e9) / 1.59e9 < 0.10  # the paper's "FLOPs" are MACs
+    assert abs(full["flow_macs"] - 144.42e9) / 144.42e9 < 0.10
+    assert sum(full["pose_parts"].values()) == full["pose_params"]
+    assert full["pose_parts"]["decoder"] == 4_021_598
+    # the extra modules only add
+    assert rows["baseline"]["pose_macs"] < rows["context"]["pose_macs"] < rows["full"]["pose_macs"]
+    assert rows["baseline"]["pose_macs"] < rows["uncertainty"]["pose_macs"] < rows["full"]["pose_macs"]
+    assert len({r["flow_macs"] for r in rows.values()}) == 1
+
+
+def test_param_counts_script_prints_all_variants():
+    script = Path(__file__).resolve().parents[3] / "benchmarks" / "param_counts.py"
+    result = subprocess.run([sys.executable, str(script), "--iters", "0"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    for variant in ("baseline", "context", "uncertainty", "full", "paper full"):
+        assert variant in result.stdout
+    assert "19.232M" in result.stdout and "15.135M" in result.stdout
