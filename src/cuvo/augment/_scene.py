@@ -28,18 +28,29 @@ class AnalyticScene:
     boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]] = field(default_factory=list)
     seed: int = 0
 
-    def _colour(self, points: torch.Tensor, surface: torch.Tensor) -> torch.Tensor:
-        """(N,3) world points, (N,) surface ids -> (N,3) RGB in [0,255]; smooth (wavelengths 0.4-3 m)."""
+    ref_focal: float = 320.0
+    """Focal (pixels) at which the texture is band-limited: every sinusoid fades out where its period, seen
+    from the world origin, would drop below a few pixels, so images can be resampled without aliasing. The
+    fade depends only on the world point, so all views of a point agree."""
+
+    def _colour(self, points: torch.Tensor, surface: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
+        """(N,3) world points, (N,) surface ids, (N,3) unit normals -> (N,3) RGB in [0,255]."""
         g = torch.Generator().manual_seed(self.seed)
         n_surf = len(self.planes) + len(self.boxes) + 1
+        sid = surface.clamp(0, n_surf - 1)
         base = 60 + 140 * torch.rand(n_surf, 3, generator=g, dtype=torch.float64)
-        out = base[surface.clamp(0, n_surf - 1)]
+        out = base[sid]
+        dist = points.norm(dim=1).clamp_min(1e-6)
+        cos = (points * normals).sum(1).abs() / dist  # foreshortening seen from the origin
         for k in range(4):
+            wavelength = 0.5 * 2.0**k
             w = torch.randn(3, 3, generator=g, dtype=torch.float64)
-            w = w / w.norm(dim=1, keepdim=True) * (2 * math.pi / (0.4 + 0.8 * k))
+            w = w / w.norm(dim=1, keepdim=True) * (2 * math.pi / wavelength)
             phase = 2 * math.pi * torch.rand(n_surf, 3, generator=g, dtype=torch.float64)
-            amp = 35.0 / (1 + k)
-            out = out + amp * torch.sin(points @ w.T + phase[surface.clamp(0, n_surf - 1)])
+            period_px = wavelength * self.ref_focal * cos.clamp_min(0.05) / dist
+            fade = torch.exp(-((8.0 / period_px) ** 2))
+            amp = 40.0 / (1 + 0.5 * k)
+            out = out + amp * fade.unsqueeze(1) * torch.sin(points @ w.T + phase[sid])
         return out.clamp(0, 255)
 
     def render(self, C_w_c: torch.Tensor, o_w: torch.Tensor, K, size: tuple[int, int], shade: bool = True):
@@ -60,6 +71,8 @@ class AnalyticScene:
         d = rays_c @ C.T  # world direction with camera-z component 1: the hit parameter is the z-depth
         best = torch.full((d.shape[0],), float("inf"), dtype=torch.float64)
         surface = torch.full((d.shape[0],), -1, dtype=torch.long)
+        normals = torch.zeros_like(d)
+        eye = torch.eye(3, dtype=torch.float64)
         for i, (n, dist) in enumerate(self.planes):
             n = torch.tensor(n, dtype=torch.float64)
             denom = d @ n
@@ -67,17 +80,20 @@ class AnalyticScene:
             hit = (t > 1e-6) & (t < best)
             best = torch.where(hit, t, best)
             surface = torch.where(hit, torch.full_like(surface, i), surface)
+            normals = torch.where(hit.unsqueeze(1), n.expand_as(normals), normals)
         for j, (lo, hi) in enumerate(self.boxes):
             lo_t, hi_t = torch.tensor(lo, dtype=torch.float64), torch.tensor(hi, dtype=torch.float64)
             safe = torch.where(d.abs() < 1e-12, torch.full_like(d, 1e-12), d)
             t1, t2 = (lo_t - o) / safe, (hi_t - o) / safe
-            tmin = torch.minimum(t1, t2).amax(1)
+            near = torch.minimum(t1, t2)
+            tmin, axis = near.max(1)
             tmax = torch.maximum(t1, t2).amin(1)
             hit = (tmax >= tmin) & (tmin > 1e-6) & (tmin < best)
             best = torch.where(hit, tmin, best)
             surface = torch.where(hit, torch.full_like(surface, len(self.planes) + j), surface)
+            normals = torch.where(hit.unsqueeze(1), eye[axis], normals)
         points = o + best.clamp(max=1e6).unsqueeze(1) * d
-        colour = self._colour(points, surface)
+        colour = self._colour(points, surface, normals)
         if shade:  # gentle distance fog so depth edges stay visible
             colour = colour * (0.75 + 0.25 * torch.exp(-best.clamp(max=1e3) / 30.0)).unsqueeze(1)
         colour = torch.where((surface >= 0).unsqueeze(1), colour, torch.full_like(colour, 200.0))
@@ -154,3 +170,40 @@ def look_pose(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0, position=
         return R
 
     return pose(rot(1, yaw) @ rot(0, pitch) @ rot(2, roll), position)
+
+
+def mirrored_pose(T_w_c: torch.Tensor, axis: str) -> torch.Tensor:
+    """Camera-to-world map of the mirrored camera: `T_w_c M` (improper), M = diag(-1,1,1) or diag(1,-1,1)."""
+    M = torch.eye(4, dtype=torch.float64)
+    i = 0 if axis == "horizontal" else 1
+    M[i, i] = -1
+    return T_w_c @ M
+
+
+def rolled_pose(T_w_c: torch.Tensor, theta: float) -> torch.Tensor:
+    """Pose of the camera rolled for a picture turned by `theta` (counter-clockwise as displayed): X' = Q X, so
+    `T_w_c' = T_w_c Qᵀ`."""
+    c, s = math.cos(theta), math.sin(theta)
+    Q = torch.eye(4, dtype=torch.float64)
+    Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1] = c, s, -s, c
+    return T_w_c @ Q.T
+
+
+def standard_setup(size: tuple[int, int] = (224, 320), kind: str = "mixed", seed: int = 0):
+    """(scene, T_w_c0, T_w_c1, K) of a test pair: f = 0.5 W (TartanAir's 320 at 640), principal point at the
+    image centre. `kind`: ``"mixed"`` (translation and rotation about all axes), ``"forward"`` (driving-like),
+    ``"rotation"`` (nearly pure rotation)."""
+    H, W = size
+    K = torch.tensor([0.5 * W, 0.5 * W, (W - 1) / 2, (H - 1) / 2], dtype=torch.float64)
+    T0 = look_pose(0.02, -0.03, 0.01, (0.1, 0.0, 0.0))
+    if kind == "mixed":
+        T1 = look_pose(0.07, -0.01, 0.04, (0.3, -0.05, 0.45))
+    elif kind == "forward":
+        T1 = look_pose(0.05, -0.03, 0.01, (0.12, 0.0, 1.0))
+    elif kind == "rotation":
+        T1 = look_pose(0.08, 0.02, 0.03, (0.11, 0.005, 0.01))
+    else:
+        raise ValueError(f"unknown kind {kind!r}")
+    scene = default_scene(seed)
+    scene.ref_focal = float(K[0])  # band-limit the texture for this camera
+    return scene, T0, T1, K

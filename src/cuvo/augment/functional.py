@@ -281,17 +281,28 @@ def backward_flow_from_depth(
 # ------------------------------------------------------------------------------------ affine resampling
 
 
+def _inverse_affine(A: torch.Tensor) -> torch.Tensor:
+    """(B,2,3) float64 affine maps -> their inverses (closed-form 2x2 inverse; no linalg call overhead)."""
+    a, b, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
+    d, e, f = A[:, 1, 0], A[:, 1, 1], A[:, 1, 2]
+    det = a * e - b * d
+    if not bool((det.abs() > 1e-300).all()):
+        raise UserError("affine map is singular")
+    ia, ib, idd, ie = e / det, -b / det, -d / det, a / det
+    row0 = torch.stack([ia, ib, -(ia * c + ib * f)], dim=-1)
+    row1 = torch.stack([idd, ie, -(idd * c + ie * f)], dim=-1)
+    return torch.stack([row0, row1], dim=1)
+
+
 def source_coordinates(A: torch.Tensor, out_size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     """(B,Ho,Wo) float64 x and y, in input pixels, of every output pixel centre of the affine map `A`."""
     A = _check_A(A, A.shape[0] if A.ndim == 3 else 1)
-    L, b = A[:, :, :2], A[:, :, 2:]
-    Li = torch.linalg.inv(L)
-    c = -(Li @ b)[..., 0]
+    Ai = _inverse_affine(A)
     Ho, Wo = out_size
     u = torch.arange(Wo, dtype=torch.float64).view(1, 1, Wo)
     v = torch.arange(Ho, dtype=torch.float64).view(1, Ho, 1)
-    x = Li[:, 0, 0, None, None] * u + Li[:, 0, 1, None, None] * v + c[:, 0, None, None]
-    y = Li[:, 1, 0, None, None] * u + Li[:, 1, 1, None, None] * v + c[:, 1, None, None]
+    x = Ai[:, 0, 0, None, None] * u + (Ai[:, 0, 1, None, None] * v + Ai[:, 0, 2, None, None])
+    y = Ai[:, 1, 0, None, None] * u + (Ai[:, 1, 1, None, None] * v + Ai[:, 1, 2, None, None])
     return x, y
 
 
@@ -299,19 +310,17 @@ def _normalised_grid(A: torch.Tensor, in_size: tuple[int, int], out_size: tuple[
     """(B,Ho,Wo,2) `grid_sample` grid (align_corners=False) of the affine map, built in one pass per axis."""
     H, W = in_size
     Ho, Wo = out_size
-    L, b = A[:, :, :2], A[:, :, 2:]
-    Li = torch.linalg.inv(L)
-    c = -(Li @ b)[..., 0]
-    # normalised x_n = (2 x + 1)/W - 1 with x = Li p + c: fold the scaling into the coefficients (float64)
+    Ai = _inverse_affine(A)
+    # normalised x_n = (2 x + 1)/W - 1 with x = Ai (u, v, 1): fold the scaling into the coefficients (float64)
     scale = torch.tensor([2.0 / W, 2.0 / H], dtype=torch.float64).view(1, 2, 1)
-    Ln = Li * scale
-    cn = c * scale[..., 0] + torch.tensor([1.0 / W - 1, 1.0 / H - 1], dtype=torch.float64)
+    An = Ai * scale
+    An[:, :, 2] += torch.tensor([1.0 / W - 1, 1.0 / H - 1], dtype=torch.float64)
+    An = An.to(dtype)
     u = torch.arange(Wo, dtype=dtype).view(1, 1, Wo)
     v = torch.arange(Ho, dtype=dtype).view(1, Ho, 1)
-    Ln, cn = Ln.to(dtype), cn.to(dtype)
     grid = torch.empty(A.shape[0], Ho, Wo, 2, dtype=dtype)
     for k in range(2):
-        torch.add(Ln[:, k, 0, None, None] * u, Ln[:, k, 1, None, None] * v + cn[:, k, None, None], out=grid[..., k])
+        torch.add(An[:, k, 0, None, None] * u, An[:, k, 1, None, None] * v + An[:, k, 2, None, None], out=grid[..., k])
     return grid
 
 
@@ -358,7 +367,7 @@ def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: b
 
 
 def motion_boundary_blocks(
-    field: torch.Tensor, valid: torch.Tensor | None = None, threshold: float = 0.25, relative: bool = False
+    field: torch.Tensor, valid: torch.Tensor | None = None, threshold: float = 0.05, relative: bool = False
 ) -> torch.Tensor:
     """(B,H,W) bool: the 2x2 block with top-left pixel (i, j) straddles a discontinuity of `field`.
 
@@ -380,14 +389,16 @@ def motion_boundary_blocks(
         ok = ok & valid.bool()
     f = torch.where(torch.isfinite(f), f, torch.zeros_like(f))
     blocks = torch.zeros(B, H + 1, W + 1, dtype=torch.bool)
+    # block (i, j) holds pixels (i..i+1, j..j+1): the horizontal pairs (i, j) and (i+1, j), the vertical pairs
+    # (i, j) and (i, j+1)
     if W >= 3:
         fx = _pair_flags(f, ok, threshold, relative, dim=-1)  # (B,H,W-1): pair (j, j+1) in row i
         blocks[:, :H, : W - 1] |= fx
-        blocks[:, 1 : H + 1, : W - 1] |= fx  # block (i-1, j) also contains row i
+        blocks[:, : H - 1, : W - 1] |= fx[:, 1:]  # row i+1's pair also belongs to block (i, j)
     if H >= 3:
         fy = _pair_flags(f, ok, threshold, relative, dim=-2)  # (B,H-1,W): pair (i, i+1) in column j
         blocks[:, : H - 1, :W] |= fy
-        blocks[:, : H - 1, 1 : W + 1] |= fy  # block (i, j-1) also contains column j
+        blocks[:, : H - 1, : W - 1] |= fy[:, :, 1:]  # column j+1's pair also belongs to block (i, j)
     return blocks[:, :H, :W].contiguous()
 
 
@@ -397,6 +408,8 @@ def warp_field(
     out_size: tuple[int, int],
     valid: torch.Tensor | None = None,
     edges: torch.Tensor | None = None,
+    edge_policy: str = "nearest",
+    max_invalid_weight: float = 0.02,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Resample a dense (B,C,H,W) field (flow, depth) with the affine map `A`, without smearing edges.
 
@@ -408,10 +421,19 @@ def warp_field(
         field: (B,C,H,W) float; A: (B,2,3) or (2,3); out_size: (Ho, Wo).
         valid: (B,H,W) bool validity of the input (None = all valid).
         edges: (B,H,W) bool block flags, or None.
+        edge_policy: ``"nearest"``: flagged pixels keep the nearest value and stay valid; ``"invalid"``: they
+            keep the nearest value but are marked invalid (which surface the new pixel's ray meets is unknown).
+        max_invalid_weight: an interpolated output pixel is invalid when more than this share of its bilinear
+            weight falls on invalid input pixels or outside the image (the half-pixel rim): renormalising over
+            the rest would be an extrapolation.
     Returns:
-        (field (B,C,Ho,Wo), valid (B,Ho,Wo)): an output pixel is valid when its source point lies inside the
-        input image (pixel-centre support [-0.5, W-0.5] x [-0.5, H-0.5]) and its nearest input pixel is valid.
+        (field (B,C,Ho,Wo) — zero where invalid, valid (B,Ho,Wo)): an output pixel is valid when its source
+        point lies inside the input image (pixel-centre support [-0.5, W-0.5] x [-0.5, H-0.5]) and its
+        interpolation used valid input pixels only (up to `max_invalid_weight`); in a flagged block, when its
+        nearest input pixel is valid and ``edge_policy="nearest"``.
     """
+    if edge_policy not in ("nearest", "invalid"):
+        raise UserError(f"edge_policy must be 'nearest' or 'invalid', got {edge_policy!r}")
     if field.ndim != 4:
         raise UserError(f"field must be (B,C,H,W), got shape {tuple(field.shape)}")
     B, C, H, W = field.shape
@@ -429,13 +451,16 @@ def warp_field(
     vflat = None if valid is None else valid.bool().reshape(B, H * W)
     acc = torch.zeros(B, C, N, dtype=wdtype)
     wsum = torch.zeros(B, N, dtype=wdtype)
+    wbad = torch.zeros(B, N, dtype=wdtype)
     for dy, dx, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
         xi, yi = x0 + dx, y0 + dy
         inside = ((xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)).reshape(B, N)
         idx = (yi.clamp(0, H - 1) * W + xi.clamp(0, W - 1)).reshape(B, N)
-        if vflat is not None:
-            inside = inside & vflat.gather(1, idx)
-        wk = torch.where(inside, w.reshape(B, N), torch.zeros((), dtype=wdtype))
+        w = w.reshape(B, N)
+        use = inside if vflat is None else inside & vflat.gather(1, idx)
+        # weight on invalid or out-of-image neighbours (the half-pixel rim): renormalising it away extrapolates
+        wbad += torch.where(use, torch.zeros((), dtype=wdtype), w)
+        wk = torch.where(use, w, torch.zeros((), dtype=wdtype))
         acc += wk.unsqueeze(1) * flat.gather(2, idx.unsqueeze(1).expand(B, C, N))
         wsum += wk
     interp = acc / wsum.clamp_min(1e-12).unsqueeze(1)
@@ -443,14 +468,19 @@ def warp_field(
     yn = torch.round(ys).long().clamp(0, H - 1)
     nidx = (yn * W + xn).reshape(B, N)
     nearest = flat.gather(2, nidx.unsqueeze(1).expand(B, C, N))
-    nvalid = support.reshape(B, N) if vflat is None else support.reshape(B, N) & vflat.gather(1, nidx)
+    supp = support.reshape(B, N)
+    nvalid = supp if vflat is None else supp & vflat.gather(1, nidx)
+    # interpolated pixels: valid when (almost) all of their bilinear weight comes from valid input pixels
+    ok = supp & (wsum > 0) & (wbad <= max_invalid_weight)
     use_nearest = wsum <= 0
     if edges is not None:
         bidx = (y0.clamp(0, H - 1) * W + x0.clamp(0, W - 1)).reshape(B, N)
-        use_nearest = use_nearest | edges.bool().reshape(B, H * W).gather(1, bidx)
+        flagged = edges.bool().reshape(B, H * W).gather(1, bidx)
+        use_nearest = use_nearest | flagged
+        ok = torch.where(flagged, nvalid & (edge_policy == "nearest"), ok)
     out = torch.where(use_nearest.unsqueeze(1), nearest, interp)
-    out = torch.where(nvalid.unsqueeze(1), out, torch.zeros((), dtype=wdtype))
-    return out.reshape(B, C, Ho, Wo).to(field.dtype), nvalid.reshape(B, Ho, Wo)
+    out = torch.where(ok.unsqueeze(1), out, torch.zeros((), dtype=wdtype))
+    return out.reshape(B, C, Ho, Wo).to(field.dtype), ok.reshape(B, Ho, Wo)
 
 
 def rotate_flow(
@@ -459,17 +489,21 @@ def rotate_flow(
     out_size: tuple[int, int],
     valid: torch.Tensor | None = None,
     edges: torch.Tensor | None = None,
+    edge_policy: str = "invalid",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Flow of a pair whose two images are both resampled by the affine map `A`: the field is resampled
-    (`warp_field`, edge-aware) and its vectors mapped by the linear part, `F'(A x) = L F(x)`.
+    (`warp_field`, edge-aware; by default pixels at motion boundaries are marked invalid) and its vectors
+    mapped by the linear part, `F'(A x) = L F(x)`.
 
-    Returns (flow (B,2,Ho,Wo), valid (B,Ho,Wo)).
+    Returns (flow (B,2,Ho,Wo), valid (B,Ho,Wo)); valid also requires the target `x + F'(x)` to lie inside the
+    output image (a crop cuts frame 1 as well).
     """
     _check_flow(flow)
     A = _check_A(A, flow.shape[0])
-    out, ok = warp_field(flow, A, out_size, valid, edges)
+    out, ok = warp_field(flow, A, out_size, valid, edges, edge_policy)
     L = A[:, :, :2].to(out.dtype)
     out = torch.einsum("bij,bjhw->bihw", L, out)
+    ok = ok & in_view(out)
     return out, ok
 
 
@@ -484,21 +518,22 @@ def affine_intrinsics(K: torch.Tensor, A: torch.Tensor, tolerance: float = 1e-9)
     _check_K(K)
     A = _check_A(A, K.shape[0])
     Kd = K.to(torch.float64)
-    L = A[:, :, :2]
-    Mf = L * Kd[:, None, :2]  # L @ diag(fx, fy)
-    det = torch.linalg.det(Mf)
+    Mf = A[:, :, :2] * Kd[:, None, :2]  # L @ diag(fx, fy)
+    m00, m01, m10, m11 = Mf[:, 0, 0], Mf[:, 0, 1], Mf[:, 1, 0], Mf[:, 1, 1]
+    det = m00 * m11 - m01 * m10
     if not bool((det > 0).all()):
         raise UserError("affine intrinsics: the map reflects the image; use the mirror transforms for that")
     f = det.sqrt()
-    P = Mf / f.view(-1, 1, 1)
-    err = (P.transpose(-1, -2) @ P - torch.eye(2, dtype=torch.float64)).abs().amax()
-    if float(err) > tolerance * 1e3 + 1e-9:
+    # Mf / f must be a rotation [[c, s], [-s, c]]: equal diagonal, opposite off-diagonal
+    err = torch.maximum((m00 - m11).abs(), (m01 + m10).abs()) / f
+    if float(err.max()) > tolerance * 1e3 + 1e-9:
         raise UserError(
             "affine intrinsics: the map does not keep square pixels for this camera (fx != fy needs the "
-            f"compensating anisotropic scaling); orthogonality error {float(err):.3g}"
+            f"compensating anisotropic scaling); orthogonality error {float(err.max()):.3g}"
         )
-    pp = (L @ Kd[:, 2:, None])[..., 0] + A[:, :, 2]
-    return torch.stack([f, f, pp[:, 0], pp[:, 1]], dim=-1).to(K.dtype)
+    cx = A[:, 0, 0] * Kd[:, 2] + A[:, 0, 1] * Kd[:, 3] + A[:, 0, 2]
+    cy = A[:, 1, 0] * Kd[:, 2] + A[:, 1, 1] * Kd[:, 3] + A[:, 1, 2]
+    return torch.stack([f, f, cx, cy], dim=-1).to(K.dtype)
 
 
 def affine_roll(K: torch.Tensor, A: torch.Tensor) -> torch.Tensor:

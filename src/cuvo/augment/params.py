@@ -83,6 +83,8 @@ class RotationParams:
         flow_edge_px: a 2x2 source block whose flow has a second difference above this (pixels) straddles a
             motion boundary: the output takes its nearest pixel instead of interpolating across the edge.
         depth_edge: the same for depth, on inverse depth relative to its value.
+        edge_policy: ``"invalid"`` (default): output flow pixels in such blocks keep the nearest value but are
+            marked invalid (which surface the new pixel's ray meets is unknown); ``"nearest"``: they stay valid.
     """
 
     theta: float = 0.0
@@ -90,8 +92,9 @@ class RotationParams:
     crop: bool = True
     out_size: Union[tuple[int, int], None] = None
     anisotropic: str = "error"
-    flow_edge_px: float = 0.25
+    flow_edge_px: float = 0.05
     depth_edge: float = 0.02
+    edge_policy: str = "invalid"
 
     name = "rotation"
 
@@ -109,6 +112,8 @@ class RotationParams:
             object.__setattr__(self, "out_size", tuple(int(s) for s in self.out_size))
             if len(self.out_size) != 2 or min(self.out_size) < 1:
                 raise UserError(f"out_size must be (H, W) with positive sizes, got {self.out_size}")
+        if self.edge_policy not in ("invalid", "nearest"):
+            raise UserError(f"edge_policy must be 'invalid' or 'nearest', got {self.edge_policy!r}")
         if self.anisotropic not in ANISOTROPIC_POLICIES:
             raise UserError(f"anisotropic must be one of {ANISOTROPIC_POLICIES}, got {self.anisotropic!r}")
 

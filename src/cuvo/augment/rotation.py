@@ -13,7 +13,8 @@ motion is conjugated by the roll, `Q T Qᵀ`. With fx != fy the turned picture i
 
 Fields: flow vectors are mapped by the linear part of `A` and the field resampled bilinearly over valid
 pixels, taking the nearest pixel inside 2x2 blocks that straddle a motion (or depth) boundary, so values are
-never averaged across an edge; pixels whose source lies outside the input are invalid. Depth is resampled
+never averaged across an edge, and (by default) marking those pixels invalid, since which surface the new
+pixel's ray meets is unknown there; pixels whose source lies outside the input are invalid. Depth is resampled
 the same way (the roll does not change z). The intrinsics layer is rebuilt from the new intrinsics with
 TartanVO's construction at the output size (`functional.tartanvo_layer`): the rotated crop is treated as the
 camera's original image, which is what the layer of such an image would be at inference time.
@@ -123,25 +124,23 @@ def rotation_affine(
     else:
         c = (float(center[0]), float(center[1]))
     cos, sin = math.cos(theta), math.sin(theta)
-    P = torch.tensor([[cos, sin], [-sin, cos]], dtype=torch.float64)
-    D = torch.tensor([[1.0, 0.0], [0.0, d]], dtype=torch.float64)
-    PD = P @ D
-    cvec = torch.tensor(c, dtype=torch.float64)
-    # p2 = c + P D (p - c): the turned (pre-scaled) picture, in the input's pixel frame
+    # P D with P = [[cos, sin], [-sin, cos]], D = diag(1, d); p2 = c + P D (p - c) is the turned picture
+    l00, l01, l10, l11 = cos, sin * d, -sin, cos * d
+    cx, cy = c
     if crop:
-        mid = torch.tensor([(W - 1) / 2, (H - 1) / 2], dtype=torch.float64)
-        mid2 = cvec + PD @ (mid - cvec)  # centre of the turned support
+        mx, my = (W - 1) / 2 - cx, (H - 1) / 2 - cy
+        mid2 = (cx + l00 * mx + l01 * my, cy + l10 * mx + l11 * my)  # centre of the turned support
         rw, rh = largest_inscribed_rect(W, H * d, theta, Wo / Ho)
-        x0, y0 = float(mid2[0]) - rw / 2, float(mid2[1]) - rh / 2
+        x0, y0 = mid2[0] - rw / 2, mid2[1] - rh / 2
         scale = Wo / rw
         rect = (x0, y0, x0 + rw, y0 + rh)
     else:
         scale, x0, y0 = 1.0, -0.5, -0.5
         rect = (-0.5, -0.5, W - 0.5, H - 0.5)
-    # output pixel centre i covers [x0 + i/scale, x0 + (i+1)/scale]: p_out = scale (p2 - (x0, y0)) - 0.5
-    L = scale * PD
-    b = scale * (cvec - PD @ cvec - torch.tensor([x0, y0], dtype=torch.float64)) - 0.5
-    A = torch.cat([L, b.view(2, 1)], dim=1)
+    # output pixel i covers [x0 + i/scale, x0 + (i+1)/scale]: p_out = scale (p2 - (x0, y0)) - 0.5
+    bx = scale * (cx - (l00 * cx + l01 * cy) - x0) - 0.5
+    by = scale * (cy - (l10 * cx + l11 * cy) - y0) - 0.5
+    A = torch.tensor([[scale * l00, scale * l01, bx], [scale * l10, scale * l11, by]], dtype=torch.float64)
     return RotationGeometry(A, (H, W), (Ho, Wo), float(theta), float(scale), c, rect)
 
 
@@ -188,18 +187,16 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
     if s.flow is not None:
         flow_edges = fn.motion_boundary_blocks(s.flow, s.valid, params.flow_edge_px)
         edges0 = flow_edges if edges0 is None else edges0 | flow_edges
-        flow, valid = fn.rotate_flow(s.flow, A, out_size, s.valid, edges0)
+        flow, valid = fn.rotate_flow(s.flow, A, out_size, s.valid, edges0, params.edge_policy)
         changes["flow"] = flow
         changes["valid"] = valid if (s.valid is not None or not bool(valid.all())) else None
     if s.depth0 is not None:
-        depth0, _ = fn.warp_field(s.depth0.unsqueeze(1), A, out_size, depth_ok0, edges0)
-        changes["depth0"] = depth0[:, 0]
+        changes["depth0"] = _warp_depth(s.depth0, inv, depth_ok0, A, out_size, edges0)
     if s.depth1 is not None:
         ok1 = torch.isfinite(s.depth1) & (s.depth1 > 0)
         inv1 = torch.where(ok1, 1.0 / s.depth1.clamp_min(1e-12), torch.zeros_like(s.depth1))
         edges1 = fn.motion_boundary_blocks(inv1.unsqueeze(1), ok1, params.depth_edge, relative=True)
-        depth1, _ = fn.warp_field(s.depth1.unsqueeze(1), A, out_size, ok1, edges1)
-        changes["depth1"] = depth1[:, 0]
+        changes["depth1"] = _warp_depth(s.depth1, inv1, ok1, A, out_size, edges1)
     if s.dynamic is not None:
         all_edges = torch.ones(s.dynamic.shape, dtype=torch.bool)
         dyn, ok = fn.warp_field(s.dynamic.unsqueeze(1).float(), A, out_size, None, all_edges)
@@ -210,6 +207,15 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
     return unbatch(s.replace(**changes), unbatched)
 
 
+def _warp_depth(depth, inv, ok, A, out_size, edges):
+    """Resample depth through inverse depth (affine in the pixel coordinates on planes, so bilinear
+    interpolation is exact there); invalid output pixels get depth 0."""
+    warped, valid = fn.warp_field(inv.unsqueeze(1), A, out_size, ok, edges)
+    inv_out = warped[:, 0]
+    good = valid & (inv_out > 0)
+    return torch.where(good, 1.0 / inv_out.clamp_min(1e-30), torch.zeros_like(inv_out)).to(depth.dtype)
+
+
 class Rotation(AnalogyTransform):
     """Random rotation: theta uniform in `angle_range` degrees ([0, 360) by default, the paper) or drawn from a
     fixed list `angles` (degrees; the paper's recommendation, e.g. ``(90, 180, 270)``).
@@ -217,14 +223,16 @@ class Rotation(AnalogyTransform):
     Args:
         angles: fixed list of angles in degrees, or None for the uniform range.
         angle_range: (low, high) degrees of the uniform draw.
-        center, crop, out_size, anisotropic, flow_edge_px, depth_edge: copied into every `RotationParams`.
+        center, crop, out_size, anisotropic, flow_edge_px, depth_edge, edge_policy: copied into every
+            `RotationParams`.
     """
 
     name = "rotation"
 
     def __init__(self, angles: Sequence[float] | None = None, angle_range: tuple[float, float] = (0.0, 360.0),
                  center="image", crop: bool = True, out_size: tuple[int, int] | None = None,
-                 anisotropic: str = "error", flow_edge_px: float = 0.25, depth_edge: float = 0.02):
+                 anisotropic: str = "error", flow_edge_px: float = 0.05, depth_edge: float = 0.02,
+                 edge_policy: str = "invalid"):
         if angles is not None and len(angles) == 0:
             raise UserError("rotation angles list is empty")
         self.angles = None if angles is None else tuple(float(a) for a in angles)
@@ -232,7 +240,7 @@ class Rotation(AnalogyTransform):
         if self.angle_range[1] < self.angle_range[0]:
             raise UserError(f"angle_range must be (low, high), got {angle_range}")
         self.options = dict(center=center, crop=crop, out_size=out_size, anisotropic=anisotropic,
-                            flow_edge_px=flow_edge_px, depth_edge=depth_edge)
+                            flow_edge_px=flow_edge_px, depth_edge=depth_edge, edge_policy=edge_policy)
         RotationParams(0.0, **self.options)  # validate once
 
     def sample_params(self, generator: torch.Generator | None = None) -> RotationParams:

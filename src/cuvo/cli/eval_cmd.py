@@ -37,7 +37,7 @@ def _finite_float(text: str) -> float:
 def register(subparsers) -> None:
     from cuvo.trajectory.io import FORMATS
     from cuvo.trajectory.metrics import KITTI_VARIANTS
-    from cuvo.trajectory.protocols import GT_SCALES, PROTOCOLS, RPE_ANGLES
+    from cuvo.trajectory.protocols import FRAMES, GT_SCALES, PROTOCOLS, RPE_ANGLES
 
     p = subparsers.add_parser(
         "eval",
@@ -69,6 +69,10 @@ def register(subparsers) -> None:
                    help="RPE rotation angle: log (evo, default) or trace (arccos, kitti-odom-eval/TUM scripts)")
     p.add_argument("--kitti", choices=KITTI_VARIANTS, default=None,
                    help="KITTI metric variant (default: tartanvo under --protocol tartanvo, else devkit)")
+    p.add_argument("--frame", choices=FRAMES, default=None,
+                   help="world: evaluate in the ground truth's world frame; first: re-express both trajectories "
+                        "relative to their first matched pose first, as kitti-odom-eval "
+                        "(default: first for the origin protocols, else world)")
     p.add_argument("--json", metavar="OUT", default=None, help="write the result as JSON")
     p.add_argument("--plot", metavar="OUT.png", default=None, help="write a plot (top view + error over time)")
     p.set_defaults(func=run)
@@ -93,6 +97,7 @@ def run(args) -> int:
         rpe_delta=args.rpe_delta,
         rpe_angle=args.rpe_angle,
         kitti=args.kitti,
+        frame=args.frame,
     )
     print(format_table(result, est_name=args.est, gt_name=args.gt))
     if args.json:

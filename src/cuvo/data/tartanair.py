@@ -5,8 +5,10 @@ ROOT/ENV/Easy|Hard/P000/            (also ROOT/ENV/ENV/Easy/P000/, as the archiv
     image_left/000000_left.png ...
     depth_left/000000_left_depth.npy ...       (H,W) float32 metres
     flow/000000_000001_flow.npy ...            (H,W,2) float32 (u, v) px, frame i -> i+1
-    flow/000000_000001_mask.npy ...            (H,W) uint8: 0 valid, 1 / 10 / 100 invalid (out of view,
-                                                occluded, both); valid = (mask == 0)
+    flow/000000_000001_mask.npy ...            (H,W) uint8: 0 valid, 1 / 10 / 100 invalid (occluded by
+                                                another surface / by itself / out of view); valid =
+                                                (mask & 127) == 0, dynamic = mask & 128 (moving-object flag
+                                                of cuvo's synthetic sequences)
     pose_left.txt                              tx ty tz qx qy qz qw per frame, NED (read by
                                                 cuvo.trajectory.io.read_tartanair -> OpenCV)
 ```
@@ -56,6 +58,11 @@ TARTANAIR_CAMERA = make_camera(320.0, 320.0, 320.0, 240.0, 640, 480)
 """The TartanAir (V1) pinhole camera: 640x480, 90 degree horizontal field of view."""
 
 DIFFICULTIES = ("Easy", "Hard")
+MASK_MOVING = 128
+"""Flag bit of pixels on independently moving objects (written by cuvo's synthetic generator; TartanAir's own
+masks do not carry it, so `dynamic` is all False for them)."""
+MASK_CODE_BITS = 127
+"""The TartanAir code part of a mask value: 0 valid, 1 / 10 / 100 invalid."""
 LOADABLE = ("image", "flow", "depth")
 INTRINSICS_FILES = ("intrinsics.txt", "intrinsics.yaml", "camera.yaml", "camera.txt")
 _IMAGE_RE = re.compile(r"^(\d+)_left\.png$")
@@ -323,10 +330,12 @@ class TartanAirPairs(torch.utils.data.Dataset):
                 if mask.shape != flow.shape[1:]:
                     raise DataFormatError(mask_path, f"mask {mask.shape} does not match flow {flow.shape[1:]} of {flow_path}")
                 fields["flow"] = torch.from_numpy(flow)
-                fields["valid"] = torch.from_numpy(mask == 0)
+                fields["valid"] = torch.from_numpy((mask & MASK_CODE_BITS) == 0)
+                fields["dynamic"] = torch.from_numpy((mask & MASK_MOVING) != 0)
             else:
                 flow, valid = _rigid_flow(depth0, depth1, T, traj.camera)
                 fields["flow"], fields["valid"] = flow, valid
+                fields["dynamic"] = torch.zeros_like(valid)
         if "depth" in self.load:
             fields["depth0"], fields["depth1"] = torch.from_numpy(depth0), torch.from_numpy(depth1)
         sample = PairSample(

@@ -12,6 +12,8 @@ the whole CUVO pose network, so compare the paper's numbers with `*_macs`.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
@@ -46,6 +48,18 @@ def pose_parts(net) -> dict[str, int]:
     }
 
 
+@functools.lru_cache(maxsize=8)
+def _flow_summary(flow_variant: str, image_size: tuple[int, int], flow_iters: int) -> dict:
+    from cuvo.models.flow import SEARAFT
+
+    with torch.device("meta"):
+        flow_net = SEARAFT(flow_variant).eval()
+        image = torch.zeros(1, 3, *image_size)
+    flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters))
+    return {"flow_variant": flow_variant, "flow_input": tuple(image_size), "flow_iters": flow_iters,
+            "flow_params": _count(flow_net), "flow_flops": flow_flops, "flow_macs": flow_flops // 2}
+
+
 def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, int] = NETWORK_SIZE,
                   flow_iters: int = 4, include_flow: bool = True, pose_config: PoseNetConfig | None = None) -> dict:
     """Parameters and FLOPs of one variant (`baseline`, `context`, `uncertainty`, `full`).
@@ -60,7 +74,7 @@ def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, 
     config = pose_config or PoseNetConfig.for_variant(variant)
     if config.variant != variant:
         raise ValueError(f"pose_config is the {config.variant!r} variant, not {variant!r}")
-    H, W = image_size
+    H, W = (int(image_size[0]), int(image_size[1]))
     h, w = H // DOWNSCALE, W // DOWNSCALE
     with torch.device("meta"):
         net = PoseNet(config).eval()
@@ -79,22 +93,12 @@ def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, 
         "paper": dict(PAPER),
     }
     if include_flow:
-        from cuvo.models.flow import SEARAFT
-
-        with torch.device("meta"):
-            flow_net = SEARAFT(flow_variant).eval()
-            image = torch.zeros(1, 3, H, W)
-        flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters))
+        flow = _flow_summary(flow_variant, (H, W), flow_iters)
         result.update(
-            flow_variant=flow_variant,
-            flow_input=(H, W),
-            flow_iters=flow_iters,
-            flow_params=_count(flow_net),
-            flow_flops=flow_flops,
-            flow_macs=flow_flops // 2,
-            total_params=result["pose_params"] + _count(flow_net),
-            total_flops=pose_flops + flow_flops,
-            total_macs=(pose_flops + flow_flops) // 2,
+            flow,
+            total_params=result["pose_params"] + flow["flow_params"],
+            total_flops=pose_flops + flow["flow_flops"],
+            total_macs=(pose_flops + flow["flow_flops"]) // 2,
         )
     return result
 

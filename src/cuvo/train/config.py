@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import yaml
 
@@ -52,7 +52,10 @@ class DataSplitConfig:
     root: str | None = None
     """Dataset root folder (null = the CUVO_DATA_ROOT environment variable); unused for synthetic sources."""
     sequences: list[str] = field(default_factory=list)
-    """Sequence names or glob patterns to use (empty = all); TartanAir: e.g. "abandonedfactory/Easy/P000"."""
+    """Sequence names or glob patterns to use (empty = all); TartanAir: "ENV/Easy|Hard/P###", e.g.
+    "abandonedfactory/Easy/P000" or "*/Hard/*"."""
+    exclude: list[str] = field(default_factory=list)
+    """Sequence names or glob patterns to leave out (e.g. the held-out trajectories of `data.val`)."""
     pairs: int | None = None
     """Number of pairs to use (the paper's 27000 / 90000 / 270000); the first `pairs` of a fixed seeded
     shuffle of all pairs. null = all (synthetic_flow: required)."""
@@ -67,7 +70,7 @@ class DataSplitConfig:
     """synthetic_sequences: frames per generated sequence."""
     frame_gap: int = 1
     """Pairs (i, i + gap) of consecutive frames."""
-    options: dict[str, str | int | float | bool | None] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the dataset adapter / generator (plain values)."""
 
 
@@ -254,6 +257,8 @@ class TrainConfig:
     """Version of this schema (1)."""
     name: str = "run"
     """Run name: the run folder is `<output_dir>/<name>`."""
+    description: str = ""
+    """One line about the run (the presets say which experiment of the paper they are)."""
     stage: Literal[1, 2] = 1
     """1 = pose network on ground-truth flow; 2 = CUVO on images with a frozen SEA-RAFT."""
     seed: int = 0

@@ -115,6 +115,9 @@ class KeyedViews(Dataset):
             sample = self.base[index]
             generator = torch.Generator()
             generator.manual_seed(sample_seed(self.seed, epoch, index))
+            random_transform = getattr(self.base, "random_transform", None)
+            if random_transform is not None:
+                sample = random_transform(sample, generator)
             views = [sample] if self.views_fn is None else list(self.views_fn(sample, generator))
             if self.pick_one and len(views) > 1:
                 views = [views[int(torch.randint(len(views), (1,), generator=generator))]]

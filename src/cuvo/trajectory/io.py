@@ -108,13 +108,13 @@ def _is_float(s: str) -> bool:
         return False
 
 
-def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamp") -> None:
+def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamps") -> None:
     steps = np.diff(t)
     if (steps <= 0).any():
         i = int(np.argmax(steps <= 0)) + 1
         raise DataFormatError(
             path,
-            f"{what}s must be strictly increasing: {t[i]!r} follows {t[i - 1]!r} (line {lines[i - 1]})",
+            f"{what} must be strictly increasing: {t[i]!r} follows {t[i - 1]!r} (line {lines[i - 1]})",
             line=lines[i],
         )
 
@@ -219,7 +219,7 @@ def read_kitti_info(path, times_path=None) -> KittiFile:
             raise DataFormatError(
                 path, f"13 values: the first must be a frame index (integer >= 0), got {idx[i]!r}", line=lines[i]
             )
-        _check_increasing(path, idx, lines, what="frame index")
+        _check_increasing(path, idx, lines, what="frame indices")
         M = rows[:, 1:]
         source = "index_column"
         t = idx
@@ -356,7 +356,7 @@ def _timestamps_text(path, lines: list[int]) -> list[str]:
 
 
 def _ns_to_seconds(path, s: str, line: int) -> float:
-    """Integer nanoseconds -> seconds without going through a float of ~1e18 (keeps sub-microsecond digits)."""
+    """Integer nanoseconds -> float seconds (split into whole seconds and remainder before the float)."""
     try:
         ns = int(s)
     except ValueError:
@@ -425,6 +425,21 @@ def timestamps_are_frame_indices(path, fmt: str) -> bool:
                 return len([f for f in _SPLIT.split(line) if f]) != 13
         return True
     return False
+
+
+def detect_format(path) -> str:
+    """`guess_format`, raising a `UserError` that says why when the format cannot be told."""
+    name = guess_format(path)
+    if name is not None:
+        return name
+    data = [ln.strip() for ln in _read_lines(path) if ln.strip() and not ln.strip().startswith("#")]
+    if not data:
+        raise DataFormatError(path, "empty file: no poses found")
+    n = len([f for f in _SPLIT.split(data[0]) if f])
+    raise UserError(
+        f"{path}: cannot tell the trajectory format from a first line of {n} values (TUM/ETH3D: 8, "
+        "KITTI: 12 or 13, TartanAir: 7, EuRoC: .csv); give it with --format"
+    )
 
 
 def guess_format(path) -> str | None:

@@ -13,7 +13,9 @@ A protocol says how the estimate is brought into the ground truth's frame and sc
 | `tartanvo` | TartanVO's evaluator: Horn rotation + scale applied to the estimate, for the ATE | the estimate scaled by TartanVO's mean step ratio; RPE over all pose pairs (TartanVO's `evaluate_rpe`); KITTI `tartanvo` variant by default |
 
 Independently, `gt_scale="per-frame"` first gives every estimated step the ground-truth step length
-(TartanVO's monocular test script). Every `EvalResult` records its protocol and gt-scale option.
+(TartanVO's monocular test script), and `frame="first"` re-expresses both trajectories relative to their
+first matched pose before anything else (kitti-odom-eval; the default of the `origin` protocols). Every
+`EvalResult` records its protocol, gt-scale option, frame and RPE angle convention.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from cuvo.trajectory.trajectory import Trajectory
 PROTOCOLS = ("none", "origin", "origin-scale", "se3", "sim3", "tartanvo")
 GT_SCALES = ("none", "per-frame")
 RPE_ANGLES = ("log", "trace")
+FRAMES = ("world", "first")
 
 #: one-line descriptions (table headers, docs)
 PROTOCOL_DESCRIPTIONS = {
@@ -79,6 +82,7 @@ class EvalResult:
     kitti: KittiResult | None
     alignment: Alignment
     rpe_angle: str
+    frame: str
     est_aligned: Trajectory = field(repr=False)
     gt_matched: Trajectory = field(repr=False)
     ate_errors: np.ndarray = field(repr=False)
@@ -155,6 +159,7 @@ def evaluate_matched(
     rpe_delta: int | None = None,
     kitti: str | None = None,
     rpe_angle: str | None = None,
+    frame: str | None = None,
     kitti_lengths=KITTI_LENGTHS,
     kitti_frame_ids="auto",
     num_poses: int | None = None,
@@ -167,13 +172,25 @@ def evaluate_matched(
     reported only when the matched ground truth is at least 100 m long. `rpe_angle`: `log` (evo, default)
     or `trace` (kitti-odom-eval / TUM scripts; always used by `tartanvo`). `kitti_frame_ids`: frame numbers
     for the devkit's "every 10 frames" starts; "auto" uses the ground-truth timestamps when they are frame
-    indices (KITTI files), else the matched order.
+    indices (KITTI files), else the matched order. `frame`: `world` evaluates in the ground truth's world
+    frame; `first` first re-expresses both trajectories relative to their first matched pose
+    (`np.linalg.inv(T_0) @ T_i`, as kitti-odom-eval does before every alignment); default `first` for the
+    `origin` protocols, `world` otherwise.
     """
     check_options(protocol, gt_scale, kitti, rpe_angle)
+    if protocol == "tartanvo" and rpe_angle == "log":
+        raise UserError("the tartanvo protocol uses TartanVO's RPE, whose rotation angle is the trace formula")
     if est.num_poses != gt.num_poses:
         raise ValueError(f"evaluate_matched needs matched trajectories, got {est.num_poses} and {gt.num_poses}")
     if est.num_poses < 2:
         raise UserError(f"only {est.num_poses} matched pose(s); at least 2 are needed for an evaluation")
+    if frame is None:
+        frame = "first" if protocol in ("origin", "origin-scale") else "world"
+    if frame not in FRAMES:
+        raise UserError(f"unknown frame {frame!r}; choose one of {', '.join(FRAMES)}")
+    if frame == "first":
+        est = est.relative_to_first("general")
+        gt = gt.relative_to_first("general")
     if gt_scale == "per-frame":
         est = rescale_per_frame(est, gt)
     alignment = align_for_protocol(est, gt, protocol)
@@ -191,7 +208,8 @@ def evaluate_matched(
         kitti_variant = kitti or "devkit"
     kitti_res = None
     if gt.length_m >= min(float(x) for x in kitti_lengths):
-        frame_ids = _auto_frame_ids(gt) if isinstance(kitti_frame_ids, str) and kitti_frame_ids == "auto" else kitti_frame_ids
+        auto = isinstance(kitti_frame_ids, str) and kitti_frame_ids == "auto"
+        frame_ids = _auto_frame_ids(gt) if auto else kitti_frame_ids
         kitti_res = kitti_metrics(est_rel, gt, kitti_variant, kitti_lengths, frame_ids)
     return EvalResult(
         protocol=protocol,
@@ -204,6 +222,7 @@ def evaluate_matched(
         kitti=kitti_res,
         alignment=alignment,
         rpe_angle=angle,
+        frame=frame,
         est_aligned=est_aligned,
         gt_matched=gt,
         ate_errors=ate_res.errors,
@@ -234,6 +253,10 @@ def evaluate_pair(
     """
     check_options(protocol, gt_scale, kitti, rpe_angle)
     if match == "index":
+        if offset:
+            raise UserError(
+                f"{est_name} and {gt_name} have no timestamps (matched pose by pose); a time offset cannot apply"
+            )
         assoc = match_by_index(est, gt, est_name=est_name, gt_name=gt_name)
     elif match == "time":
         assoc = associate(est, gt, max_diff, offset, est_name=est_name, gt_name=gt_name, min_matches=2)
@@ -266,7 +289,8 @@ def format_table(result: EvalResult, est_name: str | None = None, gt_name: str |
         f"(ground truth: {result.num_gt_poses} poses, {result.gt_matched.length_m:.2f} m matched)"
     )
     if result.alignment.method != "none":
-        lines.append(f"alignment: {result.alignment.method}, scale {result.alignment.scale:.6g}")
+        where = "first-pose frames" if result.frame == "first" else "world frame"
+        lines.append(f"alignment: {result.alignment.method} in the {where}, scale {result.alignment.scale:.6g}")
     rp = result.rpe
     if rp.unit == "pairs":
         rpe_label = f"{rp.delta} pose pairs"
@@ -276,15 +300,15 @@ def format_table(result: EvalResult, est_name: str | None = None, gt_name: str |
     lines.append(header)
     for label, st in (
         ("ATE [m]", result.ate),
-        (f"RPE trans [m]", rp.trans),
-        (f"RPE rot [deg]", rp.rot_deg),
+        ("RPE trans [m]", rp.trans),
+        ("RPE rot [deg]", rp.rot_deg),
     ):
         lines.append(f"{label:<22}" + "".join(f"{v:>11.6f}" for v in st.to_dict().values()))
     lines.append(f"RPE over {rpe_label}, rotation angle: {result.rpe_angle}")
     if result.kitti is not None:
         k = result.kitti
         lines.append(
-            f"KITTI ({k.variant}, {k.num_segments} segments of 100-800 m): "
+            f"KITTI ({k.variant}, {k.num_segments} segments of {min(k.lengths):g}-{max(k.lengths):g} m): "
             f"t_rel {k.t_rel_pct:.4f} %  r_rel {k.r_rel_deg_per_100m:.4f} deg/100m"
         )
     else:
@@ -299,10 +323,7 @@ def load_trajectory(path, fmt: str | None = None, *, times_path=None) -> tuple[T
     """
     from cuvo.trajectory import io
 
-    name = fmt or io.guess_format(path)
-    if name is None:
-        io.read_tum(path)  # raises the precise DataFormatError for an unreadable/empty/malformed file
-        raise UserError(f"{path}: cannot tell the trajectory format; give it with --format")
+    name = fmt or io.detect_format(path)
     kwargs = {"times_path": times_path} if times_path is not None and name == "kitti" else {}
     if times_path is not None and name != "kitti":
         raise UserError(f"a times file is only used with the kitti format, not {name}")

@@ -238,10 +238,22 @@ class Trajectory:
         """Same poses with `offset` seconds added to every timestamp."""
         return Trajectory._trusted(self._timestamps + float(offset), self._T_w_c)
 
-    def relative_to_first(self) -> "Trajectory":
-        """Re-express in the frame of the first pose: `inv(T_w_c0) @ T_w_ci` (the first pose is identity)."""
-        T0_inv = se3_inverse(torch.from_numpy(self._T_w_c[0].copy())).numpy()
-        return Trajectory._trusted(self._timestamps, T0_inv @ self._T_w_c)
+    def relative_to_first(self, inverse: str = "rigid") -> "Trajectory":
+        """Re-express in the frame of the first pose: `inv(T_w_c0) @ T_w_ci` (the first pose is identity).
+
+        `inverse="rigid"` inverts with the transpose (`se3_inverse`); `"general"` with `np.linalg.inv`, as
+        kitti-odom-eval does (it differs when the stored rotation is not exactly orthonormal).
+        """
+        if inverse == "rigid":
+            T0_inv = se3_inverse(torch.from_numpy(self._T_w_c[0].copy())).numpy()
+        elif inverse == "general":
+            T0_inv = np.linalg.inv(self._T_w_c[0])
+            T0_inv[3] = [0.0, 0.0, 0.0, 1.0]
+        else:
+            raise ValueError(f"inverse must be 'rigid' or 'general', got {inverse!r}")
+        T = T0_inv @ self._T_w_c
+        T[:, 3] = [0.0, 0.0, 0.0, 1.0]
+        return Trajectory(self._timestamps, T)
 
     def relative_motions(self, delta: int = 1) -> np.ndarray:
         """(N-delta,4,4) motions `T_ci_cj = inv(T_w_ci) @ T_w_cj` with j = i + delta."""

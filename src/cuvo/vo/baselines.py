@@ -105,9 +105,9 @@ class ClassicalVO:
     """
 
     intrinsics: tuple[float, float, float, float]
-    n_features: int = 2000
-    ratio: float = 0.8
-    ransac_threshold: float = 1.0
+    n_features: int = 3000
+    ratio: float = 0.75
+    ransac_threshold: float = 0.5
     min_inliers: int = 15
     scale: ScalePolicy | str | None = None
     failures: int = field(default=0, init=False)

@@ -289,16 +289,7 @@ class VORunner:
         return self._index
 
     def _check_size(self) -> None:
-        from cuvo.models.pose.heads import check_pose_input_size
-        from cuvo.models.pose.inputs import DOWNSCALE
-
-        H, W = self.size
-        if H % DOWNSCALE or W % DOWNSCALE:
-            raise UserError(f"network size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
-        check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
-        k = self.model.pose_net.config.patch_size * DOWNSCALE
-        if self.model.pose_net.config.use_uncertainty and (H % k or W % k):
-            raise UserError(f"network size {H}x{W} must be a multiple of {k} for the {self.model.variant} model")
+        check_network_size(self.model, self.size)
 
     def _autocast(self):
         if self.amp:
@@ -471,6 +462,21 @@ class VORunner:
         seconds = time.perf_counter() - start
         return RunResult(make_trajectory(timestamps, np.stack(poses)), pairs, seconds, self.model_seconds,
                          frames=len(poses), scale=self.scale.describe())
+
+
+def check_network_size(model, size: tuple[int, int]) -> None:
+    """Raise `UserError` unless the model takes a (H, W) flow-network input (multiple of 4, a 1/4 size the
+    global heads take, and a multiple of 4·patch for the +U variants)."""
+    from cuvo.models.pose.heads import check_pose_input_size
+    from cuvo.models.pose.inputs import DOWNSCALE
+
+    H, W = size
+    if H % DOWNSCALE or W % DOWNSCALE:
+        raise UserError(f"network size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
+    check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
+    k = model.pose_net.config.patch_size * DOWNSCALE
+    if model.pose_net.config.use_uncertainty and (H % k or W % k):
+        raise UserError(f"network size {H}x{W} must be a multiple of {k} for the {model.variant} model")
 
 
 def resolve_device(device: str | torch.device) -> torch.device:

@@ -141,6 +141,7 @@ def parse_scale(spec: str | float | ScalePolicy | None, ground_truth=None) -> Sc
         return GroundTruthScale.from_poses(poses)
     value = text[len("fixed:"):] if text.startswith("fixed:") else text
     try:
-        return FixedScale(float(value))
+        step = float(value)
     except ValueError:
         raise UserError(f"scale must be one of {SCALE_CHOICES}; got {spec!r}") from None
+    return FixedScale(step)

@@ -6,13 +6,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from cuvo.models.summary import model_summary
 
-# TartanVO's pose network at 112x160, counted by hand (multiply-accumulates per output pixel × pixels):
-# firstconv 87.7 M, layer1 229.4 M, layer2 312.0 M, layer3 125.0 M, layer4 159.9 M, layer5 21.6 M, heads 0.4 M
-TARTANVO_MACS = 935_609_920 + 401_600
+# TartanVO's pose network at 112x160 in multiply-accumulates: 935,608,320 in convolutions + 401,600 in the heads
+TARTANVO_MACS = 936_009_920
 
 
 def test_baseline_flops_by_hand():
@@ -30,7 +27,6 @@ def test_baseline_flops_by_hand():
     assert s["pose_params"] == 15_135_142
 
 
-@pytest.mark.slow  # the SEA-RAFT count runs a meta-device forward at 448x640 for each variant
 def test_every_variant_within_ten_percent_of_the_paper():
     rows = {v: model_summary(v) for v in ("baseline", "context", "uncertainty", "full")}
     full = rows["full"]

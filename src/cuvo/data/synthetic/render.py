@@ -175,6 +175,63 @@ def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, backgroun
     return _Raster(inv_z, prim, coef, dn, n)
 
 
+class _PixelGrid:
+    """Per-pixel constants of a camera (flattened H*W): u, v, ray x/y (float32 and float64), log2 |ray|."""
+
+    def __init__(self, H: int, W: int, intr):
+        fx, fy, cx, cy = (float(v) for v in intr)
+        v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64),
+                              indexing="ij")
+        self.u64, self.v64 = u.reshape(-1), v.reshape(-1)
+        self.rx64, self.ry64 = (self.u64 - cx) / fx, (self.v64 - cy) / fy
+        self.u, self.v = self.u64.float(), self.v64.float()
+        self.rx, self.ry = self.rx64.float(), self.ry64.float()
+        self.log2_r = (0.5 * torch.log2(self.rx64 ** 2 + self.ry64 ** 2 + 1)).float()
+
+
+_GRID_CACHE: dict = {}
+
+
+def _pixel_grid(H: int, W: int, intr) -> _PixelGrid:
+    key = (H, W) + tuple(float(v) for v in intr)
+    grid = _GRID_CACHE.get(key)
+    if grid is None:
+        if len(_GRID_CACHE) > 8:
+            _GRID_CACHE.clear()
+        grid = _GRID_CACHE[key] = _PixelGrid(H, W, intr)
+    return grid
+
+
+def _shade_table(quads: QuadSet, ras: _Raster, light, intr, lod_bias: float) -> torch.Tensor:
+    """(17,Q+1) float32 per-rectangle constants gathered per pixel by the shader (rows documented inline);
+    the extra last column (all zeros) serves the pixels that hit nothing."""
+    fx, fy = float(intr[0]), float(intr[1])
+    Q = len(quads)
+    la = np.linalg.norm(quads.edge_a, axis=1)
+    lb = np.linalg.norm(quads.edge_b, axis=1)
+    tpm = 0.5 * (quads.uv_scale[:, 0] / la + quads.uv_scale[:, 1] / lb)
+    n_w = quads.normal
+    gain = quads.tint * light.exposure
+    lit = ~quads.emissive
+    sun = np.maximum(n_w @ light.sun_dir, 0.0)[:, None] * light.sun_colour + light.ambient
+    gain[lit] = gain[lit] * sun[lit]
+    table = np.zeros((17, Q + 1))
+    table[0:3, :Q] = (ras.coef[:, 3:6] * quads.uv_scale[:, :1]).T  # texel u = (c0 u + c1 v + c2) z + off_u
+    table[3, :Q] = quads.uv_offset[:, 0]
+    table[4:7, :Q] = (ras.coef[:, 6:9] * quads.uv_scale[:, 1:2]).T
+    table[7, :Q] = quads.uv_offset[:, 1]
+    table[8, :Q] = np.log2(tpm) - 0.5 * np.log2(fx * fy) + lod_bias  # level of detail constant
+    with np.errstate(divide="ignore"):
+        table[9, :Q] = np.log2(np.abs(ras.dn))
+    table[10:13, :Q] = gain.T
+    table[13:16, :Q] = ras.n_cam.T
+    table[16, :Q] = lit
+    return torch.from_numpy(np.nan_to_num(table, posinf=0.0, neginf=0.0).astype(np.float32))
+
+
+_LOG2_MIN_COS = float(np.log2(0.02))
+
+
 def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, int], time: float = 0.0,
                 lod_bias: float = 0.75, noise_sigma: float = 0.0, noise_seed: int | None = None,
                 quads: QuadSet | None = None) -> View:
@@ -183,136 +240,128 @@ def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, in
     H, W = int(size[0]), int(size[1])
     T_w_c = np.asarray(T_w_c, np.float64)
     intr = np.asarray(intrinsics, np.float64)
-    fx, fy, cx, cy = intr
+    fx, fy = float(intr[0]), float(intr[1])
     quads = scene.quads_at(time) if quads is None else quads
+    Q = len(quads)
     T_c_w = np.linalg.inv(T_w_c)
-    bg = 1.0 / SKY_DEPTH
-    ras = rasterize(quads, T_c_w, intr, H, W, background_inv_z=bg)
-    inv_z, prim = ras.inv_z.reshape(-1), ras.prim.reshape(-1)
-    hit = torch.nonzero(prim >= 0).squeeze(1)
-    image = torch.zeros(H * W, 3, dtype=torch.float32)
-    depth = torch.full((H * W,), SKY_DEPTH, dtype=torch.float32)
-    xs, ys = _pixel_rays(H, W, intr)
+    ras = rasterize(quads, T_c_w, intr, H, W, background_inv_z=1.0 / SKY_DEPTH)
+    A, prim = ras.inv_z.view(-1), ras.prim.view(-1)
+    is_sky = prim < 0
+    grid = _pixel_grid(H, W, intr)
     light = scene.lighting
-    if len(hit):
-        q = prim[hit]
-        A = inv_z[hit]
-        z = 1.0 / A
-        depth[hit] = z
-        u = (hit % W).to(torch.float32)
-        v = (hit // W).to(torch.float32)
-        # per-rectangle tables gathered per pixel
-        la = np.linalg.norm(quads.edge_a, axis=1)
-        lb = np.linalg.norm(quads.edge_b, axis=1)
-        tpm = 0.5 * (quads.uv_scale[:, 0] / la + quads.uv_scale[:, 1] / lb)
-        n_w = quads.normal
-        gain = quads.tint * light.exposure
-        lit = ~quads.emissive
-        sun = np.maximum(n_w @ light.sun_dir, 0.0)[:, None] * light.sun_colour + light.ambient
-        gain[lit] = gain[lit] * sun[lit]
-        table = np.concatenate([
-            ras.coef[:, 3:9], quads.uv_scale, quads.uv_offset, np.log2(tpm)[:, None], ras.dn[:, None], gain,
-            ras.n_cam, lit[:, None].astype(np.float64)], axis=1).astype(np.float32)
-        tab = torch.from_numpy(table)[q]
-        su, sv, s0, ru, rv, r0 = tab[:, 0], tab[:, 1], tab[:, 2], tab[:, 3], tab[:, 4], tab[:, 5]
-        s = (su * u + sv * v + s0) * z
-        r = (ru * u + rv * v + r0) * z
-        tu = s * tab[:, 6] + tab[:, 8]
-        tv = r * tab[:, 7] + tab[:, 9]
-        rx, ry = xs[hit % W], ys[hit // W]
-        rnorm2 = rx * rx + ry * ry + 1
-        cos = (A * tab[:, 11]).abs() * torch.rsqrt(rnorm2)
-        # footprint of a pixel in texels: tpm * range / f, stretched by 1/cos at oblique incidence
-        lod = tab[:, 10] + torch.log2(z * torch.sqrt(rnorm2) / float(np.sqrt(fx * fy))) \
-            - 0.5 * torch.log2(cos.clamp_min(0.02)) + lod_bias
-        tex = torch.from_numpy(quads.tex)[q]
-        albedo = scene.textures.sample(tex, tu, tv, lod)
-        shade = tab[:, 12:15]
-        if light.point_lights:
-            X = torch.stack([rx * z, ry * z, z], dim=1)
-            n_c = tab[:, 15:18]
-            extra = torch.zeros_like(X)
-            for pos, colour, radius in light.point_lights:
-                Lc = torch.from_numpy((T_c_w[:3, :3] @ pos + T_c_w[:3, 3]).astype(np.float32))
-                d = Lc - X
-                dist2 = (d * d).sum(1)
-                ndl = ((n_c * d).sum(1) * torch.rsqrt(dist2)).clamp_min(0)
-                fall = ndl / (1 + dist2 / float(radius) ** 2) * light.exposure
-                extra += fall.unsqueeze(1) * torch.from_numpy(np.asarray(colour, np.float32))
-            shade = shade + extra * tab[:, 18:19] * torch.from_numpy(quads.tint.astype(np.float32))[q]
-        image[hit] = albedo * shade
-    sky = torch.nonzero(prim < 0).squeeze(1)
+    # geometry: shade every pixel (sky pixels use the table's zero column and are overwritten below)
+    q = torch.where(is_sky, Q, prim)
+    z = torch.reciprocal(A)
+    T = _shade_table(quads, ras, light, intr, lod_bias).index_select(1, q)
+    u, v, lr = grid.u, grid.v, grid.log2_r
+    tu = torch.addcmul(T[2], T[0], u).addcmul_(T[1], v).mul_(z).add_(T[3])
+    tv = torch.addcmul(T[6], T[4], u).addcmul_(T[5], v).mul_(z).add_(T[7])
+    la = torch.log2(A)
+    # footprint of a pixel in texels: tpm * range / f, stretched by 1/sqrt(cos) at oblique incidence
+    log_cos = (T[9] + la).sub_(lr).clamp_(_LOG2_MIN_COS, 0.0)
+    lod = (T[8] - la).add_(lr).sub_(log_cos, alpha=0.5)
+    tex = torch.from_numpy(np.append(quads.tex, 0)).index_select(0, q)
+    image = scene.textures.sample(tex, tu, tv, lod)
+    shade = T[10:13]
+    if light.point_lights:
+        X = torch.stack([grid.rx * z, grid.ry * z, z])
+        extra = torch.zeros_like(X)
+        for pos, col, radius in light.point_lights:
+            Lc = torch.from_numpy((T_c_w[:3, :3] @ pos + T_c_w[:3, 3]).astype(np.float32)).view(3, 1)
+            d = Lc - X
+            dist2 = (d * d).sum(0)
+            ndl = (T[13:16] * d).sum(0).mul_(torch.rsqrt(dist2)).clamp_min_(0)
+            ndl.div_(dist2.mul_(1.0 / float(radius) ** 2).add_(1.0)).mul_(light.exposure)
+            extra.addcmul_(torch.from_numpy(np.asarray(col, np.float32)).view(3, 1), ndl.unsqueeze(0))
+        tint = torch.from_numpy(np.append(quads.tint.T, np.zeros((3, 1)), axis=1).astype(np.float32))
+        shade = shade + extra.mul_(T[16]).mul_(tint.index_select(1, q))
+    image.mul_(shade)
+    depth = torch.where(is_sky, SKY_DEPTH, z)
+    sky = torch.nonzero(is_sky).squeeze(1)
     if len(sky):
-        rx, ry = xs[sky % W], ys[sky // W]
-        d_c = torch.stack([rx, ry, torch.ones_like(rx)], dim=1)
-        d_w = d_c @ torch.from_numpy(T_w_c[:3, :3].T.astype(np.float32))
-        d_w = d_w * torch.rsqrt((d_w * d_w).sum(1, keepdim=True))
+        rx, ry = grid.rx.index_select(0, sky), grid.ry.index_select(0, sky)
+        R = torch.from_numpy(T_w_c[:3, :3].astype(np.float32))
+        d_w = R[:, 0:1] * rx + R[:, 1:2] * ry + R[:, 2:3]  # (3,P) world direction
+        d_w.mul_(torch.rsqrt((d_w * d_w).sum(0, keepdim=True)))
         if scene.outdoor:
-            elev = -d_w[:, 1]
-            t = elev.clamp(0, 1).sqrt().unsqueeze(1)
-            zen = torch.from_numpy(light.sky_zenith.astype(np.float32))
-            hor = torch.from_numpy(light.sky_horizon.astype(np.float32))
-            colour = hor + (zen - hor) * t
-            colour = torch.where(elev.unsqueeze(1) < 0, hor * 0.8, colour)
+            elev = -d_w[1]
+            zen = torch.from_numpy(light.sky_zenith.astype(np.float32)).view(3, 1)
+            hor = torch.from_numpy(light.sky_horizon.astype(np.float32)).view(3, 1)
+            colour = hor + (zen - hor) * elev.clamp(0, 1).sqrt()
+            colour = torch.where(elev < 0, hor * 0.8, colour)
             if light.cloud_tex >= 0:
                 e = elev.clamp_min(0.03)
                 scale = light.cloud_scale
-                cu, cv = d_w[:, 0] / e * scale, d_w[:, 2] / e * scale
+                cu, cv = d_w[0] / e * scale, d_w[2] / e * scale
                 lod = torch.log2(scale / (float(np.sqrt(fx * fy)) * e * e)) + lod_bias
-                cloud = scene.textures.sample(torch.full_like(sky, light.cloud_tex), cu, cv, lod)[:, :1] / 255.0
-                cloud = cloud * (elev.unsqueeze(1) > 0.0) * (elev.unsqueeze(1) / 0.08).clamp(0, 1)
-                colour = colour * (1 - 0.85 * cloud) + 245.0 * 0.85 * cloud
-            image[sky] = colour * light.exposure
+                cloud = scene.textures.sample(torch.full_like(sky, light.cloud_tex), cu, cv, lod)[0] / 255.0
+                cloud.mul_((elev / 0.08).clamp_(0, 1)).mul_(0.85)
+                colour = colour * (1 - cloud) + 245.0 * cloud
+            image.index_copy_(1, sky, colour.mul_(light.exposure))
         else:
-            image[sky] = 20.0
+            image.index_fill_(1, sky, 20.0)
     if noise_sigma > 0:
         gen = torch.Generator().manual_seed(int(noise_seed or 0))
         image += torch.randn(image.shape, generator=gen) * noise_sigma
-    img = image.reshape(H, W, 3).clamp(0, 255).round().to(torch.uint8).numpy()
+    img = image.clamp_(0, 255).round_().to(torch.uint8).T.reshape(H, W, 3).numpy()
     prim_np = ras.prim.numpy().astype(np.int32)
     safe = np.maximum(prim_np, 0)
     group = np.where(prim_np >= 0, quads.group[safe], -1).astype(np.int32)
     owner = np.where(prim_np >= 0, quads.owner[safe], 0).astype(np.int32)
-    return View(img, depth.reshape(H, W).numpy(), prim_np, group, owner, T_w_c, intr, float(time))
+    return View(img, depth.view(H, W).numpy(), prim_np, group, owner, T_w_c, intr, float(time))
+
+
+def _transform_rows(T: np.ndarray, x: torch.Tensor, y: torch.Tensor, z: torch.Tensor):
+    """Apply a 4x4 rigid transform to points given as three coordinate rows."""
+    out = []
+    for i in range(3):
+        r = x * float(T[i, 0])
+        r.add_(y, alpha=float(T[i, 1])).add_(z, alpha=float(T[i, 2])).add_(float(T[i, 3]))
+        out.append(r)
+    return out
 
 
 def pair_flow(scene: Scene, view0: View, view1: View,
               tolerance: float = OCCLUSION_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Exact flow (H,W,2) float32 (u, v) from view0 to view1 and the mask (H,W) uint8 (codes in the module
-    docstring). The views may differ in pose, time, intrinsics and size."""
+    docstring). The views may differ in pose, time, intrinsics and size. Computed in float64."""
     H, W = view0.size
     H1, W1 = view1.size
-    fx, fy, cx, cy = view0.intrinsics
-    fx1, fy1, cx1, cy1 = view1.intrinsics
-    z0 = view0.depth.astype(np.float64)
-    uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-    X0 = np.stack([(uu - cx) / fx * z0, (vv - cy) / fy * z0, z0], axis=-1)
+    fx1, fy1, cx1, cy1 = (float(v) for v in view1.intrinsics)
+    grid = _pixel_grid(H, W, view0.intrinsics)
+    z0 = torch.from_numpy(view0.depth).reshape(-1).double()
+    x0, y0 = grid.rx64 * z0, grid.ry64 * z0
     T_c1_w = np.linalg.inv(view1.T_w_c)
-    T_static = T_c1_w @ view0.T_w_c
-    X1 = X0 @ T_static[:3, :3].T + T_static[:3, 3]
-    moving = view0.owner > 0
-    for k in np.unique(view0.owner[moving]):
-        obj = scene.movers[int(k) - 1]
-        T_k = T_c1_w @ obj.pose(view1.time) @ np.linalg.inv(obj.pose(view0.time)) @ view0.T_w_c
-        sel = view0.owner == k
-        X1[sel] = X0[sel] @ T_k[:3, :3].T + T_k[:3, 3]
-    z1 = X1[..., 2]
-    safe = np.where(np.abs(z1) < 1e-12, 1e-12, z1)
-    u1 = fx1 * X1[..., 0] / safe + cx1
-    v1 = fy1 * X1[..., 1] / safe + cy1
-    flow = np.stack([u1 - uu, v1 - vv], axis=-1).astype(np.float32)
-    mask = np.zeros((H, W), np.uint8)
-    out = (z1 <= 1e-6) | ~((u1 >= 0) & (u1 <= W1 - 1) & (v1 >= 0) & (v1 <= H1 - 1))
-    inside = ~out
-    iu = np.clip(np.rint(np.where(inside, u1, 0)), 0, W1 - 1).astype(np.int64)
-    iv = np.clip(np.rint(np.where(inside, v1, 0)), 0, H1 - 1).astype(np.int64)
-    prim_t = view1.prim[iv, iu]
-    depth_t = view1.depth[iv, iu].astype(np.float64)
-    visible = (prim_t == view0.prim) | (depth_t >= z1 * (1 - tolerance))
-    occluded = inside & ~visible
-    same_object = view1.group[iv, iu] == view0.group
-    mask[occluded & same_object] = MASK_SELF_OCCLUSION
-    mask[occluded & ~same_object] = MASK_CROSS_OCCLUSION
-    mask[out] = MASK_OUT_OF_VIEW
+    x1, y1, z1 = _transform_rows(T_c1_w @ view0.T_w_c, x0, y0, z0)
+    owner = torch.from_numpy(view0.owner).reshape(-1)
+    moving = owner > 0
+    if bool(moving.any()):
+        for k in torch.unique(owner[moving]).tolist():
+            obj = scene.movers[int(k) - 1]
+            T_k = T_c1_w @ obj.pose(view1.time) @ np.linalg.inv(obj.pose(view0.time)) @ view0.T_w_c
+            sel = torch.nonzero(owner == k).squeeze(1)
+            for dst, src in zip((x1, y1, z1), _transform_rows(T_k, x0[sel], y0[sel], z0[sel])):
+                dst[sel] = src
+    safe = torch.where(z1.abs() < 1e-12, torch.full_like(z1, 1e-12), z1)
+    inv = torch.reciprocal(safe)
+    u1 = x1.mul_(inv).mul_(fx1).add_(cx1)
+    v1 = y1.mul_(inv).mul_(fy1).add_(cy1)
+    flow = torch.stack([u1 - grid.u64, v1 - grid.v64], dim=1).float().reshape(H, W, 2).numpy()
+    out = (z1 <= 1e-6) | (u1 < 0) | (u1 > W1 - 1) | (v1 < 0) | (v1 > H1 - 1)
+    iu = torch.round(u1).clamp_(0, W1 - 1).long()
+    iv = torch.round(v1).clamp_(0, H1 - 1).long()
+    target = iv.mul_(W1).add_(iu)
+
+    def at_target(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(a).reshape(-1).index_select(0, target)
+
+    prim0 = torch.from_numpy(view0.prim).reshape(-1)
+    visible = (at_target(view1.prim) == prim0) | (at_target(view1.depth).double() >= z1.mul_(1 - tolerance))
+    occluded = ~(visible | out)
+    same_object = at_target(view1.group) == torch.from_numpy(view0.group).reshape(-1)
+    mask = torch.zeros(H * W, dtype=torch.uint8)
+    mask.masked_fill_(occluded & same_object, MASK_SELF_OCCLUSION)
+    mask.masked_fill_(occluded & ~same_object, MASK_CROSS_OCCLUSION)
+    mask.masked_fill_(out, MASK_OUT_OF_VIEW)
     mask[moving] |= MASK_MOVING
-    return flow, mask
+    return flow, mask.view(H, W).numpy()

@@ -85,7 +85,7 @@ class Lighting:
     sky_zenith: np.ndarray = field(default_factory=lambda: np.array([70.0, 120.0, 210.0]))
     sky_horizon: np.ndarray = field(default_factory=lambda: np.array([200.0, 215.0, 235.0]))
     cloud_tex: int = -1
-    cloud_scale: float = 300.0  # texels per unit of the sky-plane coordinate (direction / elevation)
+    cloud_scale: float = 120.0  # texels per unit of the sky-plane coordinate (direction / elevation)
     exposure: float = 1.0
 
     def to_json(self) -> dict:
@@ -185,7 +185,11 @@ class SceneBuilder:
         rotated by `yaw` about the vertical (or by R). Faces 0..5 = -x, +x, -y (top, since y is down), +y, -z,
         +z. Returns the group id."""
         tex = self.pool.get(kind) if tex is None else tex
-        tpm = texels_per_m if texels_per_m is not None else self.rng.uniform(60, 160)
+        if texels_per_m is None:  # objects: the texture spans about one face (no visible repetition)
+            tpm = TEX_SIZE / (2 * float(np.max(half))) * self.rng.uniform(0.6, 1.0) if kind == "object" \
+                else self.rng.uniform(60, 160)
+        else:
+            tpm = texels_per_m
         group = self.new_group()
         tint = self._tint() if tint is None else tint
         for q in box_faces(np.asarray(centre, float), np.asarray(half, float), rot_y(yaw) if R is None else R,

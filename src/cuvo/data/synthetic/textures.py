@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 TEX_SIZE = 256
 """Edge length of every texture at mip level 0 (texels)."""
@@ -28,8 +29,8 @@ GREY_PHOTOS = ("brick", "grass", "gravel", "camera", "coins", "moon", "page", "t
 
 # which photos suit which surface kind (procedural kinds are mixed into every kind)
 _KIND_PHOTOS = {
-    "ground": ("gravel", "grass", "brick", "moon", "coins"),
-    "floor": ("gravel", "brick", "grass", "coins", "moon"),
+    "ground": ("gravel", "grass", "gravel", "grass", "brick"),
+    "floor": ("gravel", "brick", "grass", "page"),
     "wall": ("brick", "gravel", "page", "text", "cell", "coffee", "moon"),
     "ceiling": ("moon", "gravel", "cell", "page"),
     "object": RGB_PHOTOS + ("brick", "grass", "gravel", "camera", "coins", "page", "text"),
@@ -37,7 +38,7 @@ _KIND_PHOTOS = {
     "facade": ("brick", "gravel", "page", "text", "moon", "coffee", "rocket"),
 }
 _KIND_PROCEDURAL = {
-    "ground": ("noise", "tiles", "noise"),
+    "ground": ("noise", "noise", "tiles"),
     "floor": ("wood", "tiles", "noise"),
     "wall": ("bricks", "noise", "tiles"),
     "ceiling": ("noise", "tiles"),
@@ -81,11 +82,29 @@ def fractal_noise(rng: np.random.Generator, size: int = TEX_SIZE, octaves: int =
     return out / max(float(out.std()), 1e-6)
 
 
+# natural base hues (degrees) and how often they are drawn: greys/concrete, beige/brown, brick red, olive and
+# foliage green, slate blue; saturation stays low except for the occasional painted object
+_HUES = np.array([30.0, 15.0, 5.0, 75.0, 100.0, 210.0, 45.0])
+_HUE_P = np.array([0.25, 0.2, 0.12, 0.12, 0.1, 0.11, 0.1])
+
+
+def natural_colour(rng: np.random.Generator, saturation: tuple[float, float] = (0.05, 0.4),
+                   value: tuple[float, float] = (0.3, 0.9)) -> np.ndarray:
+    """One RGB colour (3,) in [0,255] with a natural hue, low saturation (10 % of draws: strong colours)."""
+    if rng.random() < 0.1:
+        h, sat = rng.uniform(0, 360), rng.uniform(0.4, 0.75)
+    else:
+        h, sat = rng.choice(_HUES, p=_HUE_P) + rng.normal(0, 8), rng.uniform(*saturation)
+    val = rng.uniform(*value)
+    hsv = np.array([[[h / 2 % 180, sat * 255, val * 255]]], np.float32)
+    return cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2RGB)[0, 0].astype(np.float32)
+
+
 def _palette(rng: np.random.Generator, n: int = 3) -> np.ndarray:
-    """n random RGB colours (n,3) in [0,255], around a random hue with muted saturation."""
-    base = rng.uniform(40, 220, size=3)
-    cols = [base + rng.normal(0, 35, size=3) for _ in range(n)]
-    return np.clip(np.array(cols), 5, 250).astype(np.float32)
+    """n related natural colours (n,3) in [0,255]: one base colour and variations in value/saturation."""
+    base = natural_colour(rng)
+    cols = [np.clip(base * rng.uniform(0.6, 1.4) + rng.normal(0, 10, 3), 5, 250) for _ in range(n)]
+    return np.array(cols, np.float32)
 
 
 def _colourise(t: np.ndarray, colours: np.ndarray) -> np.ndarray:
@@ -162,7 +181,7 @@ def _photo_texture(rng: np.random.Generator, name: str, size: int, crop_fraction
     interp = cv2.INTER_AREA if side > size else cv2.INTER_CUBIC
     img = cv2.resize(crop, (size, size), interpolation=interp)
     if name in GREY_PHOTOS:  # tint grey photographs
-        img = img * (_palette(rng, 1)[0] / 128.0)
+        img = img * (natural_colour(rng, value=(0.5, 0.9)) / 160.0)
     else:  # mild colour jitter of colour photographs
         img = img * rng.uniform(0.8, 1.2, size=3).astype(np.float32)
     if rng.random() < 0.5:
@@ -223,73 +242,99 @@ def mip_pyramid(img: np.ndarray) -> list[np.ndarray]:
     return levels
 
 
-def _mirror(i: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
-    """Mirrored-repeat index: ... 1 0 | 0 1 ... S-1 | S-1 ... 0 | 0 ... (period 2S)."""
-    m = torch.remainder(i, 2 * size)
-    return torch.where(m >= size, 2 * size - 1 - m, m)
+_SLOT_W, _SLOT_H = TEX_SIZE * 3 // 2, TEX_SIZE  # one texture's slot: level 0 on the left, levels 1.. stacked
+
+
+def _level_origins(size: int) -> list[tuple[int, int]]:
+    """(x, y) of each mip level inside a texture's slot: level 0 at (0, 0), levels 1, 2, ... stacked in a
+    column of halving squares to the right of level 0 (at x = size)."""
+    origins, y = [(0, 0)], 0
+    s = size // 2
+    while s >= 1:
+        origins.append((size, y))
+        y += s
+        s //= 2
+    return origins
 
 
 @dataclass
 class TextureBank:
-    """Mip-mapped textures packed in one atlas, sampled with trilinear filtering and mirrored repeat."""
+    """Mip-mapped textures packed in one 2D atlas, sampled with trilinear filtering and mirrored repeat.
+
+    Mirrored repeat is applied to the continuous coordinate (a triangle wave of period 2S) followed by
+    clamp-to-edge bilinear filtering, which equals OpenGL's MIRRORED_REPEAT; the bilinear taps of both mip
+    levels are taken by one `grid_sample` call on the atlas, so no tap ever crosses into a neighbouring
+    slot.
+    """
 
     atlas: torch.Tensor
-    """(M,3) float32 texels of all levels of all textures."""
-    base: torch.Tensor
-    """(T,L) int64 offset of level l of texture t in `atlas`."""
+    """(1,3,AH,AW) float32 all levels of all textures, one 1.5S x S slot per texture."""
+    origin: torch.Tensor
+    """(T*L, 2) float32 atlas pixel (x, y) of level l of texture t at row t*L + l."""
     size: int
+    levels: int
     recipes: list[str]
 
     def __post_init__(self):
-        levels = self.base.shape[1]
-        self._level_size = torch.tensor([self.size >> l for l in range(levels)], dtype=torch.int64)
-        self._level_scale = torch.tensor([2.0 ** -l for l in range(levels)], dtype=torch.float32)
+        self._level_size = torch.tensor([float(self.size >> l) for l in range(self.levels)], dtype=torch.float32)
+        self._level_scale = torch.tensor([2.0 ** -l for l in range(self.levels)], dtype=torch.float32)
+        self._ox = self.origin[:, 0].contiguous()
+        self._oy = self.origin[:, 1].contiguous()
 
     @property
-    def levels(self) -> int:
-        return self.base.shape[1]
+    def count(self) -> int:
+        return len(self.origin) // self.levels
 
     @classmethod
     def from_images(cls, images: list[np.ndarray], recipes: list[str] | None = None) -> "TextureBank":
         size = images[0].shape[0]
         if any(im.shape != (size, size, 3) for im in images) or size & (size - 1):
             raise ValueError("textures must all be (S,S,3) with S a power of two")
-        chunks, base, offset = [], [], 0
-        for im in images:
-            row = []
-            for level in mip_pyramid(im):
-                row.append(offset)
-                chunks.append(level.reshape(-1, 3))
-                offset += level.shape[0] * level.shape[1]
-            base.append(row)
-        atlas = torch.from_numpy(np.concatenate(chunks).astype(np.float32))
-        return cls(atlas, torch.tensor(base, dtype=torch.int64), size, list(recipes or [""] * len(images)))
+        T = len(images)
+        cols = int(np.ceil(np.sqrt(T * 2 / 3)))
+        rows = int(np.ceil(T / cols))
+        slot_w, slot_h = size * 3 // 2, size
+        atlas = np.zeros((rows * slot_h, cols * slot_w, 3), np.float32)
+        local = _level_origins(size)
+        origin = []
+        for t, im in enumerate(images):
+            sx, sy = (t % cols) * slot_w, (t // cols) * slot_h
+            for (lx, ly), level in zip(local, mip_pyramid(im)):
+                s = level.shape[0]
+                atlas[sy + ly:sy + ly + s, sx + lx:sx + lx + s] = level
+                origin.append((sx + lx, sy + ly))
+        levels = len(local)
+        return cls(torch.from_numpy(np.ascontiguousarray(atlas.transpose(2, 0, 1)))[None],
+                   torch.tensor(origin, dtype=torch.float32), size, levels, list(recipes or [""] * T))
 
-    def _bilinear(self, tex: torch.Tensor, tu: torch.Tensor, tv: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
-        S = self._level_size[level]
-        scale = self._level_scale[level]
-        x = tu * scale - 0.5
-        y = tv * scale - 0.5
-        x0f, y0f = torch.floor(x), torch.floor(y)
-        fx, fy = (x - x0f).unsqueeze(1), (y - y0f).unsqueeze(1)
-        x0, y0 = x0f.long(), y0f.long()
-        xa, xb = _mirror(x0, S), _mirror(x0 + 1, S)
-        ya, yb = _mirror(y0, S) * S, _mirror(y0 + 1, S) * S
-        b = self.base[tex, level]
-        atlas = self.atlas
-        c00, c01 = atlas[b + ya + xa], atlas[b + ya + xb]
-        c10, c11 = atlas[b + yb + xa], atlas[b + yb + xb]
-        top = c00 + (c01 - c00) * fx
-        bottom = c10 + (c11 - c10) * fx
-        return top + (bottom - top) * fy
+    def _coords(self, row: torch.Tensor, t: torch.Tensor, scale: torch.Tensor, S: torch.Tensor,
+                axis: int) -> torch.Tensor:
+        """Normalised atlas coordinate (P,) of level-0 texel coordinate t at a mip level of size S (P,)."""
+        x = t * scale
+        S2 = S * 2
+        x.sub_(torch.floor_(x / S2).mul_(S2))  # [0, 2S)
+        x.sub_(S).abs_().neg_().add_(S)  # triangle wave into [0, S]
+        x = torch.minimum(x.clamp_min_(0.5), S - 0.5)  # clamp to the edge texel centres
+        extent = self.atlas.shape[3] if axis == 0 else self.atlas.shape[2]
+        o = torch.index_select(self._ox if axis == 0 else self._oy, 0, row)
+        return x.add_(o).mul_(2.0 / extent).sub_(1.0)
 
     def sample(self, tex: torch.Tensor, tu: torch.Tensor, tv: torch.Tensor, lod: torch.Tensor) -> torch.Tensor:
-        """Colours (P,3) of textures `tex` (P,) at level-0 texel coordinates (tu, tv) (P,), level of detail
-        `lod` (P,) (0 = full resolution; fractional levels blend two mip levels)."""
+        """Colours (3,P) float32 (channel first) of textures `tex` (P,) int64 at level-0 texel coordinates
+        (tu, tv) (P,), level of detail `lod` (P,) (0 = full resolution; fractional levels blend two levels)."""
+        P = tex.shape[0]
         lod = lod.clamp(0, self.levels - 1)
         l0 = lod.floor().long()
-        l1 = (l0 + 1).clamp(max=self.levels - 1)
-        w = (lod - l0).unsqueeze(1)
-        c0 = self._bilinear(tex, tu, tv, l0)
-        c1 = self._bilinear(tex, tu, tv, l1)
-        return c0 + (c1 - c0) * w
+        l1 = (l0 + 1).clamp_max_(self.levels - 1)
+        w = lod.sub_(l0)
+        texL = tex * self.levels
+        grid = torch.empty(1, 1, 2 * P, 2, dtype=torch.float32)
+        for k, level in enumerate((l0, l1)):
+            row = texL + level
+            scale = torch.exp2(level.to(torch.float32).neg_())
+            S = scale * float(self.size)
+            grid[0, 0, k * P:(k + 1) * P, 0] = self._coords(row, tu, scale, S, 0)
+            grid[0, 0, k * P:(k + 1) * P, 1] = self._coords(row, tv, scale, S, 1)
+        out = F.grid_sample(self.atlas, grid, mode="bilinear", padding_mode="border", align_corners=False)[0, :, 0]
+        c0, c1 = out[:, :P], out[:, P:]
+        return c0.add_((c1 - c0).mul_(w))

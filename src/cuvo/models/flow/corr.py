@@ -30,13 +30,20 @@ def min_grid_size(levels: int) -> int:
 
 
 def all_pairs_correlation(features1: torch.Tensor, features2: torch.Tensor) -> torch.Tensor:
-    """(B, C, H1, W1), (B, C, H2, W2) -> (B*H1*W1, 1, H2, W2): dot products over C, divided by sqrt(C)."""
+    """(B, C, H1, W1), (B, C, H2, W2) -> (B*H1*W1, 1, H2, W2): dot products over C, divided by sqrt(C).
+
+    When sqrt(C) is a power of two (C = 256 in SEA-RAFT) the division is exact, so it is applied to the
+    (small) features of image 1 instead of the (large) product: the same numbers, one pass less."""
     batch, channels, height1, width1 = features1.shape
     height2, width2 = features2.shape[-2:]
+    norm = math.sqrt(channels)
+    exact_scale = norm == 2.0 ** round(math.log2(norm))
+    if exact_scale:
+        features1 = features1 / norm
     queries = features1.reshape(batch, 1, channels, height1 * width1).transpose(2, 3)
     keys = features2.reshape(batch, 1, channels, height2 * width2)
-    corr = queries @ keys
-    return corr.reshape(batch * height1 * width1, 1, height2, width2) / math.sqrt(channels)
+    corr = (queries @ keys).reshape(batch * height1 * width1, 1, height2, width2)
+    return corr if exact_scale else corr / norm
 
 
 def bilinear_sample(maps: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,198 @@
+"""SEA-RAFT speed: FLOPs per pair, time per pair against the machine's matmul peak, sequence mode, GPU FPS.
+
+    .venv/bin/python benchmarks/bench_searaft.py                       # CPU, S, 448x640, 4 iterations
+    .venv/bin/python benchmarks/bench_searaft.py --device cuda --batch-sizes 1 8 --amp bf16
+    .venv/bin/python benchmarks/bench_searaft.py --quick               # small size, 1 repeat (smoke test)
+
+Reported:
+- FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (convolutions, matmuls; 2 per MAC);
+- time per pair (best of `--repeats`) and achieved GFLOP/s as a fraction of `measure_matmul_peak_gflops`
+  (measured before and after the model runs, the higher one is used);
+- sequence mode: time per produced flow over `--seq-frames` frames, as a fraction of the pairwise time;
+- on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
+
+The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
+interleaved so that load from other processes affects both alike. Run with `--json PATH` to keep the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from peak import measure_matmul_peak_gflops  # noqa: E402
+
+from cuvo.models.flow import SEARAFT, sequence_flows  # noqa: E402
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    parser.add_argument("--variant", default="S", choices=["S", "M"])
+    parser.add_argument("--height", type=int, default=448)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--iters", type=int, default=4)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seq-frames", type=int, default=5, help="frames per sequence-mode run (0 = skip)")
+    parser.add_argument("--threads", type=int, default=None, help="CPU intra-op threads (default: torch's)")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 8], help="CUDA FPS/memory batch sizes")
+    parser.add_argument("--amp", choices=["none", "bf16", "fp16"], default="none", help="CUDA autocast dtype")
+    parser.add_argument("--channels-last", action="store_true", help="channels-last weights and inputs")
+    parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
+    parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    return parser.parse_args(argv)
+
+
+def synchronize(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def timed(fn, device) -> float:
+    synchronize(device)
+    start = time.perf_counter()
+    fn()
+    synchronize(device)
+    return time.perf_counter() - start
+
+
+def frames_for(count: int, batch: int, height: int, width: int, device, memory_format) -> list[torch.Tensor]:
+    """`count` random (batch, 3, H, W) frames in [0, 255] on `device`."""
+    generator = torch.Generator().manual_seed(0)
+    frames = torch.rand(count, batch, 3, height, width, generator=generator) * 255
+    return [f.to(device).contiguous(memory_format=memory_format or torch.contiguous_format) for f in frames]
+
+
+def count_flops(model, image1, image2, iters) -> tuple[int, dict]:
+    counter = FlopCounterMode(display=False)
+    with counter:
+        model(image1, image2, iters=iters)
+    per_module = {
+        name.split(".", 1)[1]: sum(ops.values())
+        for name, ops in counter.get_flop_counts().items()
+        if name.count(".") == 1
+    }
+    total = counter.get_total_flops()
+    per_module["correlation"] = total - sum(per_module.values())  # the all-pairs matmuls, outside submodules
+    return total, per_module
+
+
+def main(argv=None) -> dict:
+    args = parse_args(argv)
+    if args.quick:
+        args.height, args.width, args.repeats, args.seq_frames = 128, 160, 1, 3
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("--device cuda: no CUDA device is available on this machine")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    memory_format = torch.channels_last if args.channels_last else None
+    model = SEARAFT(args.variant).eval().to(device)
+    if memory_format is not None:
+        model = model.to(memory_format=memory_format)
+    amp_dtype = {"none": None, "bf16": torch.bfloat16, "fp16": torch.float16}[args.amp]
+    autocast = (lambda: torch.autocast(device.type, dtype=amp_dtype)) if amp_dtype else nullcontext
+
+    results = {
+        "variant": args.variant,
+        "size": [args.height, args.width],
+        "iters": args.iters,
+        "device": str(device) if device.type == "cpu" else torch.cuda.get_device_name(device),
+        "cpu": platform.processor() or platform.machine(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "channels_last": bool(args.channels_last),
+        "amp": args.amp,
+    }
+    frames = frames_for(max(args.seq_frames, 2), 1, args.height, args.width, device, memory_format)
+    image1, image2 = frames[0], frames[1]
+
+    with torch.inference_mode():
+        flops, per_module = count_flops(model, image1, image2, args.iters)
+        results["gflops_per_pair"] = flops / 1e9
+        results["gflops_per_module"] = {k: v / 1e9 for k, v in per_module.items()}
+        peak_dtype = amp_dtype if amp_dtype is not None else torch.float32
+        peak_before = measure_matmul_peak_gflops(dtype=peak_dtype, device=device)
+
+        with autocast():
+            model(image1, image2, iters=args.iters)  # warm-up
+            pair_times, sequence_times = [], []
+            for _ in range(args.repeats):
+                pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device))
+                if args.seq_frames >= 2:
+                    sequence_times.append(
+                        timed(lambda: sequence_flows(model, frames, iters=args.iters), device)
+                        / (args.seq_frames - 1)
+                    )
+        peak_after = measure_matmul_peak_gflops(dtype=peak_dtype, device=device)
+
+        peak = max(peak_before, peak_after)
+        pair_time = min(pair_times)
+        results.update(
+            peak_gflops=peak,
+            peak_gflops_before_after=[peak_before, peak_after],
+            pair_seconds=pair_time,
+            pair_seconds_all=pair_times,
+            achieved_gflops=flops / pair_time / 1e9,
+            fraction_of_peak=flops / pair_time / 1e9 / peak,
+        )
+        if sequence_times:
+            per_flow = min(sequence_times)
+            results.update(
+                sequence_frames=args.seq_frames,
+                sequence_seconds_per_flow=per_flow,
+                sequence_seconds_all=sequence_times,
+                sequence_vs_pairwise=per_flow / pair_time,
+            )
+
+        if device.type == "cuda":
+            results["cuda"] = {}
+            for batch in args.batch_sizes:
+                batch_frames = frames_for(2, batch, args.height, args.width, device, memory_format)
+                torch.cuda.empty_cache()
+                torch.cuda.reset_peak_memory_stats(device)
+                with autocast():
+                    model(batch_frames[0], batch_frames[1], iters=args.iters)
+                    best = min(
+                        timed(lambda: model(batch_frames[0], batch_frames[1], iters=args.iters), device)
+                        for _ in range(max(args.repeats, 5))
+                    )
+                results["cuda"][f"batch{batch}"] = {
+                    "seconds_per_batch": best,
+                    "fps_pairs": batch / best,
+                    "peak_memory_gib": torch.cuda.max_memory_allocated(device) / 2**30,
+                }
+
+    report(results)
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=2))
+    return results
+
+
+def report(r: dict) -> None:
+    print(f"SEA-RAFT-{r['variant']} {r['size'][0]}x{r['size'][1]}, {r['iters']} iterations, {r['device']}, "
+          f"{r['threads']} threads, torch {r['torch']}, channels_last={r['channels_last']}, amp={r['amp']}")
+    print(f"  FLOPs per pair          {r['gflops_per_pair']:8.1f} G  "
+          + ", ".join(f"{k} {v:.1f}" for k, v in r["gflops_per_module"].items()))
+    print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (before/after: "
+          f"{r['peak_gflops_before_after'][0]:.1f}/{r['peak_gflops_before_after'][1]:.1f})")
+    print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
+          f"{100 * r['fraction_of_peak']:.1f} % of peak")
+    if "sequence_seconds_per_flow" in r:
+        print(f"  sequence mode per flow  {r['sequence_seconds_per_flow']:8.3f} s   -> "
+              f"{r['sequence_vs_pairwise']:.3f} x pairwise ({r['sequence_frames']} frames)")
+    for name, c in r.get("cuda", {}).items():
+        print(f"  {name:22s}  {c['fps_pairs']:8.1f} pairs/s, peak memory {c['peak_memory_gib']:.2f} GiB")
+
+
+if __name__ == "__main__":
+    main()

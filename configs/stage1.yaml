@@ -1,0 +1,64 @@
+# Stage 1 of the paper (§IV-A, Fig. 8): TartanVO's pose network on TartanAir ground-truth flow, with the
+# flow-level analogy augmentation (reversal + horizontal mirror + rotation) and the analogous loss.
+# AdamW (0.9, 0.999), lr 1e-4, batch 200, 200 epochs, MultiStepLR x0.2 at epochs 60 and 100.
+# Flow is centre-cropped to the 448x640 network input; the pose network sees 112x160.
+# Usage: cuvo train --config configs/stage1.yaml data.train.root=/data/tartanair   (or set CUVO_DATA_ROOT)
+description: "paper stage 1: pose network on TartanAir GT flow, full analogy augmentation + analogous loss"
+schema_version: 1
+name: stage1
+stage: 1
+seed: 0
+output_dir: runs
+data:
+  train:
+    source: tartanair
+    root: null                 # CUVO_DATA_ROOT
+    # The paper trains on "TartanAir training scenes 1-32" (its Appendix F, not in the text we have); we
+    # use every trajectory except the held-out P001 ones below.
+    exclude: ["*/Easy/P001", "*/Hard/P001"]
+    pairs: 270000              # the paper's largest subset (Fig. 10 / Table VIII)
+    size: [448, 640]
+  val:
+    source: tartanair
+    root: null
+    sequences: ["*/Easy/P001", "*/Hard/P001"]
+    pairs: 2000
+    size: [448, 640]
+  val_sequences:
+    source: tartanair
+    root: null
+    sequences: ["*/Easy/P001"]
+    size: [448, 640]
+  val_sequence_count: 2
+  num_workers: 8
+  prefetch_factor: 4
+model:
+  pose: {use_context: false, use_uncertainty: false}   # the baseline = TartanVO's VOFlowRes
+  network_size: [448, 640]
+augment:
+  strategy: full
+  loss_mode: analogous
+  weights: [1.0, 1.0, 1.0, 1.0]   # λ0 (original), λ reversal, λ h-mirror, λ rotation
+  reversal_mode: exact
+  rotation_angles: []             # uniform in [0°, 360°) as in the paper
+loss: {eps: 1.0e-6, trans_weight: 1.0, rot_weight: 1.0}
+optim:
+  lr: 1.0e-4
+  betas: [0.9, 0.999]
+  weight_decay: 0.01
+  milestones: [60, 100]
+  gamma: 0.2
+  milestone_unit: epoch
+  grad_clip: 10.0
+trainer:
+  epochs: 200
+  batch_size: 200
+  device: auto
+  amp: auto
+  log_every: 50
+  val_every: 2000
+  ckpt_every: 2000
+  keep_checkpoints: 2
+validation:
+  batch_size: 200
+  ate: true

@@ -1,0 +1,14 @@
+# Table VIII / Fig. 10, row "Random Rotation", 27k training pairs: stage 1 (pose network on TartanAir
+# ground-truth flow) with the paper's stage-1 hyperparameters (see ../stage1.yaml).
+# Without the analogous loss: every view gets its own optimizer step (the paper's "separate
+# gradients"); augment.loss_mode=random gives classic random augmentation instead.
+description: "Table VIII: Random Rotation, 27k pairs (stage 1)"
+extends: ../stage1.yaml
+name: table8_rotation_27k
+data:
+  train:
+    pairs: 27000
+augment:
+  strategy: rotation
+  loss_mode: separate
+  weights: [1.0, 1.0]

@@ -1,0 +1,82 @@
+"""`cuvo profile`: parameters, FLOPs, latency, FPS and peak memory of the flow network, the pose network and
+the whole CUVO model, in the layout of the paper's Table V (markdown table + JSON)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from cuvo.errors import UserError
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def register(subparsers) -> None:
+    from cuvo.cli.run_cmd import parse_size
+    from cuvo.models.pose.config import VARIANTS
+
+    p = subparsers.add_parser(
+        "profile",
+        help="parameters, FLOPs, latency/FPS and peak memory per sub-network (paper Table V)",
+        description=("Profile CUVO's flow network, pose network and the whole model at the paper's sizes "
+                     "(448x640 flow input, 112x160 pose input): parameters, FLOPs (torch.utils.flop_counter), "
+                     "latency, FPS and peak memory, as a table in Table V's layout and as JSON. Weights do not "
+                     "change the cost, so a random model is used unless --weights is given."),
+    )
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
+    p.add_argument("--variant", choices=VARIANTS, default="full", help="CUVO variant (Table VI; default full)")
+    p.add_argument("--flow-variant", choices=("S", "M"), default="S", help="SEA-RAFT variant (default S)")
+    p.add_argument("--weights", default=None, metavar="NAME|PATH", help="profile this checkpoint instead of a random model")
+    p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW", help="flow-network input (default 448x640)")
+    p.add_argument("--batch", type=int, default=1, help="pairs per forward (default 1; latency is per pair)")
+    p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
+    p.add_argument("--warmup", type=_nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
+    p.add_argument("--repeats", type=_nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
+    amp = p.add_mutually_exclusive_group()
+    amp.add_argument("--amp", dest="amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
+    amp.add_argument("--no-amp", dest="amp", action="store_false", help="float32")
+    p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for PyTorch")
+    p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import torch
+
+    from cuvo.report.profile import format_table, profile_model
+    from cuvo.weights.bundled import load_cuvo
+
+    if args.batch < 1:
+        raise UserError(f"--batch must be >= 1, got {args.batch}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.weights:
+        model = load_cuvo(args.weights)
+    else:
+        from cuvo.models.cuvo import CUVOConfig
+
+        model = load_cuvo("random", config=CUVOConfig(variant=args.variant, flow_variant=args.flow_variant))
+    from cuvo.vo.runner import check_network_size
+
+    check_network_size(model, args.size)
+    report = profile_model(model, device=args.device, size=args.size, batch=args.batch, warmup=args.warmup,
+                           repeats=args.repeats, flow_iters=args.flow_iters, amp=args.amp,
+                           measure_memory=not args.no_memory)
+    print(format_table(report))
+    if args.json:
+        path = Path(args.json)
+        try:
+            path.write_text(report.to_json() + "\n")
+        except OSError as exc:
+            raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        print(f"json -> {path}")
+    return 0

@@ -1,0 +1,315 @@
+"""`cuvo run`: monocular frames (image folder, video, or DATASET:SEQUENCE) -> trajectory, uncertainty, plot.
+
+Writes into `--out`: `trajectory.txt` (TUM or KITTI, one line per frame, flushed as it goes, so an interrupted
+run keeps what it did), `uncertainty.txt`, `run.json` and `trajectory.png`. See docs/runner.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from cuvo.errors import UserError
+
+DEFAULT_OUT = "cuvo-out"
+OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
+"""The options that say how the input was opened (kept in run.json so reports can reopen it)."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """"448x640" -> (448, 640)."""
+    parts = str(text).lower().replace("*", "x").split("x")
+    try:
+        h, w = (int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HxW such as 448x640, got {text!r}") from None
+    if h < 1 or w < 1:
+        raise argparse.ArgumentTypeError(f"expected positive HxW, got {text!r}")
+    return h, w
+
+
+def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None = "cuvo_synthetic") -> None:
+    """--weights / --flow-weights / --device and friends, shared by run, demo and profile."""
+    p.add_argument("--weights", default=default_weights, metavar="NAME|PATH",
+                   help="bundled weights name (default: %(default)s) or a CUVO checkpoint (.safetensors)")
+    p.add_argument("--flow-weights", default=None, metavar="PATH",
+                   help="official SEA-RAFT weights (.pth or HF model.safetensors) replacing the checkpoint's flow network")
+    p.add_argument("--weights-sha256", default=None, metavar="HEX", help="refuse a --weights file with another sha256")
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
+    p.add_argument("--threads", type=_positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
+    p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
+
+
+def build_model(args):
+    """The CUVO model from --weights/--flow-weights (with --variant for `random`)."""
+    import torch
+
+    from cuvo.weights.bundled import RANDOM, load_cuvo
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = None
+    if getattr(args, "variant", None):
+        from cuvo.models.cuvo import CUVOConfig
+
+        if str(args.weights) != RANDOM:
+            raise UserError("--variant only applies to --weights random (a checkpoint stores its own variant)")
+        config = CUVOConfig(variant=args.variant)
+    return load_cuvo(args.weights, flow_weights=args.flow_weights, expected_sha256=args.weights_sha256, config=config)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run monocular VO on an image folder, a video or a dataset sequence",
+        description=(
+            "Run CUVO on monocular frames and write the camera trajectory (TUM or KITTI), the per-frame "
+            "uncertainty, run.json and a plot. The trajectory is written frame by frame, so an interrupted run "
+            "keeps every pose it computed. Monocular translation is up to scale: see --scale."
+        ),
+    )
+    p.add_argument("--input", required=True, metavar="DIR|VIDEO|DATASET:SEQUENCE",
+                   help="an image folder, a video file, or e.g. kitti:06 / tum:rgbd_dataset_freiburg1_desk "
+                        "(dataset root from --root, the config or CUVO_DATA_ROOT)")
+    cam = p.add_mutually_exclusive_group()
+    cam.add_argument("--intrinsics", metavar="FX,FY,CX,CY", default=None,
+                     help="pinhole intrinsics of the input frames, in pixels (optionally followed by k1,k2,p1,p2[,k3])")
+    cam.add_argument("--camera", metavar="FILE", default=None, help="intrinsics file (YAML/JSON/text, EuRoC sensor.yaml)")
+    add_model_arguments(p)
+    p.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT}/<sequence>)")
+    p.add_argument("--format", choices=("tum", "kitti"), default="tum", help="trajectory file format (default: tum)")
+    p.add_argument("--scale", default="unit", metavar="unit|raw|fixed:S|gt",
+                   help="scale of each monocular step: unit length (default), as predicted (raw), S metres "
+                        "(fixed:S), or the ground-truth step length (gt, TartanVO's protocol; needs ground truth)")
+    p.add_argument("--gt", default=None, metavar="FILE", help="ground-truth trajectory (for --scale gt and the plot)")
+    p.add_argument("--gt-format", default=None, help="format of --gt (default: guessed)")
+    p.add_argument("--root", default=None, metavar="DIR", help="dataset root for DATASET:SEQUENCE inputs")
+    p.add_argument("--fps", type=_positive_float, default=None, help="frame rate of an image folder (t = index / fps)")
+    p.add_argument("--timestamps", default=None, metavar="FILE", help="timestamps file of an image folder (one per frame)")
+    p.add_argument("--max-frames", type=_positive_int, default=None, metavar="N", help="stop after N frames")
+    p.add_argument("--skip-bad", action="store_true", help="leave out frames that do not decode (default: stop with an error)")
+    p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW",
+                   help="network input size (default 448x640, the paper's)")
+    p.add_argument("--batch-size", type=_positive_int, default=4, help="pairs per batch (default 4)")
+    p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
+    p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
+    p.add_argument("--fsync", action="store_true", help="fsync the files after every frame (survives power loss)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+# -- inputs --------------------------------------------------------------------------------------------
+
+
+def _camera_option(args):
+    from cuvo.data.cameras import parse_intrinsics, read_intrinsics_file
+
+    if args.intrinsics is not None:
+        try:
+            return parse_intrinsics(args.intrinsics)
+        except UserError as exc:
+            raise UserError(f"--intrinsics: {str(exc).removeprefix('intrinsics ')}") from None
+    if args.camera is not None:
+        return read_intrinsics_file(args.camera)
+    return None
+
+
+def open_input(args):
+    """The `FrameSequence` for --input (folder, video, or DATASET:SEQUENCE)."""
+    from cuvo.data import registry
+
+    spec = str(args.input)
+    path = Path(spec)
+    camera = _camera_option(args)
+    if path.is_dir():
+        from cuvo.data import folder
+
+        return folder.open_sequence(path, camera=camera, fps=args.fps, timestamps=args.timestamps,
+                                    ground_truth=args.gt, ground_truth_format=args.gt_format, skip_bad=args.skip_bad)
+    if path.is_file():
+        from cuvo.data import video
+
+        if args.timestamps is not None:
+            raise UserError("--timestamps applies to image folders; a video has its own frame times (or use --fps)")
+        return video.open_sequence(path, camera=camera, fps=args.fps, max_frames=args.max_frames,
+                                   skip_bad=args.skip_bad)
+    if ":" in spec:
+        dataset, _, sequence = spec.partition(":")
+        if dataset.lower() in registry.ADAPTERS or dataset.lower() in registry.ALIASES:
+            from cuvo.data.roots import dataset_root
+
+            options = {}
+            if args.skip_bad:
+                options["skip_bad"] = True
+            if camera is not None:
+                raise UserError("--intrinsics/--camera do not apply to a dataset sequence (it has its own calibration)")
+            root = dataset_root(registry.get_adapter(dataset).NAME, args.root)
+            return registry.open_sequence(dataset, root, sequence or None, **options)
+    raise UserError(f"--input {spec}: no such folder or file, and not DATASET:SEQUENCE "
+                    f"(datasets: {', '.join(registry.dataset_names())})")
+
+
+def _ground_truth(args, sequence):
+    """The ground truth as a Trajectory: --gt FILE, or the dataset's own; None without."""
+    if args.gt is not None and sequence.poses is None:
+        from cuvo.trajectory.protocols import load_trajectory
+
+        return load_trajectory(args.gt, args.gt_format)[0]
+    return sequence.ground_truth if sequence.has_ground_truth else None
+
+
+def _frame_aligned_gt(sequence, gt, n_frames: int):
+    """(N,4,4) ground-truth poses for the first `n_frames` frames (needed by --scale gt)."""
+    import numpy as np
+
+    if sequence.poses is not None:
+        poses = sequence.poses[:n_frames]
+        if not np.isfinite(poses).all():
+            raise UserError("--scale gt: some frames have no ground-truth pose")
+        return poses
+    if gt is None or len(gt) < n_frames:
+        have = 0 if gt is None else len(gt)
+        raise UserError(f"--scale gt needs one ground-truth pose per frame ({n_frames} frames, {have} poses); pass --gt")
+    return np.asarray(gt.T_w_c)[:n_frames]
+
+
+# -- run -------------------------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from cuvo.vo.runner import VORunner
+    from cuvo.vo.scale import parse_scale
+    from cuvo.vo.writer import RunWriter, check_output_dir
+
+    sequence = open_input(args)
+    n_frames = len(sequence) if args.max_frames is None else min(len(sequence), args.max_frames)
+    if n_frames < 2:
+        raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
+    out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / _safe_name(sequence.name)
+    check_output_dir(out_dir)  # fail before loading the model
+    gt = _ground_truth(args, sequence)
+    scale_spec = args.scale
+    scale = parse_scale(scale_spec, _frame_aligned_gt(sequence, gt, n_frames)
+                        if str(scale_spec).strip().lower() in ("gt", "ground-truth", "gt-scale") else None)
+
+    model = build_model(args)
+    runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=args.size,
+                      batch_size=args.batch_size, flow_iters=args.flow_iters)
+    metadata = {
+        "command": "cuvo run",
+        "input": str(args.input),
+        "dataset": sequence.dataset,
+        "sequence": sequence.name,
+        "intrinsics": [float(v) for v in sequence.intrinsics],
+        "image_size": list(sequence.image_size),
+        "network_size": list(runner.size),
+        "scale": scale.describe(),
+        "weights": getattr(model, "weights_info", {"source": str(args.weights)}),
+        "variant": model.config.variant,
+        "flow_iters": runner.flow_iters,
+        "device": str(runner.device),
+        "batch_size": runner.batch_size,
+        "timestamps": sequence.meta.get("timestamps"),
+        "ground_truth": str(args.gt) if args.gt else (str(sequence.ground_truth_path)
+                                                      if getattr(sequence, "ground_truth_path", None) else None),
+        "open_args": {k: _absolute(getattr(args, k)) for k in OPEN_ARGS},
+    }
+    progress = _progress(n_frames, args.no_progress)
+    with RunWriter(out_dir, fmt=args.format, metadata=metadata, fsync=args.fsync) as writer:
+        try:
+            result = runner.run(sequence.frames(), writer=writer, progress=progress.update,
+                                max_frames=args.max_frames)
+        finally:
+            progress.close()
+        writer.metadata.update(seconds=round(result.seconds, 3), model_seconds=round(result.model_seconds, 3),
+                               fps=round(result.frames / result.seconds, 4) if result.seconds > 0 else None)
+
+    print(f"{result.frames} poses -> {writer.trajectory_path} ({args.format}), uncertainty -> "
+          f"{writer.uncertainty_path}, {result.seconds:.1f} s ({result.frames / max(result.seconds, 1e-9):.2f} frames/s)")
+    est = result.trajectory
+    if gt is not None:
+        try:
+            from cuvo.report.figures import align_to_ground_truth
+
+            _, _, rmse = align_to_ground_truth(est, gt, "sim3")
+            print(f"ATE (sim3, {len(est)} poses) against the ground truth: {rmse:.4f} m")
+        except UserError as exc:
+            print(f"no ATE: {exc}", file=sys.stderr)
+    if not args.no_plot:
+        from cuvo.report.figures import plot_trajectories
+
+        plot_path = out_dir / "trajectory.png"
+        try:
+            plot_trajectories(plot_path, {"CUVO": est}, gt, protocol="sim3",
+                              title=f"{sequence.name}: {len(est)} poses, scale {scale.describe()}"
+                                    + (" (aligned sim3 to ground truth)" if gt is not None else ""))
+        except UserError as exc:
+            if gt is None:
+                raise
+            print(f"plot without ground truth ({exc})", file=sys.stderr)
+            plot_trajectories(plot_path, {"CUVO": est}, None)
+        print(f"plot -> {plot_path}")
+    return 0
+
+
+def _absolute(value):
+    """An option value that names an existing file or folder -> its absolute path (so run.json can be reused
+    from another working directory); anything else unchanged."""
+    if isinstance(value, str) and value and Path(value).exists():
+        return str(Path(value).resolve())
+    return value
+
+
+def _safe_name(name: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))
+    return keep or "sequence"
+
+
+class _NoProgress:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, disabled: bool):
+    if disabled:
+        return _NoProgress()
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="frame", desc="cuvo run", file=sys.stderr, dynamic_ncols=True)

@@ -1,0 +1,265 @@
+"""Stage-1 flow-only sampler: random depth + random camera motion + random intrinsics -> exact rigid flow.
+
+`FlowSampler(size=(448, 640), length=N, seed=S, motion="tartanair" | "kitti")` is a torch `Dataset` that
+never touches the disk: item i is a `PairSample` (image0 = image1 = None) drawn deterministically from
+(seed, i) (`numpy.random.SeedSequence([seed, i])`), so it is reproducible in any worker and any order.
+
+Depth field of frame 0 (inverse depth w = 1/z is composed, which makes planes affine in the pixel grid):
+- a convex cell of planes around the camera: `room` (six walls of a box), `canyon` (ground + two walls),
+  `open` (ground only), `planes` (1-5 random planes at 1-30 m) — a ray's depth is that of the nearest
+  plane it leaves the cell through, i.e. w = max_k (n_k . r) / d_k; rays that leave through no plane see
+  the sky at `SKY_DEPTH` (1000 m);
+- or a `smooth` field: log-depth = a random smooth surface (1-40 m);
+- plus 0-6 boxes in view (z-buffered, the renderer's rectangle rasteriser), and a smooth multiplicative
+  depth perturbation (separable and a product term) on half of the samples.
+Motion `T_c0_c1` (OpenCV camera frame):
+- `tartanair`: translation magnitude U(0, 0.3) m along normalise(N(0, I) + (0, 0, 1)) (any direction,
+  forward-biased); rotation vector per axis N(0, 1.2 deg) clipped to +-5 deg (TartanVO's pose_std is 0.13 m
+  and 0.013 rad ~ 0.75 deg per axis);
+- `kitti`: forward t_z U(0.5, 1.5) m, t_x N(0, 0.03), t_y N(0, 0.02) m; yaw (about y) N(0, 1.5 deg) clipped
+  to +-6 deg, pitch and roll N(0, 0.25 deg); outdoor layouts (canyon, open) at a camera height 1.4-1.9 m.
+Intrinsics: fx = fy = U(0.7, 1.5) * W/2 (horizontal field of view 67-110 deg; TartanAir's 320 at W=640 is
+1.0, KITTI resized to 640 wide ~1.16), cx = W/2 + N(0, 0.02 W), cy = H/2 + N(0, 0.02 H) (clipped to
++-5 %), or fixed ones.
+Flow = projection in camera 1 of the back-projected pixels minus the pixel grid (exact, float32);
+valid = the point is in front of camera 1 and lands inside image 1 (occlusion is not tested unless
+`occlusion=True`, which z-buffers the moved points onto the target grid: nearest pixel, 2 % tolerance).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from cuvo.data.sample import PairSample
+from cuvo.data.synthetic.render import SKY_DEPTH, rasterize
+from cuvo.data.synthetic.scene import QuadSet, box_faces
+from cuvo.data.synthetic.trajectories import euler_to_matrix
+
+MOTIONS = ("tartanair", "kitti")
+LAYOUTS = ("room", "canyon", "open", "planes", "smooth")
+_LAYOUT_P = {"tartanair": (0.3, 0.2, 0.15, 0.25, 0.1), "kitti": (0.0, 0.65, 0.35, 0.0, 0.0)}
+
+
+def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(r))
+    if theta < 1e-12:
+        return np.eye(3)
+    k = r / theta
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+
+
+def sample_motion(rng: np.random.Generator, motion: str) -> np.ndarray:
+    """A random pair motion `T_c0_c1` (4,4) float64 (OpenCV frame) from the named distribution."""
+    T = np.eye(4)
+    if motion == "tartanair":
+        d = rng.standard_normal(3) + np.array([0.0, 0.0, 1.0])
+        d /= max(np.linalg.norm(d), 1e-9)
+        T[:3, 3] = d * rng.uniform(0.0, 0.3)
+        r = np.clip(rng.normal(0, np.radians(1.2), 3), -np.radians(5), np.radians(5))
+    elif motion == "kitti":
+        T[:3, 3] = [rng.normal(0, 0.03), rng.normal(0, 0.02), rng.uniform(0.5, 1.5)]
+        r = np.array([rng.normal(0, np.radians(0.25)), np.clip(rng.normal(0, np.radians(1.5)), -np.radians(6),
+                                                                np.radians(6)), rng.normal(0, np.radians(0.25))])
+    else:
+        raise ValueError(f"unknown motion {motion!r}; expected one of {MOTIONS}")
+    T[:3, :3] = _rotvec_to_matrix(r)
+    return T
+
+
+def sample_intrinsics(rng: np.random.Generator, H: int, W: int) -> np.ndarray:
+    f = rng.uniform(0.7, 1.5) * W / 2
+    cx = W / 2 + np.clip(rng.normal(0, 0.02 * W), -0.05 * W, 0.05 * W)
+    cy = H / 2 + np.clip(rng.normal(0, 0.02 * H), -0.05 * H, 0.05 * H)
+    return np.array([f, f, cx, cy], np.float64)
+
+
+def _smooth_1d(rng: np.random.Generator, n: int, knots: int) -> torch.Tensor:
+    """(n,) smooth random curve with unit-ish amplitude (cubic interpolation of random knots)."""
+    import cv2
+
+    k = rng.standard_normal((knots, 1)).astype(np.float32)
+    return torch.from_numpy(cv2.resize(k, (1, n), interpolation=cv2.INTER_CUBIC)[:, 0].copy())
+
+
+def _cell_planes(rng: np.random.Generator, layout: str, motion: str) -> list[tuple[np.ndarray, float]]:
+    """Planes (outward unit normal n in the scene frame (y down), distance d > 0 from the camera)."""
+    planes = []
+    if layout == "room":
+        half = rng.uniform([1.5, 1.2, 1.5], [6.0, 2.5, 12.0])
+        pos = rng.uniform(-half + 0.5, half - 0.5)
+        for axis in range(3):
+            for sign in (-1.0, 1.0):
+                n = np.zeros(3)
+                n[axis] = sign
+                planes.append((n, float(half[axis] - sign * pos[axis])))
+    elif layout in ("canyon", "open"):
+        h = rng.uniform(1.4, 1.9) if motion == "kitti" else rng.uniform(0.5, 3.0)
+        planes.append((np.array([0.0, 1.0, 0.0]), h))  # ground below (y down)
+        if layout == "canyon":
+            for sign in (-1.0, 1.0):
+                yaw = rng.normal(0, np.radians(5))
+                planes.append((np.array([sign * np.cos(yaw), 0.0, np.sin(yaw)]), float(rng.uniform(3, 15))))
+    elif layout == "planes":
+        for _ in range(int(rng.integers(1, 6))):
+            n = rng.standard_normal(3)
+            n /= np.linalg.norm(n)
+            planes.append((n, float(np.exp(rng.uniform(np.log(1.0), np.log(30.0))))))
+    return planes
+
+
+class FlowSampler(Dataset):
+    """Random exact ground-truth flow pairs for stage-1 training (see the module docstring).
+
+    Args:
+        size: (H, W) of the flow.
+        length: number of items.
+        seed: base seed; item i depends only on (seed, i).
+        motion: "tartanair" or "kitti" motion and scene distribution.
+        intrinsics: None (random per item) or fixed (fx, fy, cx, cy).
+        occlusion: also mark occluded pixels invalid (slower).
+        max_boxes: upper bound of the number of boxes per depth field.
+    """
+
+    def __init__(self, size: tuple[int, int] = (448, 640), length: int = 10000, seed: int = 0,
+                 motion: str = "tartanair", intrinsics=None, occlusion: bool = False, max_boxes: int = 6):
+        H, W = (int(s) for s in size)
+        if H < 1 or W < 1:
+            raise ValueError(f"size must be positive, got {size}")
+        if length < 0:
+            raise ValueError(f"length must be >= 0, got {length}")
+        if motion not in MOTIONS:
+            raise ValueError(f"unknown motion {motion!r}; expected one of {MOTIONS}")
+        self.size = (H, W)
+        self.length = int(length)
+        self.seed = int(seed)
+        self.motion = motion
+        self.intrinsics = None if intrinsics is None else np.asarray(intrinsics, np.float64).reshape(4)
+        self.occlusion = bool(occlusion)
+        self.max_boxes = int(max_boxes)
+        self._u = torch.arange(W, dtype=torch.float32)
+        self._v = torch.arange(H, dtype=torch.float32)
+
+    def __len__(self) -> int:
+        return self.length
+
+    def rng(self, index: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence([self.seed, int(index)]))
+
+    def __getitem__(self, index: int) -> PairSample:
+        if not -self.length <= index < self.length:
+            raise IndexError(f"index {index} out of range for FlowSampler of length {self.length}")
+        index = int(index) % self.length
+        rng = self.rng(index)
+        H, W = self.size
+        intr = sample_intrinsics(rng, H, W) if self.intrinsics is None else self.intrinsics.copy()
+        T = sample_motion(rng, self.motion)
+        w, layout = self._inverse_depth(rng, intr)
+        flow, valid = self._flow(w, intr, T)
+        depth = torch.reciprocal(w)
+        if self.occlusion:
+            valid &= self._visible(flow, depth, T, intr)
+        meta = {"dataset": "flow_sampler", "index": index, "seed": self.seed, "motion": self.motion,
+                "layout": layout}
+        return PairSample(image0=None, image1=None, intrinsics=torch.from_numpy(intr), T_c0_c1=torch.from_numpy(T),
+                          flow=flow, valid=valid, depth0=depth, dynamic=torch.zeros(H, W, dtype=torch.bool),
+                          meta=meta)
+
+    # -------------------------------------------------------------------------------------------- depth
+    def _inverse_depth(self, rng: np.random.Generator, intr: np.ndarray) -> tuple[torch.Tensor, str]:
+        H, W = self.size
+        fx, fy, cx, cy = intr
+        xs = (self._u - float(cx)) / float(fx)
+        ys = (self._v - float(cy)) / float(fy)
+        layout = str(rng.choice(LAYOUTS, p=_LAYOUT_P[self.motion]))
+        # camera orientation in the scene
+        if self.motion == "kitti":
+            pitch, roll, yaw = rng.normal(0, np.radians(3)), rng.normal(0, np.radians(2)), rng.normal(0, np.radians(8))
+        else:
+            pitch, roll, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.35, 0.35), rng.uniform(-np.pi, np.pi)
+        R_s_c = euler_to_matrix(yaw, pitch, roll)[0]  # camera -> scene
+        if layout == "smooth":
+            mu = rng.uniform(np.log(1.5), np.log(40.0))
+            sig = rng.uniform(0.2, 0.8)
+            logz = (_smooth_1d(rng, H, int(rng.integers(2, 6))) * sig).unsqueeze(1) \
+                + (_smooth_1d(rng, W, int(rng.integers(2, 8))) * sig).unsqueeze(0)
+            w = torch.exp_(logz.add_(mu).neg_())
+        else:
+            w = torch.full((H, W), -1.0, dtype=torch.float32)
+            for n_s, d in _cell_planes(rng, layout, self.motion):
+                n = R_s_c.T @ n_s  # normal in the camera frame
+                row = (xs * float(n[0] / d)).unsqueeze(0)
+                col = (ys * float(n[1] / d) + float(n[2] / d)).unsqueeze(1)
+                torch.maximum(w, col + row, out=w)
+        # boxes in view
+        n_boxes = int(rng.integers(0, self.max_boxes + 1))
+        if n_boxes:
+            rows = []
+            hfov = np.arctan(W / 2 / fx)
+            vfov = np.arctan(H / 2 / fy)
+            for _ in range(n_boxes):
+                z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion == "kitti" else 25.0))))
+                x = z * np.tan(rng.uniform(-hfov, hfov))
+                y = z * np.tan(rng.uniform(-vfov, vfov))
+                half = z * rng.uniform(0.05, 0.3, 3)
+                centre = np.array([x, y, z])
+                if np.linalg.norm(centre) - np.linalg.norm(half) < 0.5:
+                    continue
+                Rb = euler_to_matrix(rng.uniform(-np.pi, np.pi), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))[0]
+                faces = box_faces(centre, half, Rb)
+                o, a, b = (np.array([f[i] for f in faces]) for i in range(3))
+                k = len(faces)
+                rows.append(QuadSet(o, a, b, np.zeros(k, np.int64), np.zeros((k, 2)), np.zeros((k, 2)),
+                                    np.ones((k, 3)), np.zeros(k, bool), np.zeros(k, np.int64), np.zeros(k, np.int64)))
+            if rows:
+                ras = rasterize(QuadSet.concat(rows), np.eye(4), intr, H, W, background_inv_z=0.0)
+                torch.maximum(w, ras.inv_z, out=w)
+        # smooth multiplicative perturbation of depth
+        if rng.random() < 0.5:
+            s1, s2, s3 = rng.uniform(0, 0.15, 3)
+            w.mul_(torch.exp_(_smooth_1d(rng, H, int(rng.integers(2, 6))).mul_(s1)).unsqueeze(1))
+            w.mul_(torch.exp_(_smooth_1d(rng, W, int(rng.integers(2, 8))).mul_(s2)).unsqueeze(0))
+            prod = _smooth_1d(rng, H, int(rng.integers(2, 5))).mul_(s3).unsqueeze(1) \
+                * _smooth_1d(rng, W, int(rng.integers(2, 5))).unsqueeze(0)
+            w.mul_(prod.exp_())
+        w.clamp_min_(1.0 / SKY_DEPTH)  # sky
+        return w, layout
+
+    # --------------------------------------------------------------------------------------------- flow
+    def _flow(self, w: torch.Tensor, intr: np.ndarray, T_c0_c1: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Flow and validity from inverse depth w: X1 = z (R r + t w) with R, t of T_c1_c0."""
+        H, W = self.size
+        fx, fy, cx, cy = (float(v) for v in intr)
+        T10 = np.linalg.inv(T_c0_c1)
+        R, t = T10[:3, :3], T10[:3, 3]
+        xs = (self._u - cx) / fx
+        ys = (self._v - cy) / fy
+        num = []
+        for i in range(3):  # (R r)_i + t_i w, with (R r)_i affine in (u, v)
+            c = (ys * float(R[i, 1]) + float(R[i, 2])).unsqueeze(1) + (xs * float(R[i, 0])).unsqueeze(0)
+            num.append(c.add_(w, alpha=float(t[i])))
+        nx, ny, nz = num
+        front = nz > 1e-6 * w  # z1 = z * nz > 1e-6
+        inv = torch.reciprocal(nz)
+        u1 = nx.mul_(inv).mul_(fx).add_(cx)
+        v1 = ny.mul_(inv).mul_(fy).add_(cy)
+        valid = front & (u1 >= 0) & (u1 <= W - 1) & (v1 >= 0) & (v1 <= H - 1)
+        flow = torch.stack([u1.sub_(self._u.unsqueeze(0)), v1.sub_(self._v.unsqueeze(1))])
+        return flow, valid
+
+    def _visible(self, flow: torch.Tensor, depth: torch.Tensor, T_c0_c1: np.ndarray, intr: np.ndarray) -> torch.Tensor:
+        """Z-buffer test: the moved point is not behind another moved point landing on the same pixel."""
+        H, W = self.size
+        fx, fy, cx, cy = (float(v) for v in intr)
+        T10 = np.linalg.inv(T_c0_c1)
+        xs = ((self._u - cx) / fx).unsqueeze(0)
+        ys = ((self._v - cy) / fy).unsqueeze(1)
+        z1 = depth * (float(T10[2, 0]) * xs + float(T10[2, 1]) * ys + float(T10[2, 2])) + float(T10[2, 3])
+        iu = torch.round(flow[0] + self._u.unsqueeze(0)).clamp_(0, W - 1).long()
+        iv = torch.round(flow[1] + self._v.unsqueeze(1)).clamp_(0, H - 1).long()
+        target = (iv * W + iu).reshape(-1)
+        zbuf = torch.full((H * W,), float("inf"))
+        zbuf.scatter_reduce_(0, target, torch.where(z1 > 0, z1, float("inf")).reshape(-1), reduce="amin")
+        return (z1.reshape(-1) <= zbuf[target] * 1.02).reshape(H, W)

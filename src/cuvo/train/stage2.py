@@ -1,0 +1,96 @@
+"""Stage 2 (paper §IV-A, Fig. 8): the full CUVO (frozen SEA-RAFT + pose network) on images, with image-level
+analogy augmentation and the analogous loss.
+
+    from cuvo.train import stage2
+    result = stage2.train("configs/stage2.yaml", ["init.checkpoint=runs/stage1"])
+
+- The model is `CUVO(cfg.model.cuvo)`; SEA-RAFT comes from `model.flow_weights` (the official `.pth` or the HF
+  `model.safetensors`) and stays frozen (no gradients, eval mode; only the pose network is optimised).
+- `init.checkpoint` initialises the pose network's encoder + global heads from a stage-1 checkpoint (our run /
+  checkpoint folder or a `.safetensors`) or TartanVO's released `tartanvo_1914.pkl`; the context attention,
+  decoder and uncertainty convolutions keep their fresh initialisation. Without it the pose network starts
+  from scratch (Table VII's single-stage row).
+- Views are image-level: the augmentation transforms the two images (and the motion), SEA-RAFT computes the
+  flow of each view (in one batched forward with the original), and the loss compares each view's prediction
+  with its transformed motion.
+- `model.stage2_size` lets smoke runs use smaller images than 448x640 (the pose input must still give the FC
+  heads their 2x3 grid: H/4 in 65..128, W/4 in 129..192).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from cuvo.errors import UserError
+from cuvo.train.config import TrainConfig
+from cuvo.train.datasets import build_pairs, build_val_sequences, make_views_fn
+from cuvo.train.inputs import stage2_inputs
+from cuvo.train.stage1 import _as_config, load_pose_init
+from cuvo.train.trainer import RunResult, Task, Trainer
+
+
+class Stage2Task(Task):
+    """Stage 2: `CUVO(cfg.model.cuvo)` on image pairs."""
+
+    stage = 2
+
+    def build_model(self) -> nn.Module:
+        from cuvo.models.cuvo import CUVO
+
+        flow_net = None
+        if self.cfg.model.flow_weights:
+            from cuvo.weights import load_searaft
+
+            path = Path(self.cfg.model.flow_weights)
+            if not path.exists():
+                raise UserError(f"model.flow_weights: {path} not found")
+            flow_net = load_searaft(path, variant=self.cfg.model.cuvo.flow_variant)
+        return CUVO(self.cfg.model.cuvo, flow_net=flow_net)
+
+    def init_weights(self, model: nn.Module) -> None:
+        if self.cfg.init.checkpoint:
+            load_pose_init(model.pose_net, self.cfg.init.checkpoint, self.cfg.init.source)
+
+    def trainable_parameters(self, model: nn.Module):
+        return [p for p in model.pose_net.parameters() if p.requires_grad]
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        size = self.cfg.model.stage2_size or self.cfg.model.network_size
+        return tuple(size)
+
+    def prepare(self, sample) -> dict[str, torch.Tensor]:
+        return stage2_inputs(sample, self.image_size)
+
+    def predict(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return model(batch["image0"], batch["image1"], batch["intrinsics"]).pose
+
+    def views_fn(self):
+        return make_views_fn(self.cfg.augment)
+
+    def train_dataset(self):
+        return build_pairs(self.cfg.data.train, stage=2, what="data.train")
+
+    def val_dataset(self):
+        return build_pairs(self.cfg.data.val, stage=2, what="data.val")
+
+    def val_sequences(self):
+        if self.cfg.data.val_sequences is None:
+            return []
+        return build_val_sequences(self.cfg.data.val_sequences, self.cfg.data.val_sequence_count, self.prepare,
+                                   stage=2)
+
+
+def train(config: TrainConfig | str | Path, overrides=(), run_dir: str | Path | None = None,
+          resume: str | Path | None = None, dist_info=None) -> RunResult:
+    """Run stage-2 training; returns the `RunResult`."""
+    cfg = _as_config(config, overrides)
+    if cfg.stage != 2:
+        raise UserError(f"stage2.train got a stage-{cfg.stage} config")
+    return Trainer(cfg, Stage2Task(cfg), run_dir=run_dir, resume=resume, dist_info=dist_info).fit()
+
+
+__all__ = ["Stage2Task", "train"]

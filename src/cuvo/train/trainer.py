@@ -1,0 +1,613 @@
+"""The training loop shared by both stages.
+
+A stage supplies a `Task` (`cuvo.train.stage1.Stage1Task`, `cuvo.train.stage2.Stage2Task`): the model, how to
+prepare a sample into network inputs, how to predict the pose encoding from a batch, and the data. `Trainer`
+does the rest:
+
+- data: `EpochBatchSampler` (seeded order, per-rank shards, mid-epoch resume) over a `KeyedViews` dataset
+  (per-sample augmentation seeds), DataLoader workers seeded from (seed, epoch, rank, worker);
+- the step: views through the network (one batched forward, or chunked), the analogous loss
+  `λ0·L0 + Σ λn·L'_n` (or one step per view for loss mode "separate"), bf16 autocast on CUDA (the loss and
+  the geometry in float32), backward, a non-finite guard (a step whose loss or gradient norm is NaN/inf on
+  any rank is skipped on every rank, counted, reported; `trainer.max_bad_steps` consecutive ones abort with
+  an error), gradient clipping, AdamW, MultiStepLR;
+- validation every `trainer.val_every` steps on rank 0 (held-out loss, direction and rotation errors, ATE on
+  held-out sequences), metrics to TensorBoard + CSV/JSON, a progress bar with samples/s and ETA;
+- checkpoints every `trainer.ckpt_every` steps, at each epoch end and at the end (rank 0, atomic, see
+  `cuvo.train.checkpoint`); SIGINT/SIGTERM write a checkpoint before stopping;
+- `resume`: model, optimizer, scheduler, RNG states, the epoch and the position inside it are restored, so
+  the resumed run computes the same steps as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+
+from cuvo.data.loading import WorkerInit, derive_seed, seed_everything
+from cuvo.errors import UserError
+from cuvo.losses import analogous_loss, pose_loss
+from cuvo.train import checkpoint as ckpt_io
+from cuvo.train.config import TrainConfig, augment_names, dump_yaml, view_weights
+from cuvo.train.data import KeyedViews, ViewBatch, collate_views
+from cuvo.train.distributed import (
+    DistInfo,
+    all_reduce_sum,
+    any_rank,
+    barrier,
+    init_distributed,
+    rank_seed,
+    unwrap,
+    wrap_ddp,
+)
+from cuvo.train.logging import MetricsLogger, Progress
+from cuvo.train.sampling import EpochBatchSampler
+from cuvo.train.validation import HeldOutSequence, batched, evaluate_pairs, evaluate_sequences
+from cuvo.train.views import forward_views
+
+
+class TrainingError(UserError):
+    """Training cannot go on (too many bad steps or bad samples); the message says why and where."""
+
+
+@dataclass
+class RunResult:
+    """What a finished (or stopped) run returns."""
+
+    run_dir: Path
+    """The run folder (config.yaml, metrics.csv/jsonl, tensorboard/, checkpoints/)."""
+    final_checkpoint: Path | None
+    """The last checkpoint written (None if the run wrote none)."""
+    step: int
+    """Optimizer steps (iterations) done in total."""
+    epoch: int
+    """Epochs completed."""
+    train_metrics: dict[str, float] = field(default_factory=dict)
+    """The last logged training metrics."""
+    val_metrics: dict[str, float] = field(default_factory=dict)
+    """The last validation metrics."""
+    val_history: list[dict[str, float]] = field(default_factory=list)
+    """Every validation of this process, in order ({"step": ..., metrics...})."""
+    losses: list[float] = field(default_factory=list)
+    """The training loss of every step run by this process (NaN for skipped steps)."""
+    bad_steps: int = 0
+    """Steps skipped because of a non-finite loss or gradient."""
+    bad_samples: int = 0
+    """Samples skipped because they could not be loaded or were not finite."""
+    stopped: str = "completed"
+    """"completed", "max_steps" or "signal"."""
+
+
+class Task:
+    """What a stage supplies to the `Trainer` (see `Stage1Task`, `Stage2Task`)."""
+
+    stage: int = 0
+
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+
+    def build_model(self) -> nn.Module:
+        raise NotImplementedError
+
+    def init_weights(self, model: nn.Module) -> None:
+        """Load initial weights (`cfg.init`) into a freshly built model."""
+
+    def trainable_parameters(self, model: nn.Module):
+        return [p for p in model.parameters() if p.requires_grad]
+
+    def prepare(self, sample) -> dict[str, torch.Tensor]:
+        """An unbatched (possibly augmented) `PairSample` -> network inputs + "target" (runs in workers)."""
+        raise NotImplementedError
+
+    def predict(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """A batch dict on the device -> (B,6) predicted encodings."""
+        raise NotImplementedError
+
+    def views_fn(self) -> Callable | None:
+        """`(sample, generator) -> [views]` for `cfg.augment` (None for strategy "none")."""
+        return None
+
+    def train_dataset(self) -> Dataset:
+        raise NotImplementedError
+
+    def val_dataset(self) -> Dataset | None:
+        return None
+
+    def val_sequences(self) -> list[HeldOutSequence]:
+        return []
+
+
+def resolve_device(name: str, info: DistInfo) -> torch.device:
+    """The torch device for `trainer.device` ("auto", "cpu", "cuda", "cuda:N"); torchrun ranks use
+    cuda:LOCAL_RANK."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise UserError(f"trainer.device={name!r} but CUDA is not available on this machine (use cpu or auto)")
+        if name == "cuda":
+            return torch.device("cuda", info.local_rank if info.distributed else torch.cuda.current_device())
+        return torch.device(name)
+    if name != "cpu":
+        raise UserError(f"trainer.device must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {name!r}")
+    return torch.device("cpu")
+
+
+class _StopSignal:
+    """SIGINT/SIGTERM set a flag; the loop checkpoints and stops at the next step boundary."""
+
+    def __init__(self):
+        self.received: int | None = None
+        self._old: dict = {}
+
+    def __enter__(self):
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.received is not None:  # a second signal: stop now
+            raise KeyboardInterrupt
+        self.received = signum
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        return False
+
+
+class Trainer:
+    """Runs one training run of `task` (see the module docstring).
+
+    Args:
+        cfg: the resolved config.
+        task: the stage's task.
+        run_dir: the run folder (default `<cfg.output_dir>/<cfg.name>`).
+        resume: a checkpoint / run folder to continue from (None = fresh run; "auto" = the run folder's newest
+            checkpoint if there is one).
+        dist_info: the process-group info (default: from the torchrun environment).
+    """
+
+    def __init__(self, cfg: TrainConfig, task: Task, run_dir: str | Path | None = None,
+                 resume: str | Path | None = None, dist_info: DistInfo | None = None):
+        self.cfg = cfg
+        self.task = task
+        self.info = dist_info or init_distributed(cfg.trainer.device, cfg.distributed.backend,
+                                                  cfg.distributed.timeout_s)
+        self.device = resolve_device(cfg.trainer.device, self.info)
+        self.run_dir = Path(run_dir) if run_dir is not None else Path(cfg.output_dir) / cfg.name
+        self.resume = resume
+        amp = cfg.trainer.amp
+        self.amp = self.device.type == "cuda" and amp in ("auto", "bf16")
+        if amp == "bf16" and self.device.type != "cuda":
+            self.amp = False  # bf16 autocast is for GPUs; CPU runs stay float32 (documented)
+        self.weights = view_weights(cfg.augment)
+        self.loss_mode = cfg.augment.loss_mode if augment_names(cfg.augment.strategy) else "analogous"
+
+    # ------------------------------------------------------------------------------------------- set-up
+
+    def _autocast(self):
+        if self.amp:
+            return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
+        return nullcontext()
+
+    def _make_loader(self, dataset: Dataset, sampler, epoch: int, workers: int) -> DataLoader:
+        d = self.cfg.data
+        pin = d.pin_memory if d.pin_memory is not None else self.device.type == "cuda"
+        kwargs: dict[str, Any] = {}
+        if workers > 0:
+            kwargs["prefetch_factor"] = d.prefetch_factor
+            kwargs["worker_init_fn"] = WorkerInit(self.cfg.seed, epoch, self.info.rank)
+            kwargs["persistent_workers"] = False
+        return DataLoader(dataset, batch_sampler=sampler, num_workers=workers, collate_fn=collate_views,
+                          pin_memory=pin, **kwargs)
+
+    def _check_run_dir(self) -> None:
+        existing = ckpt_io.list_checkpoints(ckpt_io.checkpoints_dir(self.run_dir))
+        if existing and self.resume is None:
+            raise UserError(f"{self.run_dir} already holds checkpoints (newest {existing[-1].name}); resume it with "
+                            f"--resume {self.run_dir}, or choose another run name/output folder")
+
+    def _build_optimizer(self, params):
+        o = self.cfg.optim
+        optimizer = torch.optim.AdamW(params, lr=o.lr, betas=tuple(o.betas), eps=o.eps, weight_decay=o.weight_decay)
+        scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(o.milestones), gamma=o.gamma)
+        return optimizer, scheduler
+
+    # ------------------------------------------------------------------------------------------- the run
+
+    def fit(self) -> RunResult:
+        cfg, info = self.cfg, self.info
+        if cfg.trainer.threads:
+            torch.set_num_threads(cfg.trainer.threads)
+        if cfg.trainer.deterministic:
+            torch.use_deterministic_algorithms(True)
+        resume_ckpt = None
+        if self.resume is not None:
+            if str(self.resume) == "auto":
+                found = ckpt_io.list_checkpoints(ckpt_io.checkpoints_dir(self.run_dir))
+                resume_ckpt = ckpt_io.load_checkpoint(found[-1]) if found else None
+            else:
+                resume_ckpt = ckpt_io.load_checkpoint(self.resume)
+        elif info.is_main:
+            self._check_run_dir()
+        barrier(info)
+
+        seed_everything(rank_seed(cfg.seed, 0))  # identical initial weights on every rank
+        model = self.task.build_model()
+        if resume_ckpt is None:
+            self.task.init_weights(model)
+        else:
+            from cuvo.weights.safe_load import load_strict
+
+            load_strict(model, resume_ckpt.model, what=f"model of checkpoint {resume_ckpt.path}")
+        model.to(self.device)
+        if cfg.trainer.channels_last:
+            model.to(memory_format=torch.channels_last)
+        params = list(self.task.trainable_parameters(model))
+        optimizer, scheduler = self._build_optimizer(params)
+
+        step, epoch, batch_in_epoch = 0, 0, 0
+        counters = {"bad_steps": 0, "bad_samples": 0, "samples_seen": 0, "consecutive_bad": 0}
+        if resume_ckpt is not None:
+            st = resume_ckpt.state
+            optimizer.load_state_dict(st["optimizer"])
+            scheduler.load_state_dict(st["scheduler"])
+            step, epoch, batch_in_epoch = int(st["step"]), int(st["epoch"]), int(st["batch_in_epoch"])
+            counters.update(st.get("counters", {}))
+            rng = st.get("rng_per_rank", {}).get(str(info.rank), st.get("rng"))
+            if rng is not None:
+                ckpt_io.set_rng_state(rng)
+        else:
+            seed_everything(rank_seed(cfg.seed, info.rank))
+
+        train_module = wrap_ddp(model, info, self.device)
+        if cfg.trainer.compile:
+            train_module = torch.compile(train_module)
+
+        base = self.task.train_dataset()
+        views_fn = self.task.views_fn() if augment_names(cfg.augment.strategy) else None
+        dataset = KeyedViews(base, views_fn, self.task.prepare, seed=cfg.seed, pick_one=self.loss_mode == "random")
+        sampler = EpochBatchSampler(len(dataset), cfg.trainer.batch_size, seed=cfg.seed, shuffle=True,
+                                    drop_last=True, rank=info.rank, world_size=info.world_size)
+        steps_per_epoch = sampler.batches_per_epoch
+        total_steps = steps_per_epoch * cfg.trainer.epochs
+        if cfg.trainer.max_steps is not None:
+            total_steps = min(total_steps, cfg.trainer.max_steps)
+
+        # held-out data (rank 0 validates)
+        val_items, val_seqs = None, []
+        if info.is_main:
+            val_items, val_seqs = self._held_out()
+
+        logger = MetricsLogger(self.run_dir, enabled=info.is_main, tensorboard=cfg.trainer.tensorboard,
+                               resume_step=step if resume_ckpt is not None else None)
+        config_yaml = dump_yaml(cfg)
+        if info.is_main:
+            (self.run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            ckpt_io.atomic_write_text(self.run_dir / "config.yaml", config_yaml)
+            if resume_ckpt is None:
+                logger.log_text("config", f"```\n{config_yaml}\n```")
+        progress = Progress(total_steps, initial=step, mode=cfg.trainer.progress, enabled=info.is_main,
+                            desc=f"stage {self.task.stage}")
+        result = RunResult(run_dir=self.run_dir, final_checkpoint=resume_ckpt.path if resume_ckpt else None,
+                           step=step, epoch=epoch)
+
+        def save(reason: str) -> None:
+            state = {
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "epoch": epoch,
+                "batch_in_epoch": batch_in_epoch,
+                "counters": dict(counters),
+                "reason": reason,
+                "world_size": info.world_size,
+            }
+            rngs = _gather_rng(info)
+            if info.is_main:
+                state["rng"] = rngs["0"]
+                state["rng_per_rank"] = rngs
+                meta = {"epoch": epoch, "batch_in_epoch": batch_in_epoch, "reason": reason, "stage": self.task.stage,
+                        "name": cfg.name, "train_metrics": result.train_metrics, "val_metrics": result.val_metrics}
+                path = ckpt_io.save_checkpoint(ckpt_io.checkpoints_dir(self.run_dir), step=step,
+                                               model_state=unwrap(model).state_dict(), state=state,
+                                               config_yaml=config_yaml, meta=meta, keep=cfg.trainer.keep_checkpoints)
+                result.final_checkpoint = path
+            barrier(info)
+
+        def validate() -> None:
+            if info.is_main and (val_items or val_seqs):
+                metrics = self._validate(model, val_items, val_seqs)
+                metrics_clean = {k: v for k, v in metrics.items() if k != "pairs"}
+                logger.log(step, metrics_clean, split="val", epoch=epoch)
+                result.val_metrics = metrics
+                result.val_history.append({"step": step, **metrics})
+                if "loss" in metrics:
+                    extra = f", dir err {metrics.get('trans_dir_err_deg', float('nan')):.2f} deg" \
+                        if "trans_dir_err_deg" in metrics else ""
+                    ate = f", ATE {metrics['ate']:.4f} m" if "ate" in metrics else ""
+                    progress.write(f"step {step}: val loss {metrics['loss']:.4f}{extra}{ate}")
+            barrier(info)
+
+        bad_log = self.run_dir / "bad_samples.jsonl"
+        window = {"samples": 0, "time": 0.0, "wait": 0.0, "loss": 0.0, "n": 0}
+        stop_reason = "completed"
+        if resume_ckpt is None and cfg.trainer.val_every > 0:
+            validate()  # the starting point of the held-out curves
+        with _StopSignal() as stopper:
+            while epoch < cfg.trainer.epochs and step < total_steps:
+                sampler.set_epoch(epoch, batch_in_epoch)
+                loader = self._make_loader(dataset, sampler, epoch, cfg.data.num_workers)
+                iterator = iter(loader)
+                while True:
+                    t0 = time.perf_counter()
+                    try:
+                        batch: ViewBatch = next(iterator)
+                    except StopIteration:
+                        break
+                    t_data = time.perf_counter() - t0
+                    self._report_bad(batch, counters, bad_log, progress)
+                    loss_value, grad_norm, view_terms, skipped = self._step(train_module, model, optimizer, params,
+                                                                            batch)
+                    if cfg.optim.milestone_unit == "step":
+                        scheduler.step()
+                    step += 1
+                    batch_in_epoch += 1
+                    if skipped:
+                        counters["bad_steps"] += 1
+                        counters["consecutive_bad"] += 1
+                        if info.is_main:
+                            why = "every sample of the batch was bad" if view_terms.get("empty_batch") else \
+                                "non-finite loss or gradient"
+                            progress.write(f"step {step}: skipped ({why}; {counters['bad_steps']} skipped so far)")
+                        if counters["consecutive_bad"] >= cfg.trainer.max_bad_steps:
+                            save("bad_steps")
+                            raise TrainingError(
+                                f"{counters['consecutive_bad']} consecutive steps had a non-finite loss or gradient "
+                                f"(last at step {step}, epoch {epoch}); stopping. Lower optim.lr, check the data "
+                                f"(bad samples are listed in {bad_log}), or raise trainer.max_bad_steps")
+                    else:
+                        counters["consecutive_bad"] = 0
+                    result.losses.append(loss_value)
+                    t_step = time.perf_counter() - t0
+                    window["samples"] += batch.size * info.world_size
+                    window["time"] += t_step
+                    window["wait"] += t_data
+                    if math.isfinite(loss_value):
+                        window["loss"] += loss_value
+                        window["n"] += 1
+                    if info.is_main:
+                        sps = window["samples"] / max(window["time"], 1e-9)
+                        progress.update(1, loss=loss_value, sps=f"{sps:.1f}",
+                                        wait=f"{100 * window['wait'] / max(window['time'], 1e-9):.0f}%")
+                    if step % max(cfg.trainer.log_every, 1) == 0 or step == total_steps:
+                        metrics = {
+                            "loss": window["loss"] / max(window["n"], 1),
+                            "lr": optimizer.param_groups[0]["lr"],
+                            "grad_norm": grad_norm,
+                            "samples_per_s": window["samples"] / max(window["time"], 1e-9),
+                            "data_wait_fraction": window["wait"] / max(window["time"], 1e-9),
+                            "bad_steps": counters["bad_steps"],
+                            "bad_samples": counters["bad_samples"],
+                        }
+                        metrics.update({k: v for k, v in view_terms.items() if k != "empty_batch"})
+                        if self.device.type == "cuda":
+                            metrics["peak_memory_gb"] = torch.cuda.max_memory_allocated(self.device) / 2**30
+                        logger.log(step, metrics, split="train", epoch=epoch)
+                        result.train_metrics = metrics
+                        window = {"samples": 0, "time": 0.0, "wait": 0.0, "loss": 0.0, "n": 0}
+                    end_of_epoch = batch_in_epoch >= steps_per_epoch
+                    if end_of_epoch:
+                        if cfg.optim.milestone_unit == "epoch":
+                            scheduler.step()
+                        epoch += 1
+                        batch_in_epoch = 0
+                    val_now = (cfg.trainer.val_every > 0 and step % cfg.trainer.val_every == 0) or \
+                        (cfg.trainer.val_every == 0 and end_of_epoch)
+                    if val_now and step < total_steps:
+                        validate()
+                    stop_now = any_rank(stopper.received is not None, info, self._flag_device())
+                    ckpt_now = (cfg.trainer.ckpt_every > 0 and step % cfg.trainer.ckpt_every == 0) or end_of_epoch
+                    if step >= total_steps:
+                        stop_reason = "max_steps" if epoch < cfg.trainer.epochs else "completed"
+                        break
+                    if ckpt_now or stop_now:
+                        save("signal" if stop_now else ("epoch" if end_of_epoch else "periodic"))
+                    if stop_now:
+                        stop_reason = "signal"
+                        break
+                    if end_of_epoch:
+                        break
+                del iterator, loader
+                if stop_reason == "signal" or step >= total_steps:
+                    break
+        if stop_reason != "signal":
+            validate()
+        save("final" if stop_reason != "signal" else "signal")
+        progress.close()
+        logger.close()
+        result.step, result.epoch, result.stopped = step, epoch, stop_reason
+        result.bad_steps, result.bad_samples = counters["bad_steps"], counters["bad_samples"]
+        if info.is_main:
+            summary = {"step": step, "epoch": epoch, "stopped": stop_reason, "bad_steps": result.bad_steps,
+                       "bad_samples": result.bad_samples, "train": result.train_metrics, "val": result.val_metrics,
+                       "final_checkpoint": str(result.final_checkpoint) if result.final_checkpoint else None}
+            ckpt_io.atomic_write_text(self.run_dir / "summary.json", json.dumps(summary, indent=2, default=str))
+        if stop_reason == "signal":
+            raise KeyboardInterrupt(f"stopped by signal {stopper.received} after step {step}; "
+                                    f"checkpoint {result.final_checkpoint}")
+        return result
+
+    # ------------------------------------------------------------------------------------------- pieces
+
+    def _flag_device(self):
+        return self.device if self.info.backend == "nccl" else "cpu"
+
+    def _step(self, train_module, model, optimizer, params, batch: ViewBatch):
+        """One iteration; returns (loss, grad_norm, per-view terms, skipped)."""
+        cfg, info = self.cfg, self.info
+        empty = any_rank(not batch.views or batch.good == 0, info, self._flag_device())
+        if empty:
+            return float("nan"), float("nan"), {"empty_batch": 1.0}, True
+        batch = batch.to(self.device, non_blocking=True)
+        model.train()
+        weight = batch.sample_weight
+
+        def predict(b):
+            with self._autocast():
+                return self.task.predict(train_module, b).float()
+
+        terms: dict[str, float] = {}
+        names = ("orig",) + augment_names(cfg.augment.strategy)
+        if self.loss_mode == "separate" and len(batch.views) > 1:
+            total, norm, skipped_any = 0.0, 0.0, False
+            for v, view in enumerate(batch.views):
+                optimizer.zero_grad(set_to_none=True)
+                pred = predict(view)
+                loss = pose_loss(pred, view["target"], cfg.loss.eps, cfg.loss.trans_weight, cfg.loss.rot_weight,
+                                 weight)
+                value = self.weights[v] * loss.total
+                ok, gnorm = self._backward_and_step(value, optimizer, params)
+                skipped_any |= not ok
+                total += float(value.detach())
+                norm = gnorm
+                terms[f"loss_{names[v]}"] = float(loss.total.detach())
+            return total, norm, terms, skipped_any
+
+        optimizer.zero_grad(set_to_none=True)
+        preds = forward_views(predict, batch.views, batched=cfg.augment.batched_forward,
+                              max_batch=cfg.augment.max_forward_batch)
+        targets = [view["target"] for view in batch.views]
+        weights = self.weights if self.loss_mode == "analogous" else (1.0,)
+        joint = analogous_loss(preds, targets, weights[:len(preds)], cfg.loss.eps, cfg.loss.trans_weight,
+                               cfg.loss.rot_weight, weight)
+        ok, gnorm = self._backward_and_step(joint.total, optimizer, params)
+        value = float(joint.total.detach())
+        if len(joint.views) > 1:
+            for v, term in enumerate(joint.views):
+                terms[f"loss_{names[v]}"] = float(term.total.detach())
+        terms["loss_trans"] = float(joint.views[0].trans.detach())
+        terms["loss_rot"] = float(joint.views[0].rot.detach())
+        return (value if ok else float("nan")), gnorm, terms, not ok
+
+    def _backward_and_step(self, loss: torch.Tensor, optimizer, params) -> tuple[bool, float]:
+        """Backward, check, clip, step; returns (stepped, grad norm). Skips on every rank together."""
+        info = self.info
+        local_bad = not bool(torch.isfinite(loss.detach()))
+        # backward even for a non-finite loss: under DDP every rank must take part in the gradient all-reduce;
+        # the NaN/inf gradients it spreads make every rank see a non-finite norm and skip together
+        loss.backward()
+        max_norm = self.cfg.optim.grad_clip if self.cfg.optim.grad_clip else float("inf")
+        grads = [p for p in params if p.grad is not None]
+        norm = torch.nn.utils.clip_grad_norm_(grads, max_norm, error_if_nonfinite=False) if grads \
+            else torch.zeros(())
+        bad = any_rank(local_bad or not bool(torch.isfinite(norm)), info, self._flag_device())
+        if bad:
+            optimizer.zero_grad(set_to_none=True)
+            return False, float("nan")
+        optimizer.step()
+        return True, float(norm)
+
+    def _report_bad(self, batch: ViewBatch, counters: dict, bad_log: Path, progress: Progress) -> None:
+        info = self.info
+        local = torch.tensor([float(len(batch.bad)), float(batch.size)])
+        total = all_reduce_sum(local, info)
+        counters["bad_samples"] += int(total[0])
+        counters["samples_seen"] += int(total[1])
+        if batch.bad:
+            with open(bad_log if info.is_main else bad_log.with_name(f"bad_samples.rank{info.rank}.jsonl"), "a") as fh:
+                for report in batch.bad:
+                    fh.write(json.dumps(report) + "\n")
+            for report in batch.bad[:3]:
+                message = f"bad sample skipped: {report['where']}: {report['error']}"
+                if info.is_main:
+                    progress.write(message)
+                else:
+                    print(f"[rank {info.rank}] {message}", file=sys.stderr, flush=True)
+        seen = counters["samples_seen"]
+        limit = self.cfg.data.max_bad_fraction
+        if counters["bad_samples"] and seen >= 50 and counters["bad_samples"] > limit * seen:
+            raise TrainingError(f"{counters['bad_samples']} of {seen} training samples were bad (more than "
+                                f"data.max_bad_fraction={limit}); see {bad_log} for the files and errors")
+        if batch.bad and len(batch.bad) == batch.size and seen < 50 and counters["bad_samples"] >= seen:
+            first = batch.bad[0]
+            if counters["bad_samples"] >= 3 * max(1, self.cfg.trainer.batch_size // info.world_size):
+                raise TrainingError(f"every training sample so far was bad, e.g. {first['where']}: {first['error']}")
+
+    def _held_out(self) -> tuple[list[dict] | None, list[HeldOutSequence]]:
+        """Prepared held-out pairs (no augmentation) and sequences, on rank 0."""
+        val_ds = self.task.val_dataset()
+        items = None
+        if val_ds is not None and len(val_ds) > 0:
+            count = len(val_ds)
+            if self.cfg.validation.max_pairs is not None:
+                count = min(count, self.cfg.validation.max_pairs)
+            keyed = KeyedViews(val_ds, None, self.task.prepare, seed=self.cfg.seed)
+            items, bad = [], []
+            for i in range(count):
+                item = keyed[(0, i)]
+                if item.views is None:
+                    bad.append(f"{item.where}: {item.error}")
+                else:
+                    items.append(item.views[0])
+            if bad:
+                print(f"warning: {len(bad)} held-out pairs skipped, e.g. {bad[0]}", file=sys.stderr)
+        seqs = self.task.val_sequences() if self.cfg.validation.ate else []
+        return items, seqs
+
+    @torch.no_grad()
+    def _validate(self, model, items, seqs) -> dict[str, float]:
+        module = unwrap(model)
+        was_training = module.training
+        module.eval()
+
+        def predict(b):
+            b = {k: v.to(self.device) for k, v in b.items()}
+            with self._autocast():
+                return self.task.predict(module, b).float()
+
+        metrics: dict[str, float] = {}
+        if items:
+            metrics.update(evaluate_pairs(predict, batched(items, self.cfg.validation.batch_size), self.cfg.loss.eps,
+                                          self.cfg.loss.trans_weight, self.cfg.loss.rot_weight))
+        if seqs:
+            metrics.update(evaluate_sequences(predict, seqs, self.cfg.validation.batch_size))
+        module.train(was_training)
+        return metrics
+
+
+def _gather_rng(info: DistInfo) -> dict[str, Any]:
+    """Every rank's RNG states on rank 0 ({str(rank): state})."""
+    state = ckpt_io.rng_state()
+    if not info.distributed:
+        return {"0": state}
+    import torch.distributed as dist
+
+    gathered = [None] * info.world_size if info.is_main else None
+    dist.gather_object(state, gathered, dst=0)
+    return {str(r): s for r, s in enumerate(gathered)} if info.is_main else {}
+
+
+def worker_seed(seed: int, epoch: int, rank: int, worker: int) -> int:
+    """The seed of one DataLoader worker (re-exported from `cuvo.data.loading.derive_seed`)."""
+    return derive_seed(seed, epoch, rank, worker)
+
+
+def env_flag(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() in ("1", "true", "yes", "on")

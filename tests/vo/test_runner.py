@@ -1,0 +1,211 @@
+"""VORunner: streaming vs sequence mode (feature reuse, batching) vs the model's own pairwise forward;
+frame preparation; scale; incremental writing."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from cuvo.errors import UserError
+from cuvo.vo.runner import (
+    VORunner,
+    check_network_size,
+    parse_intrinsics,
+    pose_uncertainty,
+    prepare_frame,
+    unpack_frame,
+)
+from cuvo.vo.writer import RunWriter
+
+SIZE = (288, 544)  # the smallest 4:7-ish input the full pose network takes (pose input 72x136)
+K = (300.0, 300.0, 279.5, 149.5)
+
+
+def tiny_cuvo(variant="full", seed=0):
+    """A CUVO with a small SEA-RAFT (same code paths, a fraction of the cost) and a thin decoder."""
+    from cuvo.models.cuvo import CUVO, CUVOConfig
+    from cuvo.models.flow import SEARAFT, SEARAFTConfig
+    from cuvo.models.pose.config import PoseNetConfig
+
+    torch.manual_seed(seed)
+    flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16, block_dims=(16, 24, 32),
+                                 dim=32, radius=2, iters=2))
+    pose = PoseNetConfig.for_variant(variant, context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
+    return CUVO(CUVOConfig(variant=variant, pose=pose, flow_iters=2), flow_net=flow).eval()
+
+
+@pytest.fixture(scope="module")
+def model():
+    return tiny_cuvo()
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """5 frames of a textured plane moving towards the camera (300x560, a bit larger than the network input)."""
+    rng = np.random.default_rng(0)
+    base = rng.integers(0, 255, (60, 112, 3), dtype=np.uint8)
+    import cv2
+
+    texture = cv2.resize(base, (1120, 600), interpolation=cv2.INTER_CUBIC)
+    out = []
+    for k in range(5):
+        s = 1.0 + 0.03 * k
+        crop = texture[int(300 - 150 / s):int(300 + 150 / s), int(560 - 280 / s):int(560 + 280 / s)]
+        out.append(cv2.resize(crop, (560, 300), interpolation=cv2.INTER_LINEAR))
+    return out
+
+
+def test_sequence_mode_equals_streaming_and_pairwise_forward(model, frames):
+    seq = VORunner(model, K, size=SIZE, batch_size=3, scale="raw").run([(0.1 * k, f) for k, f in enumerate(frames)])
+    stream = VORunner(model, K, size=SIZE, scale="raw")
+    poses = [stream.step(f, 0.1 * k) for k, f in enumerate(frames)]
+    np.testing.assert_allclose(np.stack(poses), seq.trajectory.T_w_c, atol=1e-5)
+    np.testing.assert_allclose(seq.trajectory.timestamps, 0.1 * np.arange(5))
+    assert len(seq.pairs) == 4 and seq.frames == 5
+    # pair 2 through the model's own forward
+    a, k = prepare_frame(frames[2], K, SIZE)
+    b, _ = prepare_frame(frames[3], K, SIZE)
+    with torch.inference_mode():
+        out = model(a[None], b[None], k[None].float())
+    np.testing.assert_allclose(out.T_c0_c1[0].double().numpy(), seq.pairs[2].T_c0_c1, atol=1e-5)
+    np.testing.assert_allclose(seq.pairs[2].flow_uncertainty, float(out.uncertainty.mean()), rtol=1e-4)
+    assert seq.pose_uncertainty.shape == (4, 6) and np.isfinite(seq.pose_uncertainty).all()
+
+
+def test_sequence_mode_encodes_each_frame_once(model, frames, monkeypatch):
+    encoded = []
+    original = model.flow_net.encode_features
+
+    def counting(prepared):
+        encoded.append(prepared.shape[0])
+        return original(prepared)
+
+    monkeypatch.setattr(model.flow_net, "encode_features", counting)
+    VORunner(model, K, size=SIZE, batch_size=2).run(frames)
+    assert sum(encoded) == len(frames)  # N feature-encoder passes for N frames (not 2(N-1))
+    encoded.clear()
+    stream = VORunner(model, K, size=SIZE)
+    for f in frames[:3]:
+        stream.step(f)
+    assert sum(encoded) == 3
+
+
+def test_streaming_first_frame_is_identity_and_last_holds_the_pair(model, frames):
+    runner = VORunner(model, K, size=SIZE, scale="unit")
+    np.testing.assert_array_equal(runner.step(frames[0], 3.0), np.eye(4))
+    assert runner.last is None
+    T = runner.step(frames[1], 3.1)
+    assert runner.last.index == 0 and runner.last.timestamp == pytest.approx(3.1)
+    np.testing.assert_allclose(np.linalg.norm(T[:3, 3]), 1.0)  # unit step from the origin
+    runner.reset()
+    np.testing.assert_array_equal(runner.step(frames[2]), np.eye(4))
+
+
+def test_ground_truth_scale_gives_ground_truth_step_lengths(model, frames):
+    gt = np.stack([np.eye(4)] * 5)
+    gt[:, 2, 3] = [0.0, 0.5, 1.5, 1.7, 3.0]
+    result = VORunner(model, K, size=SIZE, scale="gt", ground_truth=gt).run(frames)
+    steps = np.linalg.norm(np.diff(result.trajectory.positions, axis=0), axis=1)
+    np.testing.assert_allclose(steps, [0.5, 1.0, 0.2, 1.3], rtol=1e-6)
+
+
+def test_run_writes_each_frame_and_an_interruption_keeps_them(model, frames, tmp_path):
+    def frames_then_crash():
+        for k, f in enumerate(frames):
+            if k == 4:
+                raise KeyboardInterrupt
+            yield float(k), f
+
+    runner = VORunner(model, K, size=SIZE, batch_size=1)
+    with pytest.raises(KeyboardInterrupt):
+        with RunWriter(tmp_path) as writer:
+            runner.run(frames_then_crash(), writer=writer)
+    from cuvo.trajectory.io import read_tum
+
+    assert len(read_tum(tmp_path / "trajectory.txt")) == 4
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["complete"] is False and meta["frames"] == 4
+    assert len((tmp_path / "uncertainty.txt").read_text().strip().splitlines()) == 1 + 3
+
+
+def test_max_frames_and_frames_with_their_own_intrinsics(model, frames):
+    runner = VORunner(model, size=SIZE, batch_size=4)
+    result = runner.run([(float(k), f, K) for k, f in enumerate(frames)], max_frames=3)
+    assert len(result.trajectory) == 3
+    with pytest.raises(UserError, match="intrinsics"):
+        VORunner(model, size=SIZE).step(frames[0])
+
+
+def test_baseline_variant_has_no_pose_uncertainty(frames):
+    model = tiny_cuvo("baseline")
+    result = VORunner(model, K, size=SIZE).run(frames[:2])
+    assert result.pairs[0].pose_uncertainty is None
+    assert np.isnan(result.pose_uncertainty).all() and np.isfinite(result.flow_uncertainty).all()
+
+
+def test_prepare_frame_matches_the_dataset_preprocessing():
+    """Same crop geometry and intrinsics as cuvo.data.preprocess.to_network (TartanVO's CropCenter)."""
+    from cuvo.data.preprocess import to_network
+    from cuvo.data.sample import PairSample
+
+    rng = np.random.default_rng(3)
+    for h, w in ((370, 1226), (480, 640), (600, 900)):
+        image = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+        intr = (w * 0.6, w * 0.62, w / 2 + 3.3, h / 2 - 2.1)
+        tensor, k = prepare_frame(image, intr, (448, 640))
+        assert tuple(tensor.shape) == (3, 448, 640) and tensor.dtype == torch.float32
+        t = torch.from_numpy(image).permute(2, 0, 1).float()
+        sample = to_network(PairSample(t, t, torch.tensor(intr, dtype=torch.float64), torch.eye(4, dtype=torch.float64)))
+        np.testing.assert_allclose(k.numpy(), sample.intrinsics.numpy(), atol=1e-9)
+        np.testing.assert_allclose(tensor.numpy(), sample.image0.numpy(), atol=1.0)  # cv2 vs torch bilinear
+
+
+def test_prepare_frame_accepts_gray_and_tensors():
+    gray = np.full((500, 700), 7, np.uint8)
+    a, _ = prepare_frame(gray, K, SIZE)
+    b, _ = prepare_frame(torch.full((3, 500, 700), 7.0), K, SIZE)
+    assert a.shape == b.shape == (3, *SIZE) and float(a.max()) == float(b.min()) == 7.0
+    with pytest.raises(UserError, match="frame must be"):
+        prepare_frame(np.zeros((4, 4, 4)), K, SIZE)
+
+
+def test_parse_intrinsics_errors():
+    assert parse_intrinsics("1,2,3,4") == (1.0, 2.0, 3.0, 4.0)
+    for bad, why in (("1,2,3", "four numbers"), ("a,b,c,d", "four numbers"), ("0,1,2,3", "positive"),
+                     ("1,2,nan,4", "finite")):
+        with pytest.raises(UserError, match=why):
+            parse_intrinsics(bad)
+
+
+def test_unpack_frame_forms():
+    class Item:
+        image, timestamp = "img", 2.5
+
+    assert unpack_frame((1.0, "x"), 7) == (1.0, "x", None)
+    assert unpack_frame((1.0, "x", K), 7) == (1.0, "x", K)
+    assert unpack_frame("x", 7) == (7.0, "x", None)
+    assert unpack_frame(Item(), 0) == (2.5, "img", None)
+
+
+def test_network_size_is_checked(model):
+    check_network_size(model, (448, 640))
+    for bad, why in (((450, 640), "multiple of 4"), ((224, 320), "pose input"), ((448, 656), "multiple of 32")):
+        with pytest.raises(UserError, match=why):
+            check_network_size(model, bad)
+    with pytest.raises(UserError, match="batch size"):
+        VORunner(model, K, size=SIZE, batch_size=0)
+
+
+def test_pose_uncertainty_is_the_weighted_selected_minimum():
+    class Out:
+        pass
+
+    out = Out()
+    u = torch.rand(1, 3, 16, 16) + 0.5
+    out.uncertainty_T, out.uncertainty_R = u, 2 * u
+    w = torch.softmax(torch.randn(1, 6, 4), dim=-1).reshape(1, 6, 2, 2)
+    out.patch_weights = w
+    got = pose_uncertainty(out, 8)
+    u_min = torch.cat([u, 2 * u], 1).reshape(1, 6, 2, 8, 2, 8).amin(dim=(3, 5))
+    torch.testing.assert_close(got, (w * u_min).flatten(2).sum(-1))
