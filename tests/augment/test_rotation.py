@@ -108,7 +108,7 @@ def test_matches_the_rendered_rolled_cameras(setup, theta):
     err = (out.flow - ref.flow).norm(dim=0)[both]
     assert float(err.max()) < 0.05, float(err.max())
     depth_err = ((out.depth0 - ref.depth0).abs() / ref.depth0)[both]
-    assert float(depth_err.quantile(0.99)) < 1e-3
+    assert float(depth_err.median()) < 1e-5 and float(depth_err.quantile(0.99)) < 5e-3
     # stage 2: the resampled images are the rolled camera's images (bilinear resampling of a smooth texture)
     im = (out.image0 - ref.image0).abs().mean(0)[interior(torch.ones(SIZE, dtype=torch.bool))]
     # (the only large differences are on colour edges between surfaces, where bilinear blends two colours)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from cuvo.data.preprocess import (
     RandomResizeCrop,
@@ -14,7 +15,7 @@ from cuvo.data.preprocess import (
 )
 from cuvo.data.sample import PairSample, collate_pairs
 from cuvo.geometry import pixel_grid, rigid_flow
-from cuvo.models.pose.inputs import flow_input, tartanvo_intrinsics_layer
+from cuvo.models.pose.inputs import flow_input, make_intrinsics_layer, tartanvo_intrinsics_layer
 
 EXPANSION = 0.1  # forward motion towards a fronto-parallel plane: flow = (x - c) * EXPANSION, linear in x
 
@@ -114,6 +115,14 @@ def test_random_resize_crop_is_tartanvo_like_and_exact():
     u_out = 4 * d + 1.5
     u_src = (u_out + 0.5) / p["scale_w"] - 0.5 + p["x1"]
     torch.testing.assert_close(out.intrinsics_layer[0, 50].double(), (u_src - 320 + 0.5) / 320, atol=1e-5, rtol=0)
+    # ... and equal to transforming the original-size layer like the image (TartanVO's construction)
+    for q in params[:6]:
+        layer = make_intrinsics_layer(640, 480, 320.0, 320.0, 320.0, 240.0)[None]
+        layer = layer[..., q["y1"]:q["y1"] + q["crop_h"], q["x1"]:q["x1"] + q["crop_w"]]
+        layer = F.interpolate(layer, scale_factor=(q["scale_h"], q["scale_w"]), mode="bilinear",
+                              align_corners=False, recompute_scale_factor=False)[..., :448, :640]
+        layer = F.interpolate(layer, size=(112, 160), mode="bilinear", align_corners=False)[0]
+        torch.testing.assert_close(rrc.apply(s, q).intrinsics_layer, layer, atol=2e-6, rtol=0)
     # replay: the same params give the same sample; the draw is logged in meta
     again = rrc.apply(s, out.meta["preprocess"][-1] | {})
     torch.testing.assert_close(again.flow, out.flow)

@@ -118,7 +118,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
         randomise(stage1[variant], seed=11)
         torch.save({"state_dict": stage1[variant].state_dict(), "epoch": 200}, tmp_path / f"stage1_{variant}.pt")
 
-    baseline = CUVO(CUVOConfig(variant="baseline", flow_iters=1), flow_net=flow_net).eval()
+    baseline = CUVO(CUVOConfig(variant="baseline", flow_iters=0), flow_net=flow_net).eval()
     baseline.init_pose_from(tmp_path / "stage1_baseline.pt")
     with torch.no_grad():
         out = baseline(image0, image1, K)
@@ -126,7 +126,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
     assert expected.abs().max() > 1e-2
     assert torch.allclose(out.pose, expected, atol=1e-6)
 
-    full = CUVO(CUVOConfig(variant="full", flow_iters=1), flow_net=flow_net).eval()
+    full = CUVO(CUVOConfig(variant="full", flow_iters=0), flow_net=flow_net).eval()
     decoder_before = full.pose_net.decoder.head.weight.clone()
     full.init_pose_from(tmp_path / "stage1_full.pt")
     assert torch.equal(full.pose_net.decoder.head.weight, decoder_before)

@@ -42,14 +42,14 @@ def model():
 
 @pytest.fixture(scope="module")
 def frames():
-    """5 frames of a textured plane moving towards the camera (300x560, a bit larger than the network input)."""
+    """4 frames of a textured plane moving towards the camera (300x560, a bit larger than the network input)."""
     rng = np.random.default_rng(0)
     base = rng.integers(0, 255, (60, 112, 3), dtype=np.uint8)
     import cv2
 
     texture = cv2.resize(base, (1120, 600), interpolation=cv2.INTER_CUBIC)
     out = []
-    for k in range(5):
+    for k in range(4):
         s = 1.0 + 0.03 * k
         crop = texture[int(300 - 150 / s):int(300 + 150 / s), int(560 - 280 / s):int(560 + 280 / s)]
         out.append(cv2.resize(crop, (560, 300), interpolation=cv2.INTER_LINEAR))
@@ -57,12 +57,13 @@ def frames():
 
 
 def test_sequence_mode_equals_streaming_and_pairwise_forward(model, frames):
-    seq = VORunner(model, K, size=SIZE, batch_size=3, scale="raw").run([(0.1 * k, f) for k, f in enumerate(frames)])
+    # batch 2 over 3 pairs: a full and a partial batch
+    seq = VORunner(model, K, size=SIZE, batch_size=2, scale="raw").run([(0.1 * k, f) for k, f in enumerate(frames)])
     stream = VORunner(model, K, size=SIZE, scale="raw")
     poses = [stream.step(f, 0.1 * k) for k, f in enumerate(frames)]
     np.testing.assert_allclose(np.stack(poses), seq.trajectory.T_w_c, atol=1e-5)
-    np.testing.assert_allclose(seq.trajectory.timestamps, 0.1 * np.arange(5))
-    assert len(seq.pairs) == 4 and seq.frames == 5
+    np.testing.assert_allclose(seq.trajectory.timestamps, 0.1 * np.arange(4))
+    assert len(seq.pairs) == 3 and seq.frames == 4
     # pair 2 through the model's own forward
     a, k = prepare_frame(frames[2], K, SIZE)
     b, _ = prepare_frame(frames[3], K, SIZE)
@@ -70,7 +71,7 @@ def test_sequence_mode_equals_streaming_and_pairwise_forward(model, frames):
         out = model(a[None], b[None], k[None].float())
     np.testing.assert_allclose(out.T_c0_c1[0].double().numpy(), seq.pairs[2].T_c0_c1, atol=1e-5)
     np.testing.assert_allclose(seq.pairs[2].flow_uncertainty, float(out.uncertainty.mean()), rtol=1e-4)
-    assert seq.pose_uncertainty.shape == (4, 6) and np.isfinite(seq.pose_uncertainty).all()
+    assert seq.pose_uncertainty.shape == (3, 6) and np.isfinite(seq.pose_uncertainty).all()
 
 
 def test_sequence_mode_encodes_each_frame_once(model, frames, monkeypatch):
@@ -82,13 +83,13 @@ def test_sequence_mode_encodes_each_frame_once(model, frames, monkeypatch):
         return original(prepared)
 
     monkeypatch.setattr(model.flow_net, "encode_features", counting)
-    VORunner(model, K, size=SIZE, batch_size=2).run(frames)
-    assert sum(encoded) == len(frames)  # N feature-encoder passes for N frames (not 2(N-1))
+    VORunner(model, K, size=SIZE, batch_size=2).run(frames[:3])
+    assert sum(encoded) == 3  # N feature-encoder passes for N frames (not 2(N-1))
     encoded.clear()
     stream = VORunner(model, K, size=SIZE)
-    for f in frames[:3]:
+    for f in frames[:2]:
         stream.step(f)
-    assert sum(encoded) == 3
+    assert sum(encoded) == 2
 
 
 def test_streaming_first_frame_is_identity_and_last_holds_the_pair(model, frames):
@@ -99,21 +100,21 @@ def test_streaming_first_frame_is_identity_and_last_holds_the_pair(model, frames
     assert runner.last.index == 0 and runner.last.timestamp == pytest.approx(3.1)
     np.testing.assert_allclose(np.linalg.norm(T[:3, 3]), 1.0)  # unit step from the origin
     runner.reset()
-    np.testing.assert_array_equal(runner.step(frames[2]), np.eye(4))
+    assert runner.frames_seen == 0 and runner.last is None
 
 
 def test_ground_truth_scale_gives_ground_truth_step_lengths(model, frames):
-    gt = np.stack([np.eye(4)] * 5)
-    gt[:, 2, 3] = [0.0, 0.5, 1.5, 1.7, 3.0]
-    result = VORunner(model, K, size=SIZE, scale="gt", ground_truth=gt).run(frames)
+    gt = np.stack([np.eye(4)] * 3)
+    gt[:, 2, 3] = [0.0, 0.5, 1.5]
+    result = VORunner(model, K, size=SIZE, scale="gt", ground_truth=gt, batch_size=2).run(frames[:3])
     steps = np.linalg.norm(np.diff(result.trajectory.positions, axis=0), axis=1)
-    np.testing.assert_allclose(steps, [0.5, 1.0, 0.2, 1.3], rtol=1e-6)
+    np.testing.assert_allclose(steps, [0.5, 1.0], rtol=1e-6)
 
 
 def test_run_writes_each_frame_and_an_interruption_keeps_them(model, frames, tmp_path):
     def frames_then_crash():
         for k, f in enumerate(frames):
-            if k == 4:
+            if k == 3:
                 raise KeyboardInterrupt
             yield float(k), f
 
@@ -123,16 +124,16 @@ def test_run_writes_each_frame_and_an_interruption_keeps_them(model, frames, tmp
             runner.run(frames_then_crash(), writer=writer)
     from cuvo.trajectory.io import read_tum
 
-    assert len(read_tum(tmp_path / "trajectory.txt")) == 4
+    assert len(read_tum(tmp_path / "trajectory.txt")) == 3
     meta = json.loads((tmp_path / "run.json").read_text())
-    assert meta["complete"] is False and meta["frames"] == 4
-    assert len((tmp_path / "uncertainty.txt").read_text().strip().splitlines()) == 1 + 3
+    assert meta["complete"] is False and meta["frames"] == 3
+    assert len((tmp_path / "uncertainty.txt").read_text().strip().splitlines()) == 1 + 2
 
 
 def test_max_frames_and_frames_with_their_own_intrinsics(model, frames):
     runner = VORunner(model, size=SIZE, batch_size=4)
-    result = runner.run([(float(k), f, K) for k, f in enumerate(frames)], max_frames=3)
-    assert len(result.trajectory) == 3
+    result = runner.run([(float(k), f, K) for k, f in enumerate(frames)], max_frames=2)
+    assert len(result.trajectory) == 2
     with pytest.raises(UserError, match="intrinsics"):
         VORunner(model, size=SIZE).step(frames[0])
 

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 
 from cuvo.augment.splat import forward_splat, invert_flow_splat, splat_mask
 from cuvo.errors import UserError
-from cuvo.geometry.camera import backproject
+from cuvo.geometry.camera import backproject, pixel_grid
 from cuvo.geometry.flow import in_view, rigid_flow
 from cuvo.geometry.se3 import pose6_to_transform, se3_inverse, transform_points, transform_to_pose6
 
@@ -242,8 +242,8 @@ def backward_flow_from_depth(
         T_c0_c1: (B,4,4) forward motion (the function inverts it).
         K: (B,4) intrinsics of both frames.
         depth0: optional (B,H,W) depth of frame 0 for the occlusion test: a frame-1 pixel whose point lies
-            farther in frame 0 than `(1 + occlusion_tolerance)` x the nearest depth0 around its target is
-            hidden there (invalid).
+            farther in frame 0 than `(1 + occlusion_tolerance)` x depth0 at its target (interpolated bilinearly
+            in inverse depth) is hidden there (invalid).
     Returns:
         (flow (B,2,H,W) x0 - x1 on frame 1's grid, valid (B,H,W): in front of camera 0, inside image 0,
         finite positive depth, not occluded).
@@ -259,22 +259,14 @@ def backward_flow_from_depth(
         B, H, W = depth1.shape
         points0 = transform_points(T_c0_c1.to(depth1.dtype), backproject(depth1, K).reshape(B, H * W, 3))
         z0 = points0[..., 2].reshape(B, H, W)
-        u, v = torch.meshgrid(torch.arange(W, dtype=flow.dtype), torch.arange(H, dtype=flow.dtype), indexing="xy")
-        x, y = u + flow[:, 0], v + flow[:, 1]
-        x = torch.nan_to_num(x, nan=-1.0).clamp(-1, W)
-        y = torch.nan_to_num(y, nan=-1.0).clamp(-1, H)
-        x0, y0 = torch.floor(x).long(), torch.floor(y).long()
-        d0 = torch.where(torch.isfinite(depth0) & (depth0 > 0), depth0, torch.full_like(depth0, float("inf")))
-        flat = d0.reshape(B, H * W)
-        nearest = torch.full_like(z0, float("inf"))
-        for dy in (0, 1):
-            for dx in (0, 1):
-                xi, yi = x0 + dx, y0 + dy
-                inside = (xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)
-                idx = (yi.clamp(0, H - 1) * W + xi.clamp(0, W - 1)).reshape(B, -1)
-                d = flat.gather(1, idx).reshape(B, H, W).to(z0.dtype)
-                nearest = torch.minimum(nearest, torch.where(inside, d, torch.full_like(d, float("inf"))))
-        valid = valid & (z0 <= nearest * (1 + occlusion_tolerance))
+        # the inverse depth of frame 0 at the target, bilinear (exact on planes, even at grazing angles);
+        # across a depth edge it mixes in the front surface, so points just behind an occluder count as hidden
+        ok0 = torch.isfinite(depth0) & (depth0 > 0)
+        inv0 = torch.where(ok0, 1.0 / depth0.clamp_min(1e-30), torch.zeros_like(depth0)).to(flow.dtype)
+        grid = pixel_grid(H, W, flow.dtype).unsqueeze(0) + torch.nan_to_num(flow, nan=-2.0)
+        norm = torch.stack([2 * grid[:, 0] / max(W - 1, 1) - 1, 2 * grid[:, 1] / max(H - 1, 1) - 1], dim=-1)
+        inv_at = F.grid_sample(inv0.unsqueeze(1), norm, mode="bilinear", padding_mode="border", align_corners=True)[:, 0]
+        valid = valid & (z0 * inv_at <= 1 + occlusion_tolerance)
     return torch.where(valid.unsqueeze(1), flow, torch.zeros_like(flow)), valid
 
 
@@ -341,29 +333,46 @@ def warp_images(images: torch.Tensor, A: torch.Tensor, out_size: tuple[int, int]
     return F.grid_sample(images.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False)
 
 
+def _shift(x: torch.Tensor, k: int, dim: int) -> torch.Tensor:
+    """x[j + k] along `dim` at position j, NaN where j + k is outside."""
+    n = x.shape[dim]
+    if k == 0:
+        return x
+    pad_shape = list(x.shape)
+    pad_shape[dim] = min(abs(k), n)
+    pad = torch.full(pad_shape, float("nan"), dtype=x.dtype)
+    if k > 0:
+        return torch.cat([x.narrow(dim, k, n - k), pad], dim=dim) if k < n else pad
+    return torch.cat([pad, x.narrow(dim, 0, n + k)], dim=dim) if -k < n else pad
+
+
 def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int) -> torch.Tensor:
-    """Edge flag of every neighbour pair along `dim` (-1: (j, j+1), -2: (i, i+1)): the pair's difference
-    departs from both adjacent pairs' differences by more than `threshold` (a second difference)."""
+    """Edge flag of every neighbour pair (j, j+1) along `dim` (-1 or -2) of a (B,C,H,W) field.
+
+    With `d_k` the differences of consecutive pairs: a *jump* between the two pixels makes the pair's
+    difference depart from both neighbours' (`min(|d_j - d_{j-1}|, |d_{j+1} - d_j|)`); a *crease* (slope
+    `a` on one side, `b` on the other) near the pair shows in the third difference
+    `|2 d_{j+1} - 2 d_{j-1} + d_{j-2} - d_{j+2}| = |b - a|`, which vanishes for any quadratic field. Jumps
+    are flagged above `threshold` (bilinear errs by up to the jump), creases above `4 threshold` (bilinear
+    errs by up to a quarter of the slope change). Where the five pairs around are not all valid the crease
+    test falls back to `max(|d_j - d_{j-1}|, |d_{j+1} - d_j|) > threshold`.
+    """
     n = f.shape[dim]
     d = f.narrow(dim, 1, n - 1) - f.narrow(dim, 0, n - 1)  # (B,C,...) pair differences
     pair_ok = ok.narrow(dim, 1, n - 1) & ok.narrow(dim, 0, n - 1)  # (B,...)
-    inf = torch.tensor(float("inf"), dtype=f.dtype)
-    m = n - 1
-    second = (d.narrow(dim, 1, m - 1) - d.narrow(dim, 0, m - 1)).abs().amax(1)  # pair j vs pair j-1, j=1..m-1
-    cmp_ok = pair_ok.narrow(dim, 1, m - 1) & pair_ok.narrow(dim, 0, m - 1)
-    second = torch.where(cmp_ok, second, inf)
-    pad_shape = list(second.shape)
-    pad_shape[dim] = 1
-    pad = torch.full(pad_shape, float("inf"), dtype=f.dtype)
-    left = torch.cat([pad, second], dim=dim)  # pair j vs j-1 (inf for j = 0)
-    right = torch.cat([second, pad], dim=dim)  # pair j vs j+1 (inf for j = m-1)
-    indicator = torch.minimum(left, right)
+    d = torch.where(pair_ok.unsqueeze(1), d, torch.full((), float("nan"), dtype=d.dtype))
+    dm2, dm1, dp1, dp2 = (_shift(d, k, dim) for k in (-2, -1, 1, 2))
+    left, right = (d - dm1).abs(), (dp1 - d).abs()
+    jump = torch.nan_to_num(torch.fmin(left, right), nan=0.0)
+    crease = (2 * dp1 - 2 * dm1 + dm2 - dp2).abs()
+    fallback = torch.nan_to_num(torch.fmax(left, right), nan=0.0)
     if relative:
-        scale = 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs()).amax(1)
+        scale = 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs())
         limit = threshold * scale
     else:
-        limit = torch.full_like(indicator, threshold)
-    return pair_ok & (indicator > limit)
+        limit = torch.full_like(jump, threshold)
+    creased = torch.where(torch.isnan(crease), fallback > limit, crease > 4 * limit)
+    return pair_ok & ((jump > limit) | creased).any(1)
 
 
 def motion_boundary_blocks(
@@ -371,10 +380,12 @@ def motion_boundary_blocks(
 ) -> torch.Tensor:
     """(B,H,W) bool: the 2x2 block with top-left pixel (i, j) straddles a discontinuity of `field`.
 
-    A neighbour pair is an edge when its difference departs from the differences of *both* adjacent pairs
-    along the same line by more than `threshold` (absolute, or relative to the pair's magnitude): affine and
-    gently curved fields pass, a jump between the two pixels does not. A block is flagged when any of its four
-    pairs is. Used to stop bilinear interpolation from smearing across motion (or depth) boundaries.
+    A neighbour pair is an edge when the field jumps between its two pixels by more than `threshold`, or creases
+    (changes slope, e.g. where two faces of an object meet, at a position inside the block the samples cannot
+    tell) by more than `4 threshold` next to them (absolute, or relative to the pair's magnitude); smooth
+    fields pass however curved (see `_pair_flags`). A block is flagged when any of its four pairs is. Used to
+    stop bilinear interpolation from smearing across motion (or depth) boundaries: inside unflagged blocks
+    it errs by about `threshold` at most.
 
     Args:
         field: (B,C,H,W) (flow: C = 2; inverse depth with `relative=True`: C = 1).
@@ -427,7 +438,8 @@ def warp_field(
             weight falls on invalid input pixels or outside the image (the half-pixel rim): renormalising over
             the rest would be an extrapolation.
     Returns:
-        (field (B,C,Ho,Wo) — zero where invalid, valid (B,Ho,Wo)): an output pixel is valid when its source
+        (field (B,C,Ho,Wo), valid (B,Ho,Wo)). Values are dense: where no valid input pixel is at hand the
+        nearest input value is copied (whatever the input holds there). An output pixel is valid when its source
         point lies inside the input image (pixel-centre support [-0.5, W-0.5] x [-0.5, H-0.5]) and its
         interpolation used valid input pixels only (up to `max_invalid_weight`); in a flagged block, when its
         nearest input pixel is valid and ``edge_policy="nearest"``.
@@ -476,10 +488,12 @@ def warp_field(
     if edges is not None:
         bidx = (y0.clamp(0, H - 1) * W + x0.clamp(0, W - 1)).reshape(B, N)
         flagged = edges.bool().reshape(B, H * W).gather(1, bidx)
+        # a sample point (almost) on a pixel mixes nothing, edge or not
+        wmax = torch.maximum(torch.maximum(fx, 1 - fx) * torch.maximum(fy, 1 - fy), torch.zeros(()))
+        flagged = flagged & (wmax.reshape(B, N) < 1 - max_invalid_weight)
         use_nearest = use_nearest | flagged
         ok = torch.where(flagged, nvalid & (edge_policy == "nearest"), ok)
     out = torch.where(use_nearest.unsqueeze(1), nearest, interp)
-    out = torch.where(ok.unsqueeze(1), out, torch.zeros((), dtype=wdtype))
     return out.reshape(B, C, Ho, Wo).to(field.dtype), ok.reshape(B, Ho, Wo)
 
 

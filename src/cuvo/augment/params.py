@@ -40,7 +40,7 @@ class ReversalParams:
     backward_flow: str = "auto"
     occlusion_tolerance: float = 0.03
     min_weight: float = 0.1
-    conflict_px: float = 1.0
+    conflict_px: float = 0.5
 
     name = "reversal"
 
@@ -80,9 +80,12 @@ class RotationParams:
         out_size: (H, W) of the output; None = the input size. Must be None (or the input size) without crop.
         anisotropic: fx != fy: ``"error"`` (default, raise) or ``"resample"`` (fold a y-scaling by fx/fy into
             the same affine so the output camera has square pixels).
-        flow_edge_px: a 2x2 source block whose flow has a second difference above this (pixels) straddles a
-            motion boundary: the output takes its nearest pixel instead of interpolating across the edge.
-        depth_edge: the same for depth, on inverse depth relative to its value.
+        flow_edge_px: a 2x2 source block whose flow has a second difference above this (output pixels: the
+            threshold is divided by the resize scale) straddles a motion boundary or crease: the output takes its
+            nearest pixel instead of interpolating across it. Below the threshold interpolation errs by at most
+            about this much.
+        depth_edge: the same for depth, on inverse depth relative to its value (silhouettes whose flow jump is
+            too small to see in the flow).
         edge_policy: ``"invalid"`` (default): output flow pixels in such blocks keep the nearest value but are
             marked invalid (which surface the new pixel's ray meets is unknown); ``"nearest"``: they stay valid.
     """
@@ -93,7 +96,7 @@ class RotationParams:
     out_size: Union[tuple[int, int], None] = None
     anisotropic: str = "error"
     flow_edge_px: float = 0.05
-    depth_edge: float = 0.02
+    depth_edge: float = 0.05
     edge_policy: str = "invalid"
 
     name = "rotation"

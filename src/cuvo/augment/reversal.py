@@ -85,7 +85,7 @@ class TemporalReversal(AnalogyTransform):
     name = "reversal"
 
     def __init__(self, mode: str = "exact", backward_flow: str = "auto", occlusion_tolerance: float = 0.03,
-                 min_weight: float = 0.1, conflict_px: float = 1.0):
+                 min_weight: float = 0.1, conflict_px: float = 0.5):
         self._params = ReversalParams(mode, backward_flow, occlusion_tolerance, min_weight, conflict_px)
         self.mode = mode
 

@@ -185,7 +185,9 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
         inv = torch.where(depth_ok0, 1.0 / s.depth0.clamp_min(1e-12), torch.zeros_like(s.depth0))
         edges0 = fn.motion_boundary_blocks(inv.unsqueeze(1), depth_ok0, params.depth_edge, relative=True)
     if s.flow is not None:
-        flow_edges = fn.motion_boundary_blocks(s.flow, s.valid, params.flow_edge_px)
+        # the threshold holds in output pixels: the resize scales flow jumps (and their smear) by `scale`
+        scale = max(g.scale for g in geoms)
+        flow_edges = fn.motion_boundary_blocks(s.flow, s.valid, params.flow_edge_px / max(scale, 1.0))
         edges0 = flow_edges if edges0 is None else edges0 | flow_edges
         flow, valid = fn.rotate_flow(s.flow, A, out_size, s.valid, edges0, params.edge_policy)
         changes["flow"] = flow
@@ -209,11 +211,17 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
 
 def _warp_depth(depth, inv, ok, A, out_size, edges):
     """Resample depth through inverse depth (affine in the pixel coordinates on planes, so bilinear
-    interpolation is exact there); invalid output pixels get depth 0."""
-    warped, valid = fn.warp_field(inv.unsqueeze(1), A, out_size, ok, edges)
+    interpolation is exact there); depth edges take the nearest pixel, pixels without valid depth around copy
+    the nearest input value."""
+    warped, valid = fn.warp_field(inv.unsqueeze(1), A, out_size, ok, edges, edge_policy="nearest")
     inv_out = warped[:, 0]
     good = valid & (inv_out > 0)
-    return torch.where(good, 1.0 / inv_out.clamp_min(1e-30), torch.zeros_like(inv_out)).to(depth.dtype)
+    if bool(good.all()):
+        return (1.0 / inv_out).to(depth.dtype)
+    # elsewhere copy the nearest input depth (keeps the input's convention for "no depth": 0, inf or nan)
+    nearest, _ = fn.warp_field(depth.unsqueeze(1), A, out_size, None, torch.ones_like(ok), edge_policy="nearest",
+                               max_invalid_weight=0.0)
+    return torch.where(good, 1.0 / inv_out.clamp_min(1e-30), nearest[:, 0]).to(depth.dtype)
 
 
 class Rotation(AnalogyTransform):
@@ -231,7 +239,7 @@ class Rotation(AnalogyTransform):
 
     def __init__(self, angles: Sequence[float] | None = None, angle_range: tuple[float, float] = (0.0, 360.0),
                  center="image", crop: bool = True, out_size: tuple[int, int] | None = None,
-                 anisotropic: str = "error", flow_edge_px: float = 0.05, depth_edge: float = 0.02,
+                 anisotropic: str = "error", flow_edge_px: float = 0.05, depth_edge: float = 0.05,
                  edge_policy: str = "invalid"):
         if angles is not None and len(angles) == 0:
             raise UserError("rotation angles list is empty")

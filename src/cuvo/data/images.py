@@ -135,7 +135,8 @@ def image_to_tensor(image: np.ndarray) -> torch.Tensor:
     """(H,W,3) uint8 RGB -> (3,H,W) float32 tensor with values in [0,255]."""
     if image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"image must be (H,W,3), got shape {image.shape}")
-    return torch.from_numpy(np.ascontiguousarray(image).transpose(2, 0, 1).astype(np.float32))
+    # a C-contiguous (3,H,W) copy: later crops are row slices and batching them is a fast memcpy
+    return torch.from_numpy(image.transpose(2, 0, 1).astype(np.float32, order="C"))
 
 
 def read_npy(path: str | os.PathLike, what: str, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:

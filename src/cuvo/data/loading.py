@@ -18,8 +18,9 @@ the datasets.
 from __future__ import annotations
 
 import random
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler
@@ -53,10 +54,33 @@ class PinnablePairs(PairSample):
         return self.replace(**pinned)
 
 
+def _stack(values: list[torch.Tensor]) -> torch.Tensor:
+    """torch.stack; inside a DataLoader worker straight into shared memory (as torch's default_collate does),
+    which saves the copy the worker would otherwise make to send the batch to the main process."""
+    if torch.utils.data.get_worker_info() is None:
+        return torch.stack(values)
+    first = values[0]
+    storage = first._typed_storage()._new_shared(len(values) * first.numel(), device=first.device)
+    out = first.new(storage).resize_(len(values), *first.shape)
+    return torch.stack(values, out=out)
+
+
 def collate_pinnable(samples: list[PairSample]) -> PinnablePairs:
-    """`collate_pairs`, returning a `PinnablePairs` (still a `PairSample`)."""
-    batch = collate_pairs(samples)
-    return PinnablePairs(**{f.name: getattr(batch, f.name) for f in fields(batch)})
+    """`collate_pairs` (same checks and result), returning a `PinnablePairs` (still a `PairSample`); in DataLoader
+    workers the tensors are stacked directly into shared memory."""
+    if not samples:
+        raise ValueError("cannot collate an empty list of samples")
+    stacked = {}
+    for name in TENSOR_FIELDS:
+        values = [getattr(s, name) for s in samples]
+        present = [v is not None for v in values]
+        if all(present):
+            stacked[name] = _stack(values)
+        elif any(present):
+            collate_pairs(samples)  # raises its error naming the field
+        else:
+            stacked[name] = None
+    return PinnablePairs(**stacked, meta=[s.meta for s in samples])
 
 
 @dataclass
@@ -70,6 +94,7 @@ class WorkerInit:
     def __call__(self, worker_id: int) -> None:
         seed_everything(derive_seed(self.seed, self.epoch, self.rank, worker_id))
         torch.set_num_threads(1)
+        cv2.setNumThreads(1)  # workers are the parallelism; OpenCV's own threads would oversubscribe
 
 
 def make_loader(dataset: Dataset, batch_size: int, *, shuffle: bool = True, seed: int = 0, epoch: int = 0,
@@ -96,8 +121,8 @@ def make_loader(dataset: Dataset, batch_size: int, *, shuffle: bool = True, seed
     if pin_memory is None:
         pin_memory = torch.cuda.is_available()
     init = WorkerInit(seed, epoch, rank)
-    if num_workers == 0:
-        init(0)
+    if num_workers == 0:  # the main process draws as worker 0 would (its thread settings stay as they are)
+        seed_everything(derive_seed(seed, epoch, rank, 0))
     kwargs = {}
     if num_workers > 0 and prefetch_factor is not None:
         kwargs["prefetch_factor"] = prefetch_factor

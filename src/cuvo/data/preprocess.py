@@ -18,6 +18,7 @@ layer K^c the official way — made at the original image size, transformed like
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -32,7 +33,7 @@ from cuvo.models.pose.inputs import (
     center_crop_size,
     flow_input,
     intrinsics_layer,
-    make_intrinsics_layer,
+    tartanvo_intrinsics_layer,
 )
 
 __all__ = [
@@ -66,7 +67,7 @@ def _interp(x: torch.Tensor, size=None, scale=None) -> torch.Tensor:
     return out if dtype.is_floating_point else out.to(dtype)
 
 
-def _resize_all(sample: PairSample, layer: torch.Tensor | None, size=None, scale=None, keep=None):
+def _resize_all(sample: PairSample, size=None, scale=None, keep=None) -> dict:
     """Shared body of `resize_sample`: `size` (H', W') or `scale` (sy, sx) (+ `keep` = (h, w) top-left slice)."""
     H, W = sample.size
     if scale is not None:
@@ -103,9 +104,7 @@ def _resize_all(sample: PairSample, layer: torch.Tensor | None, size=None, scale
     scale_vec = torch.tensor([sx, sy, sx, sy], dtype=torch.float64, device=k.device)
     offset = torch.tensor([0.0, 0.0, 0.5 * sx - 0.5, 0.5 * sy - 0.5], dtype=torch.float64, device=k.device)
     changes["intrinsics"] = (k * scale_vec + offset).to(sample.intrinsics.dtype)
-    if layer is not None:
-        layer = go(layer)
-    return changes, layer
+    return changes
 
 
 def resize_sample(sample: PairSample, size: tuple[int, int] | None = None,
@@ -115,11 +114,11 @@ def resize_sample(sample: PairSample, size: tuple[int, int] | None = None,
     (use `to_network` / `RandomResizeCrop` to get the official K^c)."""
     if (size is None) == (scale is None):
         raise UserError("give exactly one of size or scale")
-    changes, _ = _resize_all(sample, None, size=size, scale=scale)
+    changes = _resize_all(sample, size=size, scale=scale)
     return sample.replace(**changes, intrinsics_layer=None)
 
 
-def _crop_all(sample: PairSample, layer: torch.Tensor | None, top: int, left: int, height: int, width: int):
+def _crop_all(sample: PairSample, top: int, left: int, height: int, width: int) -> dict:
     H, W = sample.size
     if top < 0 or left < 0 or top + height > H or left + width > W:
         raise UserError(f"crop {height}x{width} at ({top}, {left}) does not fit in a {H}x{W} image")
@@ -127,36 +126,64 @@ def _crop_all(sample: PairSample, layer: torch.Tensor | None, top: int, left: in
     for name in ("image0", "image1", "flow", "depth0", "depth1", "valid", "dynamic"):
         x = getattr(sample, name)
         if x is not None:
-            changes[name] = x[..., top:top + height, left:left + width].contiguous()
+            changes[name] = x[..., top:top + height, left:left + width]  # a view: collate copies once
     k = sample.intrinsics
     shift = torch.tensor([0.0, 0.0, left, top], dtype=k.dtype, device=k.device)
     changes["intrinsics"] = k - shift
-    if layer is not None:
-        layer = layer[..., top:top + height, left:left + width]
-    return changes, layer
+    return changes
 
 
 def crop_sample(sample: PairSample, top: int, left: int, height: int, width: int) -> PairSample:
     """Cut the window [top:top+height, left:left+width] out of every map; cx -= left, cy -= top."""
-    changes, _ = _crop_all(sample, None, top, left, height, width)
+    changes = _crop_all(sample, top, left, height, width)
     return sample.replace(**changes, intrinsics_layer=None)
 
 
-def _full_layer(sample: PairSample) -> torch.Tensor:
-    """TartanVO's K^c at the sample's own size, (1,2,H,W) or (B,2,H,W), float32."""
-    H, W = sample.size
-    k = sample.intrinsics.reshape(-1, 4).to(torch.float64)
-    return torch.stack([make_intrinsics_layer(W, H, *map(float, row)) for row in k])
+def _layer_axis(n_out: int, downscale: int, scale: float, start: int, crop_len: int, c: torch.Tensor,
+                f: torch.Tensor) -> torch.Tensor:
+    """One axis of TartanVO's K^c after crop [start, start+crop_len), bilinear resize by `scale` (source
+    positions clamped to the crop, as the resize does) and a bilinear 1/`downscale` resize to `n_out` values.
+    The layer is linear in the source pixel, so the pipeline collapses to sampling this formula.
+    c, f: (B,) principal point and focal length of the original camera -> (B, n_out)."""
+    n_full = n_out * downscale
+    d = torch.arange(n_out, dtype=torch.float64, device=c.device)
+    p = ((d + 0.5) * downscale - 0.5).clamp(0, n_full - 1)
+    i0 = p.floor()
+    i1 = (i0 + 1).clamp(max=n_full - 1)
+    w = p - i0
+
+    def value(u):
+        src = ((u + 0.5) / scale - 0.5).clamp(0, crop_len - 1) + start
+        return (src.view(1, -1) - c.view(-1, 1) + 0.5) / f.view(-1, 1)
+
+    return (1 - w) * value(i0) + w * value(i1)
 
 
-def _finish_layer(sample: PairSample, layer: torch.Tensor, downscale: int) -> torch.Tensor:
-    H, W = sample.size
+def _rrc_layer(intrinsics: torch.Tensor, params: dict, size: tuple[int, int], downscale: int) -> torch.Tensor:
+    """K^c of a random resize-crop, (2,h,w) or (B,2,h,w) float32, equal to transforming the original-size
+    layer like the image (crop, resize by the scale, top-left `size`, 1/downscale)."""
+    th, tw = size
+    if th % downscale or tw % downscale:
+        raise UserError(f"network input {th}x{tw} is not a multiple of the pose-network downscale {downscale}")
+    k = intrinsics.reshape(-1, 4).to(torch.float64)
+    kx = _layer_axis(tw // downscale, downscale, params["scale_w"], params["x1"], params["crop_w"], k[:, 2], k[:, 0])
+    ky = _layer_axis(th // downscale, downscale, params["scale_h"], params["y1"], params["crop_h"], k[:, 3], k[:, 1])
+    B, h, w = k.shape[0], th // downscale, tw // downscale
+    layer = torch.stack([kx.view(B, 1, w).expand(B, h, w), ky.view(B, h, 1).expand(B, h, w)], dim=1)
+    layer = layer.to(torch.float32)
+    return layer if intrinsics.ndim == 2 else layer[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _center_layer_cached(width, height, fx, fy, cx, cy, size, downscale) -> torch.Tensor:
+    H, W = size
     if H % downscale or W % downscale:
         raise UserError(f"network input {H}x{W} is not a multiple of the pose-network downscale {downscale}")
-    if downscale != 1:
-        layer = _interp(layer, size=(H // downscale, W // downscale))
-    batched = sample.intrinsics.ndim == 2
-    return layer if batched else layer[0]
+    return tartanvo_intrinsics_layer(width, height, fx, fy, cx, cy, crop=size, downscale=downscale)
+
+
+def _center_layer(width, height, fx, fy, cx, cy, size, downscale) -> torch.Tensor:
+    return _center_layer_cached(width, height, fx, fy, cx, cy, size, downscale).clone()
 
 
 def to_network(sample: PairSample, size: tuple[int, int] = NETWORK_SIZE, downscale: int = DOWNSCALE,
@@ -168,16 +195,18 @@ def to_network(sample: PairSample, size: tuple[int, int] = NETWORK_SIZE, downsca
     e.g. KITTI 1226x370 -> 1484x448), then the centre is cut at `int((H'-th)/2)`, `int((W'-tw)/2)`.
     """
     H, W = sample.size
-    new_h, new_w, top, left = center_crop_size(H, W, tuple(size))
-    layer = _full_layer(sample) if with_intrinsics_layer else None
-    changes = {}
+    size = (int(size[0]), int(size[1]))
+    new_h, new_w, top, left = center_crop_size(H, W, size)
+    layer = None
+    if with_intrinsics_layer:  # the official construction depends only on the camera: cached per camera
+        rows = sample.intrinsics.reshape(-1, 4).tolist()
+        layer = torch.stack([_center_layer(W, H, *map(float, k), size, downscale) for k in rows])
+        layer = layer if sample.intrinsics.ndim == 2 else layer[0]
     if (new_h, new_w) != (H, W):
-        changes, layer = _resize_all(sample, layer, size=(new_h, new_w))
+        changes = _resize_all(sample, size=(new_h, new_w))
         sample = sample.replace(**changes)
-    changes, layer = _crop_all(sample, layer, top, left, size[0], size[1])
-    sample = sample.replace(**changes, intrinsics_layer=None)
-    if layer is not None:
-        sample = sample.replace(intrinsics_layer=_finish_layer(sample, layer, downscale))
+    changes = _crop_all(sample, top, left, size[0], size[1])
+    sample = sample.replace(**changes, intrinsics_layer=layer)
     meta = sample.meta if isinstance(sample.meta, dict) else {}
     if isinstance(sample.meta, dict):
         sample = sample.replace(meta={**meta, "preprocess": meta.get("preprocess", []) + [
@@ -242,13 +271,11 @@ class RandomResizeCrop:
         sw, sh = params["scale_w"], params["scale_h"]
         if math.floor(params["crop_w"] * sw) < tw or math.floor(params["crop_h"] * sh) < th:
             raise UserError(f"random resize-crop params {params} do not cover the output size {th}x{tw}")
-        layer = _full_layer(sample) if self.with_intrinsics_layer else None
-        changes, layer = _crop_all(sample, layer, params["y1"], params["x1"], params["crop_h"], params["crop_w"])
+        layer = _rrc_layer(sample.intrinsics, params, self.size, self.downscale) if self.with_intrinsics_layer else None
+        changes = _crop_all(sample, params["y1"], params["x1"], params["crop_h"], params["crop_w"])
         sample = sample.replace(**changes)
-        changes, layer = _resize_all(sample, layer, scale=(sh, sw), keep=(th, tw))
-        sample = sample.replace(**changes, intrinsics_layer=None)
-        if layer is not None:
-            sample = sample.replace(intrinsics_layer=_finish_layer(sample, layer, self.downscale))
+        changes = _resize_all(sample, scale=(sh, sw), keep=(th, tw))
+        sample = sample.replace(**changes, intrinsics_layer=layer)
         if isinstance(sample.meta, dict):
             sample = sample.replace(meta={**sample.meta, "preprocess": sample.meta.get("preprocess", []) + [
                 {"op": "random_resize_crop", **params}]})

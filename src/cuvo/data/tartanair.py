@@ -36,7 +36,6 @@ import numpy as np
 import torch
 
 from cuvo.data.cameras import Camera, make_camera, read_intrinsics_file
-from cuvo.data.flow_io import read_tartanair_flow
 from cuvo.data.images import DecodedCache, image_to_tensor, read_image, read_npy
 from cuvo.data.sample import PairSample
 from cuvo.data.sequence import FrameSequence, ImageFiles, filter_readable, relative_pose
@@ -325,11 +324,14 @@ class TartanAirPairs(torch.utils.data.Dataset):
         if "flow" in self.load:
             if traj.has_flow(i, j):
                 flow_path, mask_path = traj.flow_paths(i, j)
-                flow = read_tartanair_flow(flow_path)
+                flow = read_npy(flow_path, "TartanAir flow", shape=(None, None, 2), ndim=3)
+                if not np.issubdtype(flow.dtype, np.floating):
+                    raise DataFormatError(flow_path, f"TartanAir flow must be a float (H,W,2) array, got {flow.dtype}")
+                flow = flow.astype(np.float32, copy=False)  # (H,W,2) -> contiguous (2,H,W) below
                 mask = read_npy(mask_path, "TartanAir flow mask", ndim=2)
-                if mask.shape != flow.shape[1:]:
-                    raise DataFormatError(mask_path, f"mask {mask.shape} does not match flow {flow.shape[1:]} of {flow_path}")
-                fields["flow"] = torch.from_numpy(flow)
+                if mask.shape != flow.shape[:2]:
+                    raise DataFormatError(mask_path, f"mask {mask.shape} does not match flow {flow.shape[:2]} of {flow_path}")
+                fields["flow"] = torch.from_numpy(np.ascontiguousarray(flow.transpose(2, 0, 1)))
                 fields["valid"] = torch.from_numpy((mask & MASK_CODE_BITS) == 0)
                 fields["dynamic"] = torch.from_numpy((mask & MASK_MOVING) != 0)
             else:

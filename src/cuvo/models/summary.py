@@ -118,7 +118,8 @@ def summary_table(variants=VARIANTS, **kwargs) -> str:
         )
     p = PAPER
     lines.append(
-        f"{'paper full':<12}{p['pose_params'] / 1e6:>12.2f}M{p['flow_params'] / 1e6:>12.2f}M{p['total_params'] / 1e6:>13.2f}M"
+        f"{'paper full':<12}{p['pose_params'] / 1e6:>12.2f}M{p['flow_params'] / 1e6:>12.2f}M"
+        f"{p['total_params'] / 1e6:>13.2f}M"
         f"{'':>12}{p['pose_flops'] / 1e9:>11.2f}{p['flow_flops'] / 1e9:>11.2f}{p['total_flops'] / 1e9:>12.2f}"
     )
     return "\n".join(lines)

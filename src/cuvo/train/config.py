@@ -65,7 +65,8 @@ class DataSplitConfig:
     seed: int = 0
     """Seed of the synthetic generator (the held-out split must use another seed than the training split)."""
     motion: str = "default"
-    """Motion profile of the synthetic generator (see `cuvo.data.synthetic`)."""
+    """Motion profile of the synthetic generator: synthetic_flow "tartanair" | "kitti" (default tartanair),
+    synthetic_sequences "handheld" | "driving" | "rotation" | "hover" (default handheld)."""
     sequence_length: int = 8
     """synthetic_sequences: frames per generated sequence."""
     frame_gap: int = 1
@@ -147,6 +148,11 @@ class AugmentConfig:
     """Temporal reversal: "exact" motion inverse and backward flow, or the paper's negation (-I_6, -I_2)."""
     rotation_angles: list[float] = field(default_factory=list)
     """Random rotation: angles in degrees to choose from (empty = uniform in [0°, 360°) as in the paper)."""
+    resolution: Literal["pose", "full"] = "pose"
+    """Stage 1: where the flow-level transforms run. "pose" = on the flow already resized to the pose-network
+    input (1/4 of the network size, 16x fewer pixels: what the network sees anyway, up to interpolation
+    order); "full" = on the flow at the network size, then resized. Stage 2 always augments the images at
+    the flow network's size."""
     batched_forward: bool = True
     """Run the original and augmented views through the network as one batched forward (same result as
     separate passes, fewer kernel launches); false = one forward per view."""

@@ -51,6 +51,12 @@ class SyntheticSequencePairs(Dataset):
             self._cache[k] = render_sequence(cfg)
         return self._cache[k]
 
+    def prerender(self) -> "SyntheticSequencePairs":
+        """Render every sequence now (in the main process, so forked DataLoader workers share the result)."""
+        for k in range(self.count):
+            self.sequence(k)
+        return self
+
     def __len__(self) -> int:
         return self.count * self.pairs_per_sequence
 
@@ -135,18 +141,16 @@ def build_pairs(split: DataSplitConfig, stage: int, what: str = "data.train") ->
                               "tartanair")
         if split.pairs is None:
             raise ConfigError(f"{what}.pairs: the synthetic flow sampler needs a number of pairs")
-        try:
-            from cuvo.data.synthetic import FlowSampler
-        except ImportError as exc:  # pragma: no cover - the sampler ships with cuvo
-            raise UserError(f"the synthetic flow sampler is not available ({exc})") from None
-        return FlowSampler(size=tuple(split.size), length=int(split.pairs), seed=split.seed, motion=split.motion,
-                           **options)
+        from cuvo.data.synthetic.flow_sampler import FlowSampler
+
+        motion = "tartanair" if split.motion == "default" else split.motion
+        return FlowSampler(size=tuple(split.size), length=int(split.pairs), seed=split.seed, motion=motion, **options)
     if split.source == "synthetic_sequences":
         per = split.sequence_length - split.frame_gap
         count = int(options.pop("sequences", 0)) or (
             -(-int(split.pairs) // per) if split.pairs else 1)
         ds = SyntheticSequencePairs(count, split.sequence_length, tuple(split.size), split.seed, split.motion,
-                                    split.frame_gap, load_images=stage == 2, **options)
+                                    split.frame_gap, load_images=stage == 2, **options).prerender()
         if split.pairs is not None and split.pairs < len(ds):
             return Subset(ds, int(split.pairs), seed=split.seed)
         return ds
@@ -202,22 +206,34 @@ def build_val_sequences(split: DataSplitConfig, count: int, prepare: Callable, s
 
 
 class ViewsBuilder:
-    """`(sample, generator) -> [original, augmented views...]` for an `AugmentConfig` (picklable for workers)."""
+    """`(sample, generator) -> [original, augmented views...]` for an `AugmentConfig` (picklable for workers).
 
-    def __init__(self, cfg: AugmentConfig):
+    `resize_to` (H, W): resize the sample first (stage 1 with `augment.resolution="pose"`: the flow-level
+    transforms then run on the pose-network resolution); a preprocessed K^c layer of that size is kept.
+    """
+
+    def __init__(self, cfg: AugmentConfig, resize_to: tuple[int, int] | None = None):
         from cuvo.augment import Strategy
 
         options = {"reversal_mode": cfg.reversal_mode}
         if cfg.rotation_angles:
             options["rotation_angles"] = list(cfg.rotation_angles)
         self.strategy = Strategy(cfg.strategy, **options)
+        self.resize_to = tuple(resize_to) if resize_to else None
 
     def __call__(self, sample, generator: torch.Generator):
+        if self.resize_to is not None and tuple(sample.size) != self.resize_to:
+            from cuvo.data.preprocess import resize_sample
+
+            layer = sample.intrinsics_layer
+            sample = resize_sample(sample, size=self.resize_to)
+            if layer is not None and tuple(layer.shape[-2:]) == self.resize_to:
+                sample = sample.replace(intrinsics_layer=layer)
         return self.strategy.views(sample, generator)
 
 
-def make_views_fn(cfg: AugmentConfig) -> ViewsBuilder | None:
+def make_views_fn(cfg: AugmentConfig, resize_to: tuple[int, int] | None = None) -> ViewsBuilder | None:
     """The views builder of `cfg` (None for strategy "none")."""
     if cfg.strategy == "none":
         return None
-    return ViewsBuilder(cfg)
+    return ViewsBuilder(cfg, resize_to)

@@ -135,8 +135,7 @@ def wrap_ddp(model: torch.nn.Module, info: DistInfo, device: torch.device) -> to
     from torch.nn.parallel import DistributedDataParallel
 
     ids = [device.index] if device.type == "cuda" else None
-    return DistributedDataParallel(model, device_ids=ids, output_device=ids[0] if ids else None,
-                                   broadcast_buffers=False)
+    return DistributedDataParallel(model, device_ids=ids, output_device=ids[0] if ids else None)
 
 
 def unwrap(model: torch.nn.Module) -> torch.nn.Module:

@@ -49,7 +49,13 @@ class Stage1Task(Task):
         return model(batch["flow_input"], batch["intrinsics_layer"]).pose
 
     def views_fn(self):
-        return make_views_fn(self.cfg.augment)
+        resize_to = None
+        if self.cfg.augment.resolution == "pose":
+            from cuvo.models.pose.inputs import DOWNSCALE
+
+            H, W = self.cfg.model.network_size
+            resize_to = (H // DOWNSCALE, W // DOWNSCALE)
+        return make_views_fn(self.cfg.augment, resize_to)
 
     def train_dataset(self):
         return build_pairs(self.cfg.data.train, stage=1, what="data.train")

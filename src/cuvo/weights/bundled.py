@@ -138,12 +138,18 @@ def config_from_dict(data: Mapping):
 
 def save_cuvo_checkpoint(model, path: str | Path, metadata: Mapping[str, str] | None = None,
                          include_flow: bool = True) -> Path:
-    """Write a `CUVO` model as a safetensors checkpoint (config in the metadata), atomically. Returns the path."""
+    """Write a `CUVO` model as a safetensors checkpoint (config in the metadata), atomically. Returns the path.
+
+    SEA-RAFT's shortcut BatchNorms have two names (`bn3.*` and `downsample.1.*`, one tensor); only `bn3.*` is
+    stored (as in the official HF safetensors) and the alias is refilled at load."""
     from safetensors.torch import save_file
 
+    from cuvo.weights.searaft import alias_pairs
+
     path = Path(path)
+    aliases = {f"flow_net.{alias}" for _, alias in alias_pairs(model.flow_net)}  # refilled from bn3.* at load
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
-             if include_flow or not k.startswith("flow_net.")}
+             if (include_flow or not k.startswith("flow_net.")) and k not in aliases}
     meta = {"format": CHECKPOINT_FORMAT, "cuvo_config": json.dumps(config_to_dict(model.config))}
     meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
     tmp = path.with_name(path.name + ".tmp")

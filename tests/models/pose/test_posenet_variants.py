@@ -74,6 +74,20 @@ def test_local_pose_is_the_selection_of_the_decoder_output():
     assert torch.allclose(out.pose, 0.3 * out.pose_global + 0.7 * out.pose_local, atol=1e-6)
 
 
+@pytest.mark.parametrize("stage", ["firstconv", "layer2"])
+def test_context_attention_at_other_stages(stage):
+    torch.manual_seed(0)
+    net = PoseNet(PoseNetConfig.for_variant("context", context_stage=stage))
+    assert net.context_attention.context_conv.stride == ((1, 1) if stage == "firstconv" else (4, 4))
+    flow, k, context, _ = inputs()
+    with torch.no_grad():
+        assert net(flow, k, context=context).pose.shape == (1, 6)
+        # the C term reaches the output through the attention
+        assert (net(flow, k, context=context).pose - net(flow, k).pose).abs().max() > 0
+    with pytest.raises(UserError, match="context_stage must be one of"):
+        PoseNetConfig(context_stage="layer9")
+
+
 def test_identity_init_of_uncertainty_maps():
     maps = UncertaintyMaps()
     u = torch.rand(2, 1, 16, 24)

@@ -81,7 +81,8 @@ def test_official_1914_pickle_with_prefix_and_pwcnet_entries(ref, tmp_path):
     """`tartanvo_1914.pkl` holds the whole VONet, saved from DataParallel: `module.flowNet.*` (PWC-Net) and
     `module.flowPoseNet.*`."""
     sd = scaled_state_dict(ref)
-    vonet = {"module.flowNet.conv1a.0.weight": torch.randn(16, 3, 3, 3), "module.flowNet.conv1a.0.bias": torch.zeros(16)}
+    vonet = {"module.flowNet.conv1a.0.weight": torch.randn(16, 3, 3, 3),
+             "module.flowNet.conv1a.0.bias": torch.zeros(16)}
     vonet.update({f"module.flowPoseNet.{k}": v for k, v in sd.items()})
     path = tmp_path / "tartanvo_1914.pkl"
     torch.save(vonet, path)

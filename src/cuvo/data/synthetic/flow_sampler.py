@@ -33,6 +33,7 @@ import torch
 from torch.utils.data import Dataset
 
 from cuvo.data.sample import PairSample
+from cuvo.data.synthetic import render as _render
 from cuvo.data.synthetic.render import SKY_DEPTH, rasterize
 from cuvo.data.synthetic.scene import QuadSet, box_faces
 from cuvo.data.synthetic.trajectories import euler_to_matrix
@@ -141,6 +142,17 @@ class FlowSampler(Dataset):
         self.max_boxes = int(max_boxes)
         self._u = torch.arange(W, dtype=torch.float32)
         self._v = torch.arange(H, dtype=torch.float32)
+        self._work: list[torch.Tensor] | None = None  # scratch buffers, allocated on first use
+
+    def _scratch(self) -> list[torch.Tensor]:
+        if self._work is None:
+            self._work = [torch.empty(self.size, dtype=torch.float32) for _ in range(2)]
+        return self._work
+
+    def __getstate__(self):  # scratch buffers are not pickled to DataLoader workers
+        state = self.__dict__.copy()
+        state["_work"] = None
+        return state
 
     def __len__(self) -> int:
         return self.length
@@ -149,6 +161,10 @@ class FlowSampler(Dataset):
         return np.random.default_rng(np.random.SeedSequence([self.seed, int(index)]))
 
     def __getitem__(self, index: int) -> PairSample:
+        with _render.torch_threads(_render.THREADS):
+            return self._item(index)
+
+    def _item(self, index: int) -> PairSample:
         if not -self.length <= index < self.length:
             raise IndexError(f"index {index} out of range for FlowSampler of length {self.length}")
         index = int(index) % self.length
@@ -158,7 +174,7 @@ class FlowSampler(Dataset):
         T = sample_motion(rng, self.motion)
         w, layout = self._inverse_depth(rng, intr)
         flow, valid = self._flow(w, intr, T)
-        depth = torch.reciprocal(w)
+        depth = w.reciprocal_()
         if self.occlusion:
             valid &= self._visible(flow, depth, T, intr)
         meta = {"dataset": "flow_sampler", "index": index, "seed": self.seed, "motion": self.motion,
@@ -188,11 +204,12 @@ class FlowSampler(Dataset):
             w = torch.exp_(logz.add_(mu).neg_())
         else:
             w = torch.full((H, W), -1.0, dtype=torch.float32)
+            tmp = self._scratch()[0]
             for n_s, d in _cell_planes(rng, layout, self.motion):
                 n = R_s_c.T @ n_s  # normal in the camera frame
                 row = (xs * float(n[0] / d)).unsqueeze(0)
                 col = (ys * float(n[1] / d) + float(n[2] / d)).unsqueeze(1)
-                torch.maximum(w, col + row, out=w)
+                torch.maximum(w, torch.add(col, row, out=tmp), out=w)
         # boxes in view
         n_boxes = int(rng.integers(0, self.max_boxes + 1))
         if n_boxes:
@@ -214,15 +231,14 @@ class FlowSampler(Dataset):
                 rows.append(QuadSet(o, a, b, np.zeros(k, np.int64), np.zeros((k, 2)), np.zeros((k, 2)),
                                     np.ones((k, 3)), np.zeros(k, bool), np.zeros(k, np.int64), np.zeros(k, np.int64)))
             if rows:
-                ras = rasterize(QuadSet.concat(rows), np.eye(4), intr, H, W, background_inv_z=0.0)
-                torch.maximum(w, ras.inv_z, out=w)
+                rasterize(QuadSet.concat(rows), np.eye(4), intr, H, W, target=w, with_prim=False)
         # smooth multiplicative perturbation of depth
         if rng.random() < 0.5:
             s1, s2, s3 = rng.uniform(0, 0.15, 3)
             w.mul_(torch.exp_(_smooth_1d(rng, H, int(rng.integers(2, 6))).mul_(s1)).unsqueeze(1))
             w.mul_(torch.exp_(_smooth_1d(rng, W, int(rng.integers(2, 8))).mul_(s2)).unsqueeze(0))
-            prod = _smooth_1d(rng, H, int(rng.integers(2, 5))).mul_(s3).unsqueeze(1) \
-                * _smooth_1d(rng, W, int(rng.integers(2, 5))).unsqueeze(0)
+            prod = torch.mul(_smooth_1d(rng, H, int(rng.integers(2, 5))).mul_(s3).unsqueeze(1),
+                             _smooth_1d(rng, W, int(rng.integers(2, 5))).unsqueeze(0), out=self._scratch()[0])
             w.mul_(prod.exp_())
         w.clamp_min_(1.0 / SKY_DEPTH)  # sky
         return w, layout
@@ -236,17 +252,24 @@ class FlowSampler(Dataset):
         R, t = T10[:3, :3], T10[:3, 3]
         xs = (self._u - cx) / fx
         ys = (self._v - cy) / fy
-        num = []
-        for i in range(3):  # (R r)_i + t_i w, with (R r)_i affine in (u, v)
-            c = (ys * float(R[i, 1]) + float(R[i, 2])).unsqueeze(1) + (xs * float(R[i, 0])).unsqueeze(0)
-            num.append(c.add_(w, alpha=float(t[i])))
-        nx, ny, nz = num
-        front = nz > 1e-6 * w  # z1 = z * nz > 1e-6
-        inv = torch.reciprocal(nz)
-        u1 = nx.mul_(inv).mul_(fx).add_(cx)
-        v1 = ny.mul_(inv).mul_(fy).add_(cy)
-        valid = front & (u1 >= 0) & (u1 <= W - 1) & (v1 >= 0) & (v1 <= H - 1)
-        flow = torch.stack([u1.sub_(self._u.unsqueeze(0)), v1.sub_(self._v.unsqueeze(1))])
+
+        def affine(i: int, out=None) -> torch.Tensor:  # (R r)_i + t_i w, with (R r)_i affine in (u, v)
+            col = (ys * float(R[i, 1]) + float(R[i, 2])).unsqueeze(1)
+            row = (xs * float(R[i, 0])).unsqueeze(0)
+            return torch.add(col, row, out=out).add_(w, alpha=float(t[i]))
+
+        flow = torch.empty(2, H, W, dtype=torch.float32)
+        tmp0, tmp1 = self._scratch()
+        nz = affine(2, tmp0)
+        valid = nz > 1e-6  # z1 = z * nz > 0: in front of camera 1
+        inv = nz.reciprocal_()
+        u1 = affine(0, flow[0]).mul_(inv).mul_(fx).add_(cx)
+        v1 = affine(1, flow[1]).mul_(inv).mul_(fy).add_(cy)
+        # inside [0, W-1] x [0, H-1]: |u1 - (W-1)/2| <= (W-1)/2 and the same for v
+        valid &= torch.sub(u1, (W - 1) / 2, out=tmp1).abs_() <= (W - 1) / 2
+        valid &= torch.sub(v1, (H - 1) / 2, out=tmp1).abs_() <= (H - 1) / 2
+        u1.sub_(self._u.unsqueeze(0))
+        v1.sub_(self._v.unsqueeze(1))
         return flow, valid
 
     def _visible(self, flow: torch.Tensor, depth: torch.Tensor, T_c0_c1: np.ndarray, intr: np.ndarray) -> torch.Tensor:

@@ -22,6 +22,9 @@ static" and `mask & 127` is TartanAir's code.
 
 from __future__ import annotations
 
+import functools
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +41,32 @@ OCCLUSION_TOLERANCE = 0.02
 """A point is hidden in frame 1 if the rendered depth at its target is below (1 - tol) * its own depth there
 (and the target pixel shows a different rectangle)."""
 NEAR = 1e-3
+THREADS: int | None = 1
+"""torch intra-op threads while rendering, computing flow and sampling (restored afterwards; None = leave torch's
+setting). The work is many frame-sized elementwise ops, where intra-op threads gain little and, on a busy
+machine, lose a lot; parallelise by running sequences or DataLoader workers side by side instead."""
+
+
+@contextmanager
+def torch_threads(n: int | None):
+    """Run a block with `n` torch intra-op threads (None: unchanged)."""
+    old = torch.get_num_threads()
+    if n is None or n == old:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def _threaded(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with torch_threads(THREADS):
+            return fn(*args, **kwargs)
+    return wrapper
 
 
 def decode_mask(mask) -> tuple[np.ndarray, np.ndarray]:
@@ -96,14 +125,18 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
 @dataclass
 class _Raster:
     inv_z: torch.Tensor  # (H,W) float32, 0 where nothing was hit
-    prim: torch.Tensor  # (H,W) int64, -1 where nothing was hit
+    prim: torch.Tensor | None  # (H,W) int64, -1 where nothing was hit
     coef: np.ndarray  # (Q,9) affine coefficients of A (inverse depth), S, R (surface coordinates times A)
     dn: np.ndarray  # (Q,) plane offsets n.X = dn in the camera frame
     n_cam: np.ndarray  # (Q,3)
 
 
-def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, background_inv_z: float = 0.0) -> _Raster:
-    """Z-buffer of rectangles seen by a camera (OpenCV, `T_c_w` world-to-camera) with intrinsics (fx, fy, cx, cy)."""
+def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, background_inv_z: float = 0.0,
+              target: torch.Tensor | None = None, with_prim: bool = True) -> _Raster:
+    """Z-buffer of rectangles seen by a camera (OpenCV, `T_c_w` world-to-camera) with intrinsics (fx, fy, cx, cy).
+
+    `target`: an (H,W) float32 inverse-depth buffer to draw into in place (instead of a new one filled with
+    `background_inv_z`); `with_prim=False` skips the rectangle-index map (then `prim` is None)."""
     fx, fy, cx, cy = (float(v) for v in intr)
     R, t = T_c_w[:3, :3], T_c_w[:3, 3]
     o = quads.origin @ R.T + t
@@ -129,8 +162,8 @@ def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, backgroun
     corners = np.stack([o, o + a, o + a + b, o + b], axis=1)  # (Q,4,3) polygon order
     z = corners[..., 2]
     visible = (dn < -1e-9) & (z.max(axis=1) > NEAR)
-    inv_z = torch.full((H, W), float(background_inv_z), dtype=torch.float32)
-    prim = torch.full((H, W), -1, dtype=torch.int64)
+    inv_z = torch.full((H, W), float(background_inv_z), dtype=torch.float32) if target is None else target
+    prim = torch.full((H, W), -1, dtype=torch.int64) if with_prim else None
     if not visible.any():
         return _Raster(inv_z, prim, coef, dn, n)
     idx = np.nonzero(visible)[0]
@@ -157,6 +190,7 @@ def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, backgroun
     us = torch.arange(W, dtype=torch.float32)
     vs = torch.arange(H, dtype=torch.float32)
     coef32 = coef.astype(np.float32)
+    scratch = _scratch(H * W, 4)
     # front-to-back order (by nearest corner) lets later, farther rectangles fail the depth test early
     order = np.argsort(-np.where(allfront, 1.0 / np.maximum(z[idx].min(axis=1), NEAR), 1.0 / NEAR))
     for j in order:
@@ -165,14 +199,32 @@ def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, backgroun
         q = int(idx[j])
         c = coef32[q]
         uu, vv = us[u0[j]:u1[j]], vs[v0[j]:v1[j]]
-        A = (vv * c[1] + c[2]).unsqueeze(1) + uu * c[0]
-        S = (vv * c[4] + c[5]).unsqueeze(1) + uu * c[3]
-        Rr = (vv * c[7] + c[8]).unsqueeze(1) + uu * c[6]
+        shape = (len(vv), len(uu))
+        bufA, bufS, bufR, bufT = (b[: shape[0] * shape[1]].view(shape) for b in scratch)
+        A = torch.add((vv * c[1] + c[2]).unsqueeze(1), uu * c[0], out=bufA)
+        S = torch.add((vv * c[4] + c[5]).unsqueeze(1), uu * c[3], out=bufS)
+        Rr = torch.add((vv * c[7] + c[8]).unsqueeze(1), uu * c[6], out=bufR)
+        # inside the rectangle <=> min(S, A - S, R, A - R) >= 0 (with A > 0)
+        torch.minimum(S, torch.sub(A, S, out=bufT), out=S)
+        torch.minimum(Rr, torch.sub(A, Rr, out=bufT), out=Rr)
+        torch.minimum(S, Rr, out=S)
+        A.masked_fill_(S < 0, 0.0)
         best = inv_z[v0[j]:v1[j], u0[j]:u1[j]]
-        hit = (A > best) & (S >= 0) & (S <= A) & (Rr >= 0) & (Rr <= A)
-        best.copy_(torch.where(hit, A, best))
-        prim[v0[j]:v1[j], u0[j]:u1[j]].masked_fill_(hit, q)
+        if prim is not None:
+            prim[v0[j]:v1[j], u0[j]:u1[j]].masked_fill_(A > best, q)
+        torch.maximum(best, A, out=best)
     return _Raster(inv_z, prim, coef, dn, n)
+
+
+_LOCAL = threading.local()
+
+
+def _scratch(numel: int, count: int) -> list[torch.Tensor]:
+    """Per-thread float32 scratch buffers of at least `numel` elements (reused across calls)."""
+    bufs = getattr(_LOCAL, "bufs", None)
+    if bufs is None or len(bufs) < count or bufs[0].numel() < numel:
+        bufs = _LOCAL.bufs = [torch.empty(numel, dtype=torch.float32) for _ in range(count)]
+    return bufs
 
 
 class _PixelGrid:
@@ -232,6 +284,7 @@ def _shade_table(quads: QuadSet, ras: _Raster, light, intr, lod_bias: float) -> 
 _LOG2_MIN_COS = float(np.log2(0.02))
 
 
+@_threaded
 def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, int], time: float = 0.0,
                 lod_bias: float = 0.75, noise_sigma: float = 0.0, noise_seed: int | None = None,
                 quads: QuadSet | None = None) -> View:
@@ -321,6 +374,7 @@ def _transform_rows(T: np.ndarray, x: torch.Tensor, y: torch.Tensor, z: torch.Te
     return out
 
 
+@_threaded
 def pair_flow(scene: Scene, view0: View, view1: View,
               tolerance: float = OCCLUSION_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Exact flow (H,W,2) float32 (u, v) from view0 to view1 and the mask (H,W) uint8 (codes in the module
@@ -365,3 +419,26 @@ def pair_flow(scene: Scene, view0: View, view1: View,
     mask.masked_fill_(out, MASK_OUT_OF_VIEW)
     mask[moving] |= MASK_MOVING
     return flow, mask.view(H, W).numpy()
+
+
+_TUNED = False
+
+
+def tune_allocator() -> bool:
+    """Opt-in speed-up for this process (glibc only): keep freed large blocks in the heap instead of returning
+    them to the OS (`mallopt` M_MMAP_THRESHOLD = 256 MiB, M_TRIM_THRESHOLD = 512 MiB). The renderer allocates
+    many frame-sized temporaries; on a virtual machine each fresh page costs a fault, which this avoids. The
+    process then keeps its peak heap. Returns True if applied. Called by `cuvo synth` and the benchmark."""
+    global _TUNED
+    if _TUNED:
+        return True
+    try:
+        import ctypes
+        import ctypes.util
+
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        ok = libc.mallopt(-3, 256 << 20) == 1 and libc.mallopt(-1, 512 << 20) == 1  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        return False
+    _TUNED = bool(ok)
+    return _TUNED

@@ -286,7 +286,7 @@ def _sun(rng: np.random.Generator, outdoor: bool) -> Lighting:
     sun_colour = np.array([1 + warm, 1.0, 1 - warm]) * (rng.uniform(0.55, 0.85) if outdoor else rng.uniform(0.15, 0.35))
     ambient = np.array([1 - warm / 2, 1.0, 1 + warm / 2]) * (rng.uniform(0.4, 0.6) if outdoor else rng.uniform(0.35, 0.55))
     light = Lighting(sun_dir=sun_dir, sun_colour=sun_colour, ambient=ambient, exposure=float(rng.uniform(0.85, 1.15)))
-    light.sky_zenith = np.clip(np.array([70.0, 120.0, 210.0]) + rng.normal(0, 20, 3), 10, 250)
+    light.sky_zenith = np.clip(np.array([70.0, 120.0, 210.0]) + rng.normal(0, 10, 3), 10, 250)
     light.sky_horizon = np.clip(np.array([205.0, 215.0, 230.0]) + rng.normal(0, 12, 3), 10, 250)
     return light
 
@@ -413,7 +413,8 @@ def build_corridor(rng, pool, positions, yaws) -> Scene:
                 d2 = cl[i] + side * normal[i] * (w - 0.01)
                 g = b.new_group()
                 for o, ea, eb in box_faces(np.array([d2[0], -1.5, d2[1]]), np.array([0.01, 0.35, 0.5]), rot_y(yaw)):
-                    b.quad(o, ea, eb, tex=pool.get("poster", new=True), group=g, fit=True, tint=np.ones(3))
+                    b.quad(o, ea, eb, tex=pool.get("poster", new=rng.random() < 0.3), group=g, fit=True,
+                           tint=np.ones(3))
         if rng.random() < 0.6:  # a pipe along the ceiling
             for i in range(len(cl)):
                 p2 = cl[i] + side * normal[i] * (w - 0.25)
@@ -545,11 +546,14 @@ _BUILDERS = {"room": build_room, "corridor": build_corridor, "street": build_str
 
 
 def build_scene(preset: str, rng: np.random.Generator, positions: np.ndarray, yaws: np.ndarray,
-                pool: TexturePool | None = None) -> Scene:
-    """Build a scene preset around a camera path (`positions` (N,3) world, `yaws` (N,) headings)."""
+                pool: TexturePool | None = None, pack: bool = True) -> Scene:
+    """Build a scene preset around a camera path (`positions` (N,3) world, `yaws` (N,) headings).
+    `pack=False` leaves `scene.textures` to be packed later (`scene.textures = pool.bank()`), e.g. after moving
+    objects added their textures to the pool."""
     if preset not in _BUILDERS:
         raise ValueError(f"unknown scene preset {preset!r}; expected one of {SCENE_PRESETS}")
     pool = pool or TexturePool(rng)
     scene = _BUILDERS[preset](rng, pool, np.asarray(positions, np.float64), np.asarray(yaws, np.float64))
-    scene.textures = pool.bank()
+    if pack:
+        scene.textures = pool.bank()
     return scene

@@ -234,11 +234,10 @@ def make_cloud_texture(rng: np.random.Generator, size: int = TEX_SIZE) -> np.nda
 
 def mip_pyramid(img: np.ndarray) -> list[np.ndarray]:
     """Mip levels of a square power-of-two (S,S,3) image: 2x2 box averages down to 1x1."""
-    levels = [img.astype(np.float32)]
+    levels = [np.ascontiguousarray(img, dtype=np.float32)]
     while levels[-1].shape[0] > 1:
-        p = levels[-1]
-        s = p.shape[0] // 2
-        levels.append(p.reshape(s, 2, s, 2, 3).mean(axis=(1, 3)))
+        s = levels[-1].shape[0] // 2
+        levels.append(cv2.resize(levels[-1], (s, s), interpolation=cv2.INTER_AREA))  # exact 2x2 box average
     return levels
 
 
@@ -294,17 +293,17 @@ class TextureBank:
         cols = int(np.ceil(np.sqrt(T * 2 / 3)))
         rows = int(np.ceil(T / cols))
         slot_w, slot_h = size * 3 // 2, size
-        atlas = np.zeros((rows * slot_h, cols * slot_w, 3), np.float32)
+        atlas = np.zeros((3, rows * slot_h, cols * slot_w), np.float32)
         local = _level_origins(size)
         origin = []
         for t, im in enumerate(images):
             sx, sy = (t % cols) * slot_w, (t // cols) * slot_h
             for (lx, ly), level in zip(local, mip_pyramid(im)):
                 s = level.shape[0]
-                atlas[sy + ly:sy + ly + s, sx + lx:sx + lx + s] = level
+                atlas[:, sy + ly:sy + ly + s, sx + lx:sx + lx + s] = level.reshape(s, s, 3).transpose(2, 0, 1)
                 origin.append((sx + lx, sy + ly))
         levels = len(local)
-        return cls(torch.from_numpy(np.ascontiguousarray(atlas.transpose(2, 0, 1)))[None],
+        return cls(torch.from_numpy(atlas)[None],
                    torch.tensor(origin, dtype=torch.float32), size, levels, list(recipes or [""] * T))
 
     def _coords(self, row: torch.Tensor, t: torch.Tensor, scale: torch.Tensor, S: torch.Tensor,

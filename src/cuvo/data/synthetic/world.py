@@ -179,12 +179,12 @@ def build_world(config: SynthConfig) -> World:
         preset = str(np.random.default_rng(s_pick).choice(AUTO_SCENES[config.style]))
     rng_scene = np.random.default_rng(s_scene)
     pool = TexturePool(rng_scene)
-    scene = build_scene(preset, rng_scene, path.positions, path.yaw, pool)
+    scene = build_scene(preset, rng_scene, path.positions, path.yaw, pool, pack=False)
     if config.moving_objects:
         rng_obj = np.random.default_rng(s_objects)
         pool.rng = rng_obj
         add_moving_objects(scene, path, int(config.moving_objects), rng_obj, pool)
-        scene.textures = pool.bank()
+    scene.textures = pool.bank()
     noise_seeds = np.random.default_rng(s_noise).integers(0, 2**62, size=int(config.frames))
     return World(config, scene, path, config.intrinsics(), config.size, noise_seeds)
 

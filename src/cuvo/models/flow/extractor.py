@@ -13,7 +13,19 @@ The same module is the feature encoder `fnet` (3 input channels: one image) and 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
+
+
+def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d) -> torch.Tensor:
+    """`norm(conv(x))`. In eval mode BatchNorm is a per-channel affine map, folded here into the
+    convolution's weights and bias (one pass over the activations instead of two; equal up to rounding)."""
+    if norm.training or not norm.track_running_stats:
+        return norm(conv(x))
+    scale = norm.weight * torch.rsqrt(norm.running_var + norm.eps)
+    weight = conv.weight * scale.view(-1, 1, 1, 1)
+    bias = (conv.bias - norm.running_mean) * scale + norm.bias
+    return F.conv2d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups)
 
 
 class ResidualBlock(nn.Module):
@@ -38,9 +50,9 @@ class ResidualBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, in, H, W) -> (B, out, H/stride, W/stride)."""
-        y = self.relu(self.bn1(self.conv1(x)))
-        y = self.relu(self.bn2(self.conv2(y)))
-        shortcut = x if self.downsample is None else self.downsample(x)
+        y = self.relu(conv_bn(x, self.conv1, self.bn1))
+        y = self.relu(conv_bn(y, self.conv2, self.bn2))
+        shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
         return self.relu(shortcut + y)
 
 
@@ -91,7 +103,7 @@ class ResNetEncoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8)."""
-        x = self.relu(self.bn1(self.conv1(x)))
+        x = self.relu(conv_bn(x, self.conv1, self.bn1))
         x = self.layer1(x)
         x = self.layer2(x)
         x = self.layer3(x)

@@ -33,10 +33,15 @@ def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Te
     Returns flow (B, 2, 8h, 8w) in full-resolution pixels and info (B, C, 8h, 8w).
     """
     batch, _, height, width = flow_8x.shape
-    weights = torch.softmax(mask.view(batch, 1, 9, 8, 8, height, width), dim=2)
+    pixels = height * width
+    weights = torch.softmax(mask.reshape(batch, 9, 64, pixels), dim=1)  # (B, neighbour, sub-pixel, pixel)
     values = torch.cat([8 * flow_8x, info_8x], dim=1)
     channels = values.shape[1]
-    neighbours = F.unfold(values, [3, 3], padding=1).view(batch, channels, 9, 1, 1, height, width)
-    upsampled = torch.sum(weights * neighbours, dim=2)  # (B, C, 8, 8, h, w)
-    upsampled = upsampled.permute(0, 1, 4, 2, 5, 3).reshape(batch, channels, 8 * height, 8 * width)
+    neighbours = F.unfold(values, [3, 3], padding=1).view(batch, channels, 9, 1, pixels)
+    # sum over the 9 neighbours, accumulated in place (no (B, C, 9, 64, h*w) temporary)
+    upsampled = neighbours[:, :, 0] * weights[:, None, 0]
+    for k in range(1, 9):
+        upsampled.addcmul_(neighbours[:, :, k], weights[:, None, k])
+    upsampled = upsampled.view(batch, channels, 8, 8, height, width).permute(0, 1, 4, 2, 5, 3)
+    upsampled = upsampled.reshape(batch, channels, 8 * height, 8 * width)
     return upsampled[:, :2], upsampled[:, 2:]

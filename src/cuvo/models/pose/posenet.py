@@ -106,12 +106,14 @@ class PoseNet(TartanVOPoseNet):
             context = self._check_context(context, B, H, W)
             if context is not None:
                 fuse = {self.config.context_stage: lambda feature: self.context_attention(feature, context)}
+        if self.decoder is not None:
+            uncertainty = self._check_uncertainty(uncertainty, flow_input)
+
         features = self.encode(x, fuse)
         pose_global = global_pose(self.voflow_trans, self.voflow_rot, features[-1])
         if self.decoder is None:
             return PoseNetOutput(pose=pose_global, pose_global=pose_global)
 
-        uncertainty = self._check_uncertainty(uncertainty, flow_input)
         pixel_pose = self.decoder(features, x)
         u_T, u_R = self.uncertainty_maps(uncertainty)
         k, weighting = self.config.patch_size, self.config.weighting
@@ -144,7 +146,9 @@ class PoseNet(TartanVOPoseNet):
             raise UserError(f"a {H}x{W} pose input does not split into {k}x{k} selection patches")
         if uncertainty is None:
             if self.config.missing_uncertainty == "error":
-                raise UserError(f"the {self.variant} pose network needs an uncertainty map (missing_uncertainty='error')")
+                raise UserError(
+                    f"the {self.variant} pose network needs an uncertainty map (missing_uncertainty='error')"
+                )
             return flow_input.new_full((B, 1, H, W), self.config.uncertainty_value)
         if not isinstance(uncertainty, torch.Tensor) or tuple(uncertainty.shape) != (B, 1, H, W):
             shape = tuple(uncertainty.shape) if isinstance(uncertainty, torch.Tensor) else type(uncertainty).__name__

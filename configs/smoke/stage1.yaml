@@ -1,0 +1,41 @@
+# Smoke run of stage 1 (about a minute on a 2-core CPU): the pose network on the synthetic flow-only sampler,
+# with the analogous loss over the original and its horizontal mirror. The flow is generated directly at the
+# 112x160 pose-network size (declared as a 448x640 camera downscaled by 4: flow vectors and intrinsics are
+# rescaled to network pixels, see docs/training.md), so no 448x640 field is ever built.
+# A higher learning rate than the paper's (1e-3) so that the loss visibly falls in a few dozen steps.
+description: "smoke: stage 1 on synthetic flow at 112x160, hmirror + analogous loss, ~1 min on CPU"
+schema_version: 1
+name: smoke_stage1
+stage: 1
+seed: 0
+output_dir: runs
+data:
+  train: {source: synthetic_flow, pairs: 512, size: [112, 160], seed: 0, motion: tartanair}
+  val: {source: synthetic_flow, pairs: 64, size: [112, 160], seed: 1000003, motion: tartanair}
+  val_sequences: {source: synthetic_sequences, size: [112, 160], seed: 77, sequence_length: 8, motion: handheld}
+  val_sequence_count: 1
+  num_workers: 1
+  prefetch_factor: 4
+model:
+  pose: {use_context: false, use_uncertainty: false}
+  network_size: [448, 640]
+augment:
+  strategy: hmirror
+  loss_mode: analogous
+  weights: [1.0, 1.0]
+optim:
+  lr: 1.0e-3
+  milestones: [24]
+  milestone_unit: step
+  gamma: 0.5
+  grad_clip: 10.0
+trainer:
+  epochs: 1
+  batch_size: 16
+  log_every: 4
+  val_every: 16
+  ckpt_every: 16
+  progress: auto
+validation:
+  batch_size: 64
+  ate: true

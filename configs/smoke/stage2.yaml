@@ -1,0 +1,42 @@
+# Smoke run of stage 2 (about a minute on a 2-core CPU): the full CUVO (random SEA-RAFT-S, 1 refinement
+# iteration, frozen) on a rendered synthetic sequence, with the analogous loss over the original pair and
+# its horizontal mirror (image level). Frames are rendered at 144x272 and resized to 288x544, the smallest
+# size whose 1/4 (72x136) the FC heads take and that the +U branch's 8x8 patches divide.
+# Without released SEA-RAFT weights the flow is meaningless: this checks the machinery (and that the pose
+# network fits its few training pairs), not accuracy. A real run sets model.flow_weights.
+description: "smoke: stage 2 (full CUVO, random frozen SEA-RAFT, iters 1) on 4 synthetic pairs, ~1 min on CPU"
+schema_version: 1
+name: smoke_stage2
+stage: 2
+seed: 0
+output_dir: runs
+data:
+  train: {source: synthetic_sequences, size: [144, 272], seed: 5, sequence_length: 5, motion: handheld}
+  val: {source: synthetic_sequences, size: [144, 272], seed: 900, sequence_length: 3, motion: handheld}
+  val_sequences: {source: synthetic_sequences, size: [144, 272], seed: 901, sequence_length: 4, motion: handheld}
+  val_sequence_count: 1
+  num_workers: 0
+model:
+  cuvo: {variant: full, flow_variant: S, flow_iters: 1}
+  flow_weights: null
+  network_size: [448, 640]
+  stage2_size: [288, 544]
+init:
+  checkpoint: null
+augment:
+  strategy: hmirror
+  loss_mode: analogous
+  weights: [1.0, 1.0]
+optim:
+  lr: 1.0e-4
+  milestones: [100]
+  grad_clip: 10.0
+trainer:
+  epochs: 4
+  batch_size: 2
+  log_every: 1
+  val_every: 4
+  ckpt_every: 4
+validation:
+  batch_size: 4
+  ate: true
