@@ -95,14 +95,14 @@ def main(argv=None) -> int:
     if 1 in stages:
         h, w = (int(v) for v in args.stage1_size.split(","))
         results.append(_run(1, [f"trainer.batch_size={args.stage1_batch}", f"augment.strategy={args.stage1_strategy}",
-                                "augment.weights=[]", f"data.train.size=[{h},{w}]", f"data.val.size=[{h},{w}]",
+                                f"data.train.size=[{h},{w}]", f"data.val.size=[{h},{w}]",
                                 "data.val.pairs=8", f"data.train.pairs={args.stage1_batch * args.stage1_steps * 2}",
                                 f"data.num_workers={args.workers}", *threads], args.stage1_steps, args.device))
     if 2 in stages:
         h, w = (int(v) for v in args.stage2_size.split(","))
         rh, rw = (int(v) for v in args.stage2_render.split(","))
         results.append(_run(2, [f"trainer.batch_size={args.stage2_batch}", f"augment.strategy={args.stage2_strategy}",
-                                "augment.weights=[]", f"data.train.size=[{rh},{rw}]", f"model.stage2_size=[{h},{w}]",
+                                f"data.train.size=[{rh},{rw}]", f"model.stage2_size=[{h},{w}]",
                                 f"data.train.sequence_length={args.stage2_batch * args.stage2_steps + 1}",
                                 "data.val.sequence_length=2", f"data.val.size=[{rh},{rw}]",
                                 f"model.cuvo.flow_iters={args.stage2_iters}", f"data.num_workers={args.workers}",

@@ -38,7 +38,7 @@ model:
 augment:
   strategy: full
   loss_mode: analogous
-  weights: [1.0, 1.0, 1.0, 1.0]   # λ0 (original), λ reversal, λ h-mirror, λ rotation
+  weights: {original: 1.0, reversal: 1.0, hmirror: 1.0, rotation: 1.0}   # λ0 and λn of Eq. 24
   reversal_mode: exact
   rotation_angles: []             # uniform in [0°, 360°) as in the paper
 loss: {eps: 1.0e-6, trans_weight: 1.0, rot_weight: 1.0}

@@ -22,7 +22,7 @@ model:
 augment:
   strategy: hmirror
   loss_mode: analogous
-  weights: [1.0, 1.0]
+  weights: {}                # λ = 1 for every view
 optim:
   lr: 1.0e-3
   milestones: [24]

@@ -26,7 +26,7 @@ init:
 augment:
   strategy: hmirror
   loss_mode: analogous
-  weights: [1.0, 1.0]
+  weights: {}                # λ = 1 for every view
 optim:
   lr: 1.0e-4
   milestones: [100]

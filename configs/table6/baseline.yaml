@@ -8,4 +8,4 @@ model:
     variant: baseline
 augment:
   strategy: none
-  weights: []
+  weights: {}

@@ -8,4 +8,4 @@ model:
     variant: context
 augment:
   strategy: none
-  weights: []
+  weights: {}

@@ -8,4 +8,4 @@ model:
     variant: full
 augment:
   strategy: none
-  weights: []
+  weights: {}

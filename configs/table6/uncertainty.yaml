@@ -8,4 +8,4 @@ model:
     variant: uncertainty
 augment:
   strategy: none
-  weights: []
+  weights: {}

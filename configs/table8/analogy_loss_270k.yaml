@@ -9,4 +9,4 @@ data:
 augment:
   strategy: full
   loss_mode: analogous
-  weights: [1.0, 1.0, 1.0, 1.0]
+  weights: {}                # λ = 1 for every view

@@ -9,4 +9,4 @@ data:
 augment:
   strategy: none
   loss_mode: analogous
-  weights: []
+  weights: {}

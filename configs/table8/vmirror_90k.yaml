@@ -11,4 +11,4 @@ data:
 augment:
   strategy: vmirror
   loss_mode: separate
-  weights: [1.0, 1.0]
+  weights: {}                # λ = 1 for every view

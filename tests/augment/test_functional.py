@@ -229,7 +229,8 @@ def test_motion_boundaries_are_flagged_and_not_smeared():
     flow[:, 0, :, 8:] = 5.0
     flow[:, 0] += 0.01 * torch.arange(W)  # gentle slope elsewhere: not an edge
     edges = fn.motion_boundary_blocks(flow)
-    assert edges[0, :, 7].all() and not edges[0, :, :7].any() and not edges[0, :, 8:].any()
+    # the block straddling the step and (conservatively) its direct neighbours; nothing else
+    assert edges[0, :, 6:9].all() and not edges[0, :, :5].any() and not edges[0, :, 10:].any()
     A = torch.tensor([[1.0, 0, -0.5], [0, 1.0, 0]], dtype=torch.float64)  # sample half-way between pixels
     out, ok = fn.warp_field(flow, A, (H, W - 1), None, edges, edge_policy="nearest")
     u = out[0, 0]
@@ -237,4 +238,14 @@ def test_motion_boundaries_are_flagged_and_not_smeared():
     # no output value lies strictly between the two sides of the step
     assert not ((u > 0.2) & (u < 4.9)).any()
     _, ok_inv = fn.warp_field(flow, A, (H, W - 1), None, edges, edge_policy="invalid")
-    assert not ok_inv[0, :, 7].any() and ok_inv[0, :, :7].all()
+    assert not ok_inv[0, :, 7].any() and ok_inv[0, :, :5].all()
+
+
+def test_smooth_curvature_is_not_an_edge_but_creases_are():
+    H, W = 10, 40
+    x = torch.arange(W, dtype=torch.float64)
+    quadratic = (0.02 * (x - 5) ** 2).expand(H, W)  # strongly curved, bilinear errs by 0.0025 only
+    crease = torch.where(x < 20.4, 0.1 * x, 2.04 + 0.6 * (x - 20.4)).expand(H, W)  # slope 0.1 -> 0.6
+    assert not fn.motion_boundary_blocks(torch.stack([quadratic, quadratic])[None]).any()
+    flagged = fn.motion_boundary_blocks(torch.stack([crease, crease])[None])[0]
+    assert flagged[:, 20].all() and not flagged[:, :17].any() and not flagged[:, 24:].any()

@@ -64,10 +64,11 @@ def test_rigid_flow_matches_after_preprocessing(synthetic):
     err, front = _rigid_error(out, out.depth0, out.intrinsics, out.flow)
     mask = _static(out) & front
     assert mask.float().mean() > 0.5
-    if mem.images.shape[1:3] == (480, 640):  # a pure crop: exact
-        assert float(err[mask].max()) < 1e-3
-    else:  # bilinear upscaling of flow and depth: exact on planes, close at depth edges
-        assert float(err[mask].median()) < 1e-3 and float(err[mask].quantile(0.99)) < 0.2
+    # (a half-pixel error in the principal point would show as ~0.05 px here: the flow expands by ~10 %)
+    if mem.images.shape[1:3] == (480, 640):  # a pure crop: exact (measured max 5e-6 px)
+        assert float(err[mask].max()) < 1e-4
+    else:  # bilinear upscaling of flow and depth: exact on planes, close at depth edges (measured 8e-4, 0.03)
+        assert float(err[mask].median()) < 5e-3 and float(err[mask].quantile(0.99)) < 0.1
     # pose network input at 1/4: flow x 0.05 (full-resolution pixels); the rigid flow at 1/4 with the 1/4
     # intrinsics (fx/4, (cx + 0.5)/4 - 0.5) is in 1/4 pixels, so x 4
     x = pose_network_input(out)
@@ -80,7 +81,8 @@ def test_rigid_flow_matches_after_preprocessing(synthetic):
     valid4 = -F.max_pool2d(-(_static(out).float()[None, None]), 4)[0, 0] > 0.5  # all 16 pixels static
     mask4 = valid4 & front4
     assert mask4.float().mean() > 0.4
-    assert float((4 * err4[mask4]).median()) < 0.02 and float((4 * err4[mask4]).quantile(0.95)) < 0.3
+    # measured: median 3e-4 / 1e-3 px, 95 % 3e-3 / 1e-2 px (full-resolution pixels)
+    assert float((4 * err4[mask4]).median()) < 5e-3 and float((4 * err4[mask4]).quantile(0.95)) < 0.05
 
 
 def test_random_resize_crop_keeps_rigid_flow(synthetic):
@@ -89,4 +91,19 @@ def test_random_resize_crop_keeps_rigid_flow(synthetic):
     out = RandomResizeCrop()(s, torch.Generator().manual_seed(4))
     err, front = _rigid_error(out, out.depth0, out.intrinsics, out.flow)
     mask = _static(out) & front & in_view(out.flow[None])[0]
-    assert float(err[mask].median()) < 1e-3 and float(err[mask].quantile(0.99)) < 0.3
+    assert float(err[mask].median()) < 5e-3 and float(err[mask].quantile(0.99)) < 0.2  # measured 1e-3, 0.05
+
+
+@pytest.mark.parametrize("layout", ["kitti", "tum"])
+def test_generator_kitti_and_tum_layouts(tmp_path, layout):
+    from cuvo.data import kitti, tum
+
+    config = SynthConfig(frames=3, seed=5, width=64, height=48, style="handheld")
+    generate_sequence(tmp_path, config, layout=layout)
+    mem = render_sequence(config)
+    seq = kitti.open_sequence(tmp_path, "00", camera="image_2") if layout == "kitti" else tum.open_sequence(tmp_path)
+    np.testing.assert_allclose(seq.intrinsics, mem.intrinsics)
+    atol = 1e-5 if layout == "kitti" else 1e-6  # KITTI's text keeps ~7 digits
+    for i in range(2):
+        np.testing.assert_allclose(seq.motion(i, i + 1), mem.motions[i], atol=atol)
+    np.testing.assert_array_equal(seq.image(1), mem.images[1])

@@ -134,3 +134,94 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
         got = full.pose_net(out.flow_input, out.intrinsics_layer).pose_global
         expected = stage1["full"](out.flow_input, out.intrinsics_layer).pose_global
     assert torch.allclose(got, expected, atol=1e-6)
+
+
+# -- the small configuration: 224x320 flow input (downscale 2), widths x 0.5 ---------------------------------
+
+SMALL_POSE_PARAMS = 4_934_909
+
+
+def small_config(**overrides):
+    return CUVOConfig(variant="full", image_size=(224, 320),
+                      pose=PoseNetConfig.for_variant("full", width_multiplier=0.5), **overrides)
+
+
+def test_default_configs_are_the_paper():
+    config = CUVOConfig()
+    assert config.image_size == (448, 640) and config.downscale == 4 and config.pose_input_size == (112, 160)
+    assert config.pose == PoseNetConfig.for_variant("full") and config.pose.is_tartanvo_layout
+    assert config.pose.stage_channels == (64, 128, 128, 256, 256) and config.pose.firstconv_channels == 32
+
+
+def test_small_config_forward_backward_at_224x320(flow_net):
+    torch.manual_seed(0)
+    config = small_config(flow_iters=1)
+    assert config.downscale == 2 and config.pose_input_size == (112, 160)
+    model = CUVO(config, flow_net=flow_net).train()
+    assert sum(p.numel() for p in model.trainable_parameters()) == SMALL_POSE_PARAMS
+    image0, image1 = image_pair(224, 320, seed=3)
+    K = intrinsics_for(224, 320)
+    out = model(image0, image1, K)
+    assert out.pose.shape == (1, 6) and out.flow.shape == (1, 2, 224, 320) and len(out.flows) == 2
+    assert out.flow_input.shape == out.intrinsics_layer.shape == (1, 2, 112, 160)
+    assert out.context.shape == (1, 128, 28, 40)  # = layer1's 28x40 grid: the context conv runs at stride 1
+    assert out.pixel_pose.shape == (1, 6, 112, 160) and out.patch_weights.shape == (1, 6, 14, 20)
+    # the inputs follow the derived downscale 2
+    assert torch.allclose(out.flow_input, flow_input(out.flow, downscale=2))
+    assert torch.allclose(out.intrinsics_layer, intrinsics_layer(K, (224, 320), downscale=2))
+    with torch.no_grad():
+        again = model.pose_net(out.flow_input, out.intrinsics_layer, out.context,
+                               uncertainty_input(out.uncertainty, downscale=2))
+    assert torch.allclose(out.pose, again.pose, atol=1e-6)
+    out.pose.square().sum().backward()
+    assert all(p.grad is None for p in model.flow_net.parameters())
+    for name, p in model.pose_net.named_parameters():
+        assert p.grad is not None, name
+    assert model.pose_net.context_attention.context_conv.weight.grad.abs().sum() > 0
+
+
+def test_small_config_widths_flow_through():
+    config = small_config()
+    assert config.pose.firstconv_channels == 16 and config.pose.stage_channels == (32, 64, 64, 128, 128)
+    net = PoseNet(config.pose)
+    assert net.stage_widths == {"firstconv": 16, "layer1": 32, "layer2": 64, "layer3": 64, "layer4": 128,
+                                "layer5": 128}
+    assert net.voflow_trans[0][0].in_features == 768
+    assert net.context_attention.context_conv.out_channels == 32
+    assert net.decoder.levels[0].conv1[0].in_channels == 128 + 128
+
+
+def test_image_size_must_give_an_integer_downscale():
+    for bad in ((300, 400), (224, 640), (448, 320), (56, 80)):
+        with pytest.raises(UserError, match=r"must be the 112x160 pose input times one integer d >= 1"):
+            CUVOConfig(image_size=bad)
+    with pytest.raises(UserError, match=r"image_size must be \(H, W\)"):
+        CUVOConfig(image_size=(224,))
+    assert CUVOConfig(image_size=[224, 320]).image_size == (224, 320)
+    assert CUVOConfig(image_size=(112, 160)).downscale == 1
+
+
+def test_small_model_rejects_paper_size_images(flow_net):
+    model = CUVO(small_config(flow_iters=0), flow_net=flow_net)
+    with pytest.raises(UserError, match="global pose heads take 128x2x3"):  # 448x640 / 2 = 224x320 pose input
+        model(torch.zeros(1, 3, 448, 640), torch.zeros(1, 3, 448, 640), intrinsics_for(448, 640))
+    with pytest.raises(UserError, match="multiple of 2"):
+        model(torch.zeros(1, 3, 225, 320), torch.zeros(1, 3, 225, 320), intrinsics_for(225, 320))
+
+
+def test_config_dict_round_trip():
+    import json
+
+    for config in (CUVOConfig(), small_config(flow_iters=2, uncertainty_mode="exact"),
+                   CUVOConfig(variant="baseline", image_size=(224, 320))):
+        plain = config.to_dict()
+        assert plain["image_size"] == list(config.image_size) and isinstance(plain["pose"], dict)
+        assert CUVOConfig.from_dict(json.loads(json.dumps(plain))) == config
+    assert CUVOConfig.from_dict({}) == CUVOConfig()
+    # the pose switches default to the variant's
+    config = CUVOConfig.from_dict({"variant": "context", "image_size": [224, 320], "pose": {"stage_channels": [32, 64, 64, 128, 128]}})
+    assert config.pose.variant == "context" and config.pose.stage_channels == (32, 64, 64, 128, 128)
+    with pytest.raises(UserError, match="unknown CUVOConfig key 'imagesize'"):
+        CUVOConfig.from_dict({"imagesize": [224, 320]})
+    with pytest.raises(UserError, match="unknown PoseNetConfig key 'width'"):
+        CUVOConfig.from_dict({"pose": {"width": 0.5}})

@@ -49,6 +49,8 @@ def test_overrides_apply_with_yaml_values():
     assert cfg.model.cuvo.variant == "context" and cfg.model.cuvo.pose.use_context
     assert not cfg.model.cuvo.pose.use_uncertainty
     assert view_weights(cfg.augment) == (1.0, 1.0, 1.0, 1.0)
+    cfg = load_config(None, ["augment.strategy=full", "augment.weights={original: 2, rotation: 0.5, vmirror: 3}"])
+    assert view_weights(cfg.augment) == (2.0, 1.0, 1.0, 0.5)
 
 
 def test_variant_override_of_a_saved_config():
@@ -70,7 +72,8 @@ def test_variant_override_of_a_saved_config():
     ("data.train.size=[1,2,3]", r"data.train.size: expected list of 2"),
     ("trainer.batch_size", "not key=value"),
     ("optim.lr.x=1", "'optim.lr' is a value, not a section"),
-    ("augment.weights=[1, 2, 3]", "augment.weights needs 1 values"),
+    ("augment.weights={mirror: 2}", "augment.weights: unknown view 'mirror'"),
+    ("augment.weights=[1, 2]", "augment.weights: expected mapping of number"),
 ])
 def test_override_errors_name_the_key(override, message):
     with pytest.raises(ConfigError, match=message):

@@ -139,10 +139,11 @@ def test_non_finite_steps_are_skipped_counted_and_bounded(tmp_path):
 @pytest.mark.parametrize("mode", ["analogous", "separate", "random"])
 def test_loss_modes_run(tmp_path, mode):
     cfg = _cfg("trainer.epochs=1", "trainer.max_steps=2", f"augment.loss_mode={mode}", "augment.strategy=hmirror",
-               "augment.weights=[1.0, 0.5]")
+               "augment.weights={hmirror: 0.5}")
     result = train(cfg, run_dir=tmp_path)
     assert result.step == 2 and all(math.isfinite(x) for x in result.losses)
-    logged = {r for r in json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])}
+    records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    logged = set([r for r in records if r["split"] == "train"][-1])
     if mode in ("analogous", "separate"):
         assert {"loss_orig", "loss_hmirror"} <= logged
 

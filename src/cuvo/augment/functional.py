@@ -316,21 +316,28 @@ def _normalised_grid(A: torch.Tensor, in_size: tuple[int, int], out_size: tuple[
     return grid
 
 
-def warp_images(images: torch.Tensor, A: torch.Tensor, out_size: tuple[int, int], fill: str = "border") -> torch.Tensor:
+def warp_images(
+    images, A: torch.Tensor, out_size: tuple[int, int], fill: str = "border"
+):
     """Resample (B,C,H,W) images with the affine map `A` (input -> output pixels), bilinear, one pass.
 
     Args:
-        images: (B,C,H,W) float; several images of one sample can be stacked along C to share the grid.
+        images: (B,C,H,W) float, or a list/tuple of such tensors of one size (e.g. both images of a pair):
+            they share one sampling grid and come back as a list.
         A: (B,2,3) or (2,3) float64 affine map; out_size: (Ho, Wo).
         fill: ``"border"`` (replicate the edge; right for outputs inside the input's support, where sample
             points can fall in the half-pixel rim) or ``"zeros"`` (outside the input is 0).
     """
-    if images.ndim != 4:
-        raise UserError(f"images must be (B,C,H,W), got shape {tuple(images.shape)}")
-    A = _check_A(A, images.shape[0])
-    dtype = images.dtype if images.dtype in (torch.float32, torch.float64) else torch.float32
-    grid = _normalised_grid(A, tuple(images.shape[-2:]), out_size, dtype)
-    return F.grid_sample(images.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False)
+    many = isinstance(images, (list, tuple))
+    batch = list(images) if many else [images]
+    for x in batch:
+        if x.ndim != 4 or x.shape[-2:] != batch[0].shape[-2:] or x.shape[0] != batch[0].shape[0]:
+            raise UserError(f"images must be (B,C,H,W) of one size, got shape {tuple(x.shape)}")
+    A = _check_A(A, batch[0].shape[0])
+    dtype = batch[0].dtype if batch[0].dtype in (torch.float32, torch.float64) else torch.float32
+    grid = _normalised_grid(A, tuple(batch[0].shape[-2:]), out_size, dtype)
+    out = [F.grid_sample(x.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False) for x in batch]
+    return out if many else out[0]
 
 
 def _shift(x: torch.Tensor, k: int, dim: int) -> torch.Tensor:
@@ -349,30 +356,37 @@ def _shift(x: torch.Tensor, k: int, dim: int) -> torch.Tensor:
 def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int) -> torch.Tensor:
     """Edge flag of every neighbour pair (j, j+1) along `dim` (-1 or -2) of a (B,C,H,W) field.
 
-    With `d_k` the differences of consecutive pairs: a *jump* between the two pixels makes the pair's
-    difference depart from both neighbours' (`min(|d_j - d_{j-1}|, |d_{j+1} - d_j|)`); a *crease* (slope
-    `a` on one side, `b` on the other) near the pair shows in the third difference
-    `|2 d_{j+1} - 2 d_{j-1} + d_{j-2} - d_{j+2}| = |b - a|`, which vanishes for any quadratic field. Jumps
-    are flagged above `threshold` (bilinear errs by up to the jump), creases above `4 threshold` (bilinear
-    errs by up to a quarter of the slope change). Where the five pairs around are not all valid the crease
-    test falls back to `max(|d_j - d_{j-1}|, |d_{j+1} - d_j|) > threshold`.
+    With `d_k` the differences of consecutive pairs, the second differences next to the pair are
+    `s0 = d_j - d_{j-1}` and `s1 = d_{j+1} - d_j`. Bilinear interpolation inside the pair errs by up to the
+    jump `J` for a jump between the two pixels (then `s0 ≈ J`, `s1 ≈ -J`), by up to a quarter of the slope
+    change `|b - a|` for a crease (a change of slope, e.g. where two faces of an object meet; `|s0| + |s1|`
+    is about `|b - a|`), and by about `|s| / 8` for a smooth field of curvature `s`. Smooth curvature `c` is
+    removed first where it is trustworthy — where the four second differences `s_{j-1}, s0, s1, s_{j+2}`
+    agree within the threshold; `c` is their median — and the pair is flagged when
+    `max(|s0 - c|, |s1 - c|)` or `|c| / 8` exceeds `threshold` (absolute, or relative to the pair's
+    magnitude). The test errs on the safe side: thin structures and pairs next to a jump are flagged too.
     """
     n = f.shape[dim]
     d = f.narrow(dim, 1, n - 1) - f.narrow(dim, 0, n - 1)  # (B,C,...) pair differences
     pair_ok = ok.narrow(dim, 1, n - 1) & ok.narrow(dim, 0, n - 1)  # (B,...)
     d = torch.where(pair_ok.unsqueeze(1), d, torch.full((), float("nan"), dtype=d.dtype))
     dm2, dm1, dp1, dp2 = (_shift(d, k, dim) for k in (-2, -1, 1, 2))
-    left, right = (d - dm1).abs(), (dp1 - d).abs()
-    jump = torch.nan_to_num(torch.fmin(left, right), nan=0.0)
-    crease = (2 * dp1 - 2 * dm1 + dm2 - dp2).abs()
-    fallback = torch.nan_to_num(torch.fmax(left, right), nan=0.0)
+    s0, s1 = d - dm1, dp1 - d  # second differences on either side of the pair
+    sm, sp = dm1 - dm2, dp2 - dp1
     if relative:
-        scale = 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs())
-        limit = threshold * scale
+        limit = threshold * 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs())
     else:
-        limit = torch.full_like(jump, threshold)
-    creased = torch.where(torch.isnan(crease), fallback > limit, crease > 4 * limit)
-    return pair_ok & ((jump > limit) | creased).any(1)
+        limit = torch.full_like(d, threshold)
+    four = torch.stack([sm, s0, s1, sp])
+    complete = ~torch.isnan(four).any(0)
+    four = torch.nan_to_num(four, nan=0.0)
+    hi, lo = four.amax(0), four.amin(0)
+    curvature = (four.sum(0) - hi - lo) / 2  # median of four
+    smooth = complete & (hi - lo <= limit)  # the curvature is only trusted where all four agree
+    curvature = torch.where(smooth, curvature, torch.zeros_like(curvature))
+    estimate = torch.nan_to_num(torch.fmax((s0 - curvature).abs(), (s1 - curvature).abs()), nan=0.0)
+    flagged = (estimate > limit) | (curvature.abs() / 8 > limit)
+    return pair_ok & flagged.any(1)
 
 
 def motion_boundary_blocks(
@@ -380,12 +394,11 @@ def motion_boundary_blocks(
 ) -> torch.Tensor:
     """(B,H,W) bool: the 2x2 block with top-left pixel (i, j) straddles a discontinuity of `field`.
 
-    A neighbour pair is an edge when the field jumps between its two pixels by more than `threshold`, or creases
-    (changes slope, e.g. where two faces of an object meet, at a position inside the block the samples cannot
-    tell) by more than `4 threshold` next to them (absolute, or relative to the pair's magnitude); smooth
-    fields pass however curved (see `_pair_flags`). A block is flagged when any of its four pairs is. Used to
-    stop bilinear interpolation from smearing across motion (or depth) boundaries: inside unflagged blocks
-    it errs by about `threshold` at most.
+    A neighbour pair is an edge when bilinear interpolation between its two pixels would err by more than
+    `threshold` (absolute, or relative to the pair's magnitude), estimated from the differences along the line:
+    a jump between the pixels, a crease (a change of slope, e.g. where two faces of an object meet) next to
+    them, or strong curvature (see `_pair_flags`). A block is flagged when any of its four pairs is. Used to
+    stop bilinear interpolation from smearing across motion (or depth) boundaries.
 
     Args:
         field: (B,C,H,W) (flow: C = 2; inverse depth with `relative=True`: C = 1).
@@ -488,11 +501,11 @@ def warp_field(
     if edges is not None:
         bidx = (y0.clamp(0, H - 1) * W + x0.clamp(0, W - 1)).reshape(B, N)
         flagged = edges.bool().reshape(B, H * W).gather(1, bidx)
-        # a sample point (almost) on a pixel mixes nothing, edge or not
-        wmax = torch.maximum(torch.maximum(fx, 1 - fx) * torch.maximum(fy, 1 - fy), torch.zeros(()))
-        flagged = flagged & (wmax.reshape(B, N) < 1 - max_invalid_weight)
         use_nearest = use_nearest | flagged
-        ok = torch.where(flagged, nvalid & (edge_policy == "nearest"), ok)
+        # a sample point (almost) on a pixel takes that pixel's value, which is then right whatever the edge
+        wmax = (torch.maximum(fx, 1 - fx) * torch.maximum(fy, 1 - fy)).reshape(B, N)
+        on_pixel = wmax >= 1 - max_invalid_weight
+        ok = torch.where(flagged, nvalid & (on_pixel | (edge_policy == "nearest")), ok)
     out = torch.where(use_nearest.unsqueeze(1), nearest, interp)
     return out.reshape(B, C, Ho, Wo).to(field.dtype), ok.reshape(B, Ho, Wo)
 

@@ -170,14 +170,12 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
         eps = 1e-6
         support = (xs >= -0.5 - eps) & (xs <= W - 0.5 + eps) & (ys >= -0.5 - eps) & (ys <= H - 0.5 + eps)
     if s.image0 is not None:
-        images = torch.cat([s.image0, s.image1], dim=1) if s.image1 is not None else s.image0
-        warped = fn.warp_images(images, A, out_size, fill="border" if params.crop else "zeros")
-        if support is not None:
-            warped = warped * support.unsqueeze(1).to(warped.dtype)
-        C = s.image0.shape[1]
-        changes["image0"] = warped[:, :C].to(s.image0.dtype)
-        if s.image1 is not None:
-            changes["image1"] = warped[:, C:].to(s.image1.dtype)
+        names = ["image0"] + (["image1"] if s.image1 is not None else [])
+        warped = fn.warp_images([getattr(s, n) for n in names], A, out_size, fill="border" if params.crop else "zeros")
+        for name, image in zip(names, warped):
+            if support is not None:
+                image = image * support.unsqueeze(1).to(image.dtype)
+            changes[name] = image.to(getattr(s, name).dtype)
     edges0 = None
     depth_ok0 = None
     if s.depth0 is not None:

@@ -120,8 +120,8 @@ def register(subparsers) -> None:
     p.add_argument("--timestamps", default=None, metavar="FILE", help="timestamps file of an image folder (one per frame)")
     p.add_argument("--max-frames", type=_positive_int, default=None, metavar="N", help="stop after N frames")
     p.add_argument("--skip-bad", action="store_true", help="leave out frames that do not decode (default: stop with an error)")
-    p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW",
-                   help="network input size (default 448x640, the paper's)")
+    p.add_argument("--size", type=parse_size, default=None, metavar="HxW",
+                   help="network input size (default: the size the weights were trained at, else 448x640, the paper's)")
     p.add_argument("--batch-size", type=_positive_int, default=4, help="pairs per batch (default 4)")
     p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
@@ -159,7 +159,12 @@ def open_input(args):
         return folder.open_sequence(path, camera=camera, fps=args.fps, timestamps=args.timestamps,
                                     ground_truth=args.gt, ground_truth_format=args.gt_format, skip_bad=args.skip_bad)
     if path.is_file():
+        import os
+
         from cuvo.data import video
+
+        # FFmpeg prints its own diagnostics ("moov atom not found") on stderr; our error says it in one line
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
         if args.timestamps is not None:
             raise UserError("--timestamps applies to image folders; a video has its own frame times (or use --fps)")
@@ -227,7 +232,8 @@ def run(args) -> int:
                         if str(scale_spec).strip().lower() in ("gt", "ground-truth", "gt-scale") else None)
 
     model = build_model(args)
-    runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=args.size,
+    size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or (448, 640))
+    runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
                       batch_size=args.batch_size, flow_iters=args.flow_iters)
     metadata = {
         "command": "cuvo run",

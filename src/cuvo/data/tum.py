@@ -7,7 +7,8 @@ ROOT/rgbd_dataset_freiburg1_xyz/
     groundtruth.txt    'timestamp tx ty tz qx qy qz qw' (100 Hz motion capture, camera-to-world)
 ```
 
-The camera follows the sequence name (`freiburg1` -> fr1, ...; `cameras.TUM_CAMERAS`): fr1 and fr2 images are
+The camera follows the sequence name (`freiburg1` -> fr1, ...; `cameras.TUM_CAMERAS`) unless the folder holds a
+`camera.yaml` (`cameras.read_intrinsics_file`; cuvo's synthetic TUM layout writes one): fr1 and fr2 images are
 distorted and are undistorted here to the pinhole camera with the same `fx, fy, cx, cy`; fr3 images are
 already undistorted. The ground truth is the pose of the colour camera's optical centre in the OpenCV
 axes (x right, y down, z forward), read by `cuvo.trajectory.io.read_tum`; the pose of each frame is
@@ -23,13 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from cuvo.data.cameras import TUM_CAMERAS, Camera, tum_camera_for
+from cuvo.data.cameras import TUM_CAMERAS, Camera, read_intrinsics_file, tum_camera_for
 from cuvo.data.images import DecodedCache, decode_image
 from cuvo.data.sequence import FrameSequence, ImageFiles, filter_readable, poses_at_times
 from cuvo.errors import DataFormatError, UserError
 from cuvo.trajectory.io import read_tum
 
 NAME = "tum"
+CAMERA_FILE = "camera.yaml"
+"""A camera file in the sequence folder (cuvo's synthetic TUM layout writes one) overrides the name rule."""
 DESCRIPTION = "TUM RGB-D (rgb.txt, rgb/, groundtruth.txt; fr1/fr2/fr3 cameras)"
 LAYOUT = """ROOT/rgbd_dataset_freiburgN_NAME/     (N = 1, 2 or 3 selects the camera)
     rgb.txt              'timestamp rgb/<timestamp>.png' per line ('#' comments)
@@ -96,11 +99,13 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
         if camera not in TUM_CAMERAS:
             raise UserError(f"TUM camera must be one of {', '.join(TUM_CAMERAS)}, got '{camera}'")
         camera = TUM_CAMERAS[camera]
+    if camera is None and (folder / CAMERA_FILE).is_file():
+        camera = read_intrinsics_file(folder / CAMERA_FILE)
     if camera is None:
         camera = tum_camera_for(name)
         if camera is None:
             raise UserError(f"{folder}: cannot tell the camera (fr1/fr2/fr3) from the folder name '{name}'; "
-                            "pass camera='fr1' | 'fr2' | 'fr3' or a Camera")
+                            f"pass camera='fr1' | 'fr2' | 'fr3' or a Camera, or put a {CAMERA_FILE} in the folder")
     times, paths = read_frame_list(folder / "rgb.txt")
     keep, skipped = filter_readable(paths, skip_bad)
     times, paths = times[keep], [p for p, k in zip(paths, keep) if k]

@@ -5,25 +5,39 @@
     out = model(image0, image1, intrinsics)                   # (B,3,448,640) in [0,255], (B,4)
     out.pose (B,6) network encoding; out.T_c0_c1 (B,4,4) OpenCV frame, translation up to scale
 
-Pose-network inputs from the SEA-RAFT outputs (DESIGN §2.1, §3.1):
-- flow: the final flow (B,2,H,W) resized bilinearly to 1/4 (TartanVO's `DownscaleFlow` rule), × 0.05;
-- K^c: TartanVO's intrinsics layer for the (H,W) images, at 1/4;
-- U: `mol_uncertainty(infos[-1], mode)` (B,1,H,W), average-pooled to 1/4;
-- C: SEA-RAFT's `hidden` (recurrent state after the last update, 128 x H/8 x W/8), or its `context`.
+    small = CUVOConfig(variant="full", image_size=(224, 320),
+                       pose=PoseNetConfig.for_variant("full", width_multiplier=0.5))   # 1/2 -> 112x160
+
+Pose-network inputs from the SEA-RAFT outputs (DESIGN §2.1, §3.1), with d = `config.downscale` (the flow-network
+input `config.image_size` over the 112x160 pose input: 4 in the paper):
+- flow: the final flow (B,2,H,W) resized bilinearly to 1/d (TartanVO's `DownscaleFlow` rule), × 0.05 (values
+  stay pixels of the flow-network input × 0.05, so a model must run at the `image_size` it was trained at);
+- K^c: TartanVO's intrinsics layer for the (H,W) images, at 1/d;
+- U: `mol_uncertainty(infos[-1], mode)` (B,1,H,W), average-pooled to 1/d;
+- C: SEA-RAFT's `hidden` (recurrent state after the last update, 128 x H/8 x W/8), or its `context`; the
+  context attention derives its stride from C's and the stage's sizes (2 at d = 4, 1 at d = 2 for `layer1`).
 SEA-RAFT runs under `torch.no_grad()` with `requires_grad=False` parameters and stays in eval mode.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import torch
 from torch import nn
 
 from cuvo.errors import UserError
-from cuvo.models.pose.config import VARIANTS, PoseNetConfig
+from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig, dataclass_from_dict, to_plain
 from cuvo.models.pose.encoding import encoding_to_motion
-from cuvo.models.pose.inputs import DOWNSCALE, flow_input, intrinsics_layer, uncertainty_input
+from cuvo.models.pose.inputs import (
+    NETWORK_SIZE,
+    flow_input,
+    intrinsics_layer,
+    pose_downscale,
+    uncertainty_input,
+)
 from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
 
 CONTEXT_SOURCES = ("hidden", "context")
@@ -44,6 +58,10 @@ class CUVOConfig:
     """U from the MoL head: "paper" (Eq. 1 as written) or "exact" (mixture variance)."""
     context_source: str = "hidden"
     """C: "hidden" (SEA-RAFT's final recurrent state, the paper's "final output feature") or "context"."""
+    image_size: tuple[int, int] = NETWORK_SIZE
+    """(H, W) of the flow-network input (the paper: 448x640). It must be the 112x160 pose input times one integer
+    d >= 1 (`downscale`); frames are preprocessed to it, and a model runs at the size it was trained at (flow
+    values are pixels of this input × 0.05)."""
     pose: PoseNetConfig | None = None
     """Pose-network options; None = `PoseNetConfig.for_variant(variant)`. Its +C/+U switches must match."""
 
@@ -54,15 +72,56 @@ class CUVOConfig:
             raise UserError(f"context_source must be one of {CONTEXT_SOURCES}, got {self.context_source!r}")
         if self.uncertainty_mode not in UNCERTAINTY_MODES:
             raise UserError(f"uncertainty_mode must be one of {UNCERTAINTY_MODES}, got {self.uncertainty_mode!r}")
+        if isinstance(self.image_size, (str, bytes)) or not hasattr(self.image_size, "__iter__") \
+                or len(tuple(self.image_size)) != 2:
+            raise UserError(f"image_size must be (H, W), got {self.image_size!r}")
+        pose_downscale(tuple(self.image_size))
+        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
         if self.pose is None:
             object.__setattr__(self, "pose", PoseNetConfig.for_variant(self.variant))
-        elif self.pose.variant != self.variant:
+        elif isinstance(self.pose, Mapping):
+            object.__setattr__(self, "pose", PoseNetConfig.from_dict(self.pose))
+        if not isinstance(self.pose, PoseNetConfig):
+            raise UserError(f"pose must be a PoseNetConfig, got {type(self.pose).__name__}")
+        if self.pose.variant != self.variant:
             raise UserError(f"pose config is the {self.pose.variant!r} variant but the model is {self.variant!r}")
+
+    @property
+    def downscale(self) -> int:
+        """d: the pose input is the flow-network input `image_size` / d (4 for 448x640, 2 for 224x320)."""
+        return pose_downscale(self.image_size)
+
+    @property
+    def pose_input_size(self) -> tuple[int, int]:
+        """(H, W) of the pose input at `image_size`: always 112x160."""
+        return (self.image_size[0] // self.downscale, self.image_size[1] // self.downscale)
+
+    def to_dict(self) -> dict:
+        """A plain (JSON/YAML-able) dict of every field, the pose config nested under "pose" (`from_dict`
+        reverses it)."""
+        return to_plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> CUVOConfig:
+        """The config from a dict of its fields (missing ones take their defaults, lists are accepted for
+        tuples). `pose` may be a dict of `PoseNetConfig` fields; its `use_context`/`use_uncertainty` default to
+        the `variant`'s. An unknown key, here or in `pose`, is a `UserError` naming it."""
+        kwargs = dataclass_from_dict(cls, data, "CUVOConfig")
+        pose = data.get("pose")
+        if pose is not None:
+            if not isinstance(pose, Mapping):
+                raise UserError(f"CUVOConfig pose must be a mapping of PoseNetConfig fields, got {type(pose).__name__}")
+            switches = SWITCHES.get(kwargs.get("variant", cls.variant))
+            if switches is not None:
+                pose = {"use_context": switches[0], "use_uncertainty": switches[1], **pose}
+            kwargs["pose"] = PoseNetConfig.from_dict(pose)
+        return cls(**kwargs)
 
 
 @dataclass
 class CUVOOutput:
-    """What `CUVO.forward` returns (B = batch; H x W = flow input; pose input H/4 x W/4)."""
+    """What `CUVO.forward` returns (B = batch; H x W = flow input; pose input H/d x W/d, d = `config.downscale`,
+    written 1/4 below as in the paper)."""
 
     pose: torch.Tensor
     """(B,6) final pose in the network encoding (NED axes / POSE_STD)."""
@@ -141,9 +200,9 @@ class CUVO(nn.Module):
 
     def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,
                 flow_iters: int | None = None) -> CUVOOutput:
-        """image0, image1 (B,3,H,W) RGB in [0,255] at the network size (paper: 448x640; H, W multiples of 4,
-        of 32 for the +U variants, and a 1/4 size the FC heads take); intrinsics (B,4) `fx, fy, cx, cy` of
-        these images. Returns a `CUVOOutput`."""
+        """image0, image1 (B,3,H,W) RGB in [0,255] at the network size `config.image_size` (paper: 448x640; H, W
+        multiples of d = `config.downscale`, of 8d for the +U variants, and a 1/d size the FC heads take);
+        intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`."""
         for name, image in (("image0", image0), ("image1", image1)):
             if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
                 shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
@@ -154,16 +213,18 @@ class CUVO(nn.Module):
         if not isinstance(intrinsics, torch.Tensor) or tuple(intrinsics.shape) != (B, 4):
             shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
             raise UserError(f"CUVO: intrinsics must be ({B},4) fx, fy, cx, cy, got {shape}")
-        if H % DOWNSCALE or W % DOWNSCALE:
-            raise UserError(f"CUVO: image size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
+        d = self.config.downscale
+        size = f"{self.config.image_size[0]}x{self.config.image_size[1]}"
+        if H % d or W % d:
+            raise UserError(f"CUVO: image size {H}x{W} must be a multiple of {d} (the downscale of image_size {size})")
         from cuvo.models.flow import mol_uncertainty
         from cuvo.models.pose.heads import check_pose_input_size
 
-        check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
+        check_pose_input_size(H // d, W // d, self.pose_net.stage_widths["layer5"])
         k = self.pose_net.config.patch_size
-        if self.pose_net.config.use_uncertainty and ((H // DOWNSCALE) % k or (W // DOWNSCALE) % k):
-            raise UserError(f"CUVO: the {H // DOWNSCALE}x{W // DOWNSCALE} pose input of {H}x{W} images does not split "
-                            f"into {k}x{k} selection patches (H, W must be multiples of {DOWNSCALE * k})")
+        if self.pose_net.config.use_uncertainty and ((H // d) % k or (W // d) % k):
+            raise UserError(f"CUVO: the {H // d}x{W // d} pose input of {H}x{W} images does not split "
+                            f"into {k}x{k} selection patches (H, W must be multiples of {d * k})")
 
         iters = self.config.flow_iters if flow_iters is None else flow_iters
         with torch.no_grad():
@@ -172,12 +233,12 @@ class CUVO(nn.Module):
         context = flow_out.hidden if self.config.context_source == "hidden" else flow_out.context
 
         dtype = next(self.pose_net.parameters()).dtype
-        f_in = flow_input(flow_out.flow.to(dtype))
-        k_in = intrinsics_layer(intrinsics, (H, W), dtype=dtype).to(f_in.device)
+        f_in = flow_input(flow_out.flow.to(dtype), downscale=d)
+        k_in = intrinsics_layer(intrinsics, (H, W), downscale=d, dtype=dtype).to(f_in.device)
         pose_out = self.pose_net(
             f_in, k_in,
             context=context.to(dtype) if self.pose_net.config.use_context else None,
-            uncertainty=uncertainty_input(U.to(dtype)) if self.pose_net.config.use_uncertainty else None,
+            uncertainty=uncertainty_input(U.to(dtype), downscale=d) if self.pose_net.config.use_uncertainty else None,
         )
         return CUVOOutput(
             pose=pose_out.pose,

@@ -2,6 +2,7 @@
 
     from cuvo.models.summary import model_summary
     model_summary("full")["pose_params"]     # 19,232,217
+    model_summary("full", image_size=(224, 320), width_multiplier=0.5)   # the small bundled-size model
 
 FLOPs come from `torch.utils.flop_counter.FlopCounterMode` on the `meta` device (shapes only, no weights or
 arithmetic), batch 1, and count a multiply-add as 2 FLOPs. Only convolutions and matrix products are counted
@@ -17,8 +18,9 @@ import functools
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from cuvo.errors import UserError
 from cuvo.models.pose.config import VARIANTS, PoseNetConfig
-from cuvo.models.pose.inputs import DOWNSCALE, NETWORK_SIZE
+from cuvo.models.pose.inputs import DOWNSCALE, NETWORK_SIZE, pose_downscale
 
 PAPER = {"pose_params": 19.92e6, "flow_params": 8.80e6, "total_params": 28.72e6, "pose_flops": 1.59e9,
          "flow_flops": 144.42e9, "total_flops": 146.01e9}
@@ -60,32 +62,53 @@ def _flow_summary(flow_variant: str, image_size: tuple[int, int], flow_iters: in
             "flow_params": _count(flow_net), "flow_flops": flow_flops, "flow_macs": flow_flops // 2}
 
 
+def default_downscale(image_size: tuple[int, int]) -> int:
+    """d for a flow-network input: `image_size / (112, 160)` when that is one integer (as `CUVOConfig`
+    requires), else TartanVO's 4 (e.g. for a 288x544 input, pose input 72x136)."""
+    try:
+        return pose_downscale(image_size)
+    except UserError:
+        return DOWNSCALE
+
+
 def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, int] = NETWORK_SIZE,
-                  flow_iters: int = 4, include_flow: bool = True, pose_config: PoseNetConfig | None = None) -> dict:
+                  flow_iters: int = 4, include_flow: bool = True, pose_config: PoseNetConfig | None = None,
+                  width_multiplier: float = 1.0, downscale: int | None = None) -> dict:
     """Parameters and FLOPs of one variant (`baseline`, `context`, `uncertainty`, `full`).
 
-    `image_size` is the flow-network input (H, W); the pose network runs at 1/4 of it. Returns a dict with
-    `variant`, `pose_params`, `pose_parts` (per block), `pose_flops`, `pose_macs`, `pose_input`, and with
-    `include_flow` also `flow_variant`, `flow_params`, `flow_flops`, `flow_macs`, `flow_iters`, `flow_input`,
-    `total_params`, `total_flops`, `total_macs`; `paper` holds Table V for comparison.
+    `image_size` is the flow-network input (H, W); the pose network runs at 1/`downscale` of it (None:
+    `image_size / (112, 160)` when that is one integer, as `CUVOConfig.downscale`, else 4). `pose_config`
+    (default `PoseNetConfig.for_variant(variant, width_multiplier=width_multiplier)`) sets the widths; give
+    one or the other. Returns a dict with `variant`, `pose_params`, `pose_parts` (per block), `pose_flops`,
+    `pose_macs`, `pose_input`, `downscale`, `widths`, and with `include_flow` also `flow_variant`,
+    `flow_params`, `flow_flops`, `flow_macs`, `flow_iters`, `flow_input`, `total_params`, `total_flops`,
+    `total_macs`; `paper` holds Table V for comparison.
     """
     from cuvo.models.pose.posenet import PoseNet
 
-    config = pose_config or PoseNetConfig.for_variant(variant)
+    if pose_config is not None and width_multiplier != 1.0:
+        raise UserError("model_summary: give pose_config or width_multiplier, not both")
+    config = pose_config or PoseNetConfig.for_variant(variant, width_multiplier=width_multiplier)
     if config.variant != variant:
         raise ValueError(f"pose_config is the {config.variant!r} variant, not {variant!r}")
     H, W = (int(image_size[0]), int(image_size[1]))
-    h, w = H // DOWNSCALE, W // DOWNSCALE
+    d = default_downscale((H, W)) if downscale is None else int(downscale)
+    if d < 1 or H % d or W % d:
+        raise UserError(f"model_summary: image size {H}x{W} is not a multiple of the downscale {d}")
+    h, w = H // d, W // d
     with torch.device("meta"):
         net = PoseNet(config).eval()
         flow = torch.zeros(1, 2, h, w)
         k_layer = torch.zeros(1, 2, h, w)
-        context = torch.zeros(1, config.context_channels, (h + 1) // 2, (w + 1) // 2)
+        context = torch.zeros(1, config.context_channels, -(-H // 8), -(-W // 8))  # C at 1/8 of the flow input
         uncertainty = torch.zeros(1, 1, h, w)
     pose_flops = _flops(lambda: net(flow, k_layer, context, uncertainty))
     result = {
         "variant": variant,
         "pose_input": (h, w),
+        "downscale": d,
+        "widths": {"firstconv_channels": config.firstconv_channels, "stage_channels": config.stage_channels,
+                   "stage_blocks": config.stage_blocks, "decoder_channels": config.decoder_channels},
         "pose_params": _count(net),
         "pose_parts": pose_parts(net),
         "pose_flops": pose_flops,
@@ -101,6 +124,15 @@ def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, 
             total_macs=(pose_flops + flow["flow_flops"]) // 2,
         )
     return result
+
+
+def config_summary(config, include_flow: bool = True) -> dict:
+    """`model_summary` of a `CUVOConfig` (its variant, SEA-RAFT variant and iterations, image size and pose
+    config), e.g. `config_summary(CUVOConfig(image_size=(224, 320), pose=PoseNetConfig.for_variant("full",
+    width_multiplier=0.5)))`."""
+    return model_summary(config.variant, flow_variant=config.flow_variant, image_size=config.image_size,
+                         flow_iters=config.flow_iters, include_flow=include_flow, pose_config=config.pose,
+                         downscale=config.downscale)
 
 
 def summary_table(variants=VARIANTS, **kwargs) -> str:

@@ -142,8 +142,9 @@ class AugmentConfig:
     augmented version of it (Eq. 24); "separate" = one optimizer step per view on its own loss (the paper's
     "separate gradients", Table VIII rows without the analogous loss); "random" = classic augmentation, every
     sample replaced by one randomly chosen view (original included)."""
-    weights: list[float] = field(default_factory=list)
-    """λ0, λ1..λn for the original and each augmented view (empty = all 1)."""
+    weights: dict[str, float] = field(default_factory=dict)
+    """λ of each view by name: "original" (λ0), "reversal", "hmirror", "vmirror", "rotation" (λn); a view not
+    named gets 1, a named view the strategy does not use is ignored."""
     reversal_mode: Literal["exact", "paper"] = "exact"
     """Temporal reversal: "exact" motion inverse and backward flow, or the paper's negation (-I_6, -I_2)."""
     rotation_angles: list[float] = field(default_factory=list)
@@ -301,10 +302,9 @@ class TrainConfig:
             problems.append(f"trainer.epochs must be >= 1, got {self.trainer.epochs}")
         if self.optim.lr <= 0:
             problems.append(f"optim.lr must be positive, got {self.optim.lr}")
-        if self.augment.weights and len(self.augment.weights) != 1 + len(augment_names(self.augment.strategy)):
-            problems.append(f"augment.weights needs {1 + len(augment_names(self.augment.strategy))} values "
-                            f"(λ0 and one per augmentation of strategy {self.augment.strategy!r}), got "
-                            f"{len(self.augment.weights)}")
+        unknown = sorted(set(self.augment.weights) - set(VIEW_NAMES))
+        if unknown:
+            problems.append(f"augment.weights: unknown view {unknown[0]!r}; the views are {', '.join(VIEW_NAMES)}")
         if any(s < 1 for s in self.data.train.size) or any(s < 1 for s in self.data.val.size):
             problems.append("data sizes must be positive")
         if problems:
@@ -337,10 +337,13 @@ def augment_names(strategy: str) -> tuple[str, ...]:
                           f"{', '.join(STRATEGY_TRANSFORMS)}") from None
 
 
+VIEW_NAMES = ("original", "reversal", "hmirror", "vmirror", "rotation")
+"""Names of the views in `augment.weights`."""
+
+
 def view_weights(cfg: AugmentConfig) -> tuple[float, ...]:
-    """λ0, λ1, ..., λn (defaults 1)."""
-    n = 1 + len(augment_names(cfg.strategy))
-    return tuple(cfg.weights) if cfg.weights else (1.0,) * n
+    """λ0, λ1, ..., λn in view order (original first; 1 where `cfg.weights` does not name the view)."""
+    return tuple(float(cfg.weights.get(name, 1.0)) for name in ("original",) + augment_names(cfg.strategy))
 
 
 # ----------------------------------------------------------------------------------------------- YAML
@@ -491,6 +494,6 @@ def undocumented_fields(cls=TrainConfig, prefix: str = "") -> list[str]:
 __all__ = [
     "SCHEMA_VERSION", "ConfigError", "TrainConfig", "DataConfig", "DataSplitConfig", "ModelConfig", "InitConfig",
     "AugmentConfig", "LossConfig", "OptimConfig", "TrainerConfig", "ValidationConfig", "DistributedConfig",
-    "STRATEGY_TRANSFORMS", "augment_names", "view_weights", "load_config", "save_config", "dump_yaml",
+    "STRATEGY_TRANSFORMS", "VIEW_NAMES", "augment_names", "view_weights", "load_config", "save_config", "dump_yaml",
     "config_from_dict", "config_from_yaml_text", "parse_override", "explain", "undocumented_fields", "UserError",
 ]

@@ -54,7 +54,8 @@ def _type_name(tp) -> str:
         return f"list of {_type_name(args[0])}" if args else "list"
     if dataclasses.is_dataclass(tp):
         return "mapping"
-    return getattr(tp, "__name__", str(tp))
+    plain = {float: "number", int: "integer", bool: "true/false", str: "string"}
+    return plain.get(tp, getattr(tp, "__name__", str(tp)))
 
 
 def _describe(value) -> str:
@@ -93,6 +94,8 @@ def _convert(tp, value, key: str):
         raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
     if origin is Literal:
         choices = get_args(tp)
+        if isinstance(value, bool) and "on" in choices and "off" in choices:
+            value = "on" if value else "off"  # YAML 1.1 reads a bare on/off as a boolean
         if value in choices and not (isinstance(value, bool) and not any(isinstance(c, bool) for c in choices)):
             return value
         close = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1)

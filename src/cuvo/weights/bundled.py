@@ -12,8 +12,10 @@ Their sha256 is written here in code, so a replaced or corrupt file is refused b
 
 CUVO checkpoint (safetensors) = the `CUVO` state dict (`flow_net.*` SEA-RAFT, `pose_net.*` pose network;
 a `model.`/`module.`/`_orig_mod.` prefix is removed) with the model configuration as JSON in the metadata
-entry `cuvo_config` (`CUVOConfig` fields, `pose` nested). Without that entry the variant is inferred from the
-keys. A checkpoint without `flow_net.*` entries (pose network only) needs `flow_weights`.
+entry `cuvo_config` (`CUVOConfig` fields, `pose` nested) and optionally `network_size` ("[H, W]"). Also
+accepted: a training run / checkpoint folder of `cuvo train` (its `model.safetensors`, configuration from the
+`config.yaml` beside it), and a stage-1 pose-network state dict (no prefix). Without a stored configuration
+the variant is inferred from the keys. A checkpoint without `flow_net.*` entries needs `flow_weights`.
 """
 
 from __future__ import annotations
@@ -151,6 +153,9 @@ def save_cuvo_checkpoint(model, path: str | Path, metadata: Mapping[str, str] | 
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
              if (include_flow or not k.startswith("flow_net.")) and k not in aliases}
     meta = {"format": CHECKPOINT_FORMAT, "cuvo_config": json.dumps(config_to_dict(model.config))}
+    size = getattr(model, "weights_info", {}).get("network_size")
+    if size:
+        meta["network_size"] = json.dumps(list(size))
     meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
     tmp = path.with_name(path.name + ".tmp")
     save_file(state, str(tmp), metadata=meta)
@@ -189,6 +194,43 @@ def _read_checkpoint(path: Path) -> tuple[dict, dict]:
                 state = {k[len(prefix):]: v for k, v in state.items()}
                 changed = True
     return state, metadata
+
+
+def _checkpoint_model_file(folder: Path) -> Path:
+    """`model.safetensors` of the newest checkpoint in a run / checkpoint folder."""
+    direct = folder / "model.safetensors"
+    if direct.is_file():
+        return direct
+    try:
+        from cuvo.train.checkpoint import resolve_checkpoint
+    except ImportError:  # pragma: no cover - training package absent
+        raise WeightsError(f"{folder}: a folder is not a weights file (no model.safetensors in it)") from None
+    return resolve_checkpoint(folder) / "model.safetensors"
+
+
+def _parse_size(value) -> tuple[int, int] | None:
+    try:
+        if isinstance(value, str):
+            value = json.loads(value)
+        h, w = (int(v) for v in value)
+        return h, w
+    except (TypeError, ValueError):
+        return None
+
+
+def _training_config(path: Path, network_size):
+    """(CUVOConfig, network size) from the `config.yaml` of a training checkpoint beside `path`, else (None, size)."""
+    config_file = path.with_name("config.yaml")
+    if not config_file.is_file():
+        return None, network_size
+    try:
+        from cuvo.train.config import config_from_yaml_text
+
+        cfg = config_from_yaml_text(config_file.read_text(encoding="utf-8"), where=str(config_file))
+    except Exception:  # an unreadable training config only loses the stored settings; keys still decide
+        return None, network_size
+    size = cfg.model.stage2_size or cfg.model.network_size
+    return cfg.model.cuvo, network_size or _parse_size(size)
 
 
 def infer_config(state_dict: Mapping[str, torch.Tensor]):
@@ -235,6 +277,8 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
             sha = REGISTRY[text].sha256
         else:
             path = Path(text)
+            if path.is_dir():  # a training run or checkpoint folder (cuvo.train.checkpoint layout)
+                path = _checkpoint_model_file(path)
             if not path.is_file():
                 hint = f"; bundled weights: {', '.join(sorted(REGISTRY))}" if not path.suffix else ""
                 raise WeightsError(f"{path}: weights file not found{hint}")
@@ -245,11 +289,19 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
                 verify_file(path, expected_sha256)
             sha = sha256_file(path)
         state, metadata = _read_checkpoint(path)
+        if state and not any(k.startswith(("flow_net.", "pose_net.")) for k in state) and \
+                any(k.startswith("voflow_trans.") for k in state):
+            state = {f"pose_net.{k}": v for k, v in state.items()}  # a stage-1 pose-network checkpoint
+        network_size = None
         if config is None and "cuvo_config" in metadata:
             try:
                 config = config_from_dict(json.loads(metadata["cuvo_config"]))
             except json.JSONDecodeError:
                 raise WeightsError(f"{path}: the checkpoint's cuvo_config metadata is not valid JSON") from None
+        if "network_size" in metadata:
+            network_size = _parse_size(metadata["network_size"])
+        if config is None:
+            config, network_size = _training_config(path, network_size)
         config = config or infer_config(state)
         model = CUVO(config)
         flow_state = {k[len("flow_net."):]: v for k, v in state.items() if k.startswith("flow_net.")}
@@ -275,6 +327,8 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
             raise WeightsError(f"{path}: the checkpoint holds no flow-network weights; pass --flow-weights (official SEA-RAFT)")
         model.weights_info = {"source": str(path), "sha256": sha, "variant": config.variant,
                               "flow_variant": config.flow_variant}
+        if network_size is not None:
+            model.weights_info["network_size"] = list(network_size)
     if flow_weights is not None:
         from cuvo.weights import load_searaft
 

@@ -229,7 +229,7 @@ class FlowSampler(Dataset):
                 o, a, b = (np.array([f[i] for f in faces]) for i in range(3))
                 k = len(faces)
                 rows.append(QuadSet(o, a, b, np.zeros(k, np.int64), np.zeros((k, 2)), np.zeros((k, 2)),
-                                    np.ones((k, 3)), np.zeros(k, bool), np.zeros(k, np.int64), np.zeros(k, np.int64)))
+                                    np.ones((k, 3)), np.zeros(k, bool), np.zeros(k, np.int64), np.zeros(k, np.int64), None))
             if rows:
                 rasterize(QuadSet.concat(rows), np.eye(4), intr, H, W, target=w, with_prim=False)
         # smooth multiplicative perturbation of depth

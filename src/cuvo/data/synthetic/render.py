@@ -255,7 +255,7 @@ def _pixel_grid(H: int, W: int, intr) -> _PixelGrid:
 
 
 def _shade_table(quads: QuadSet, ras: _Raster, light, intr, lod_bias: float) -> torch.Tensor:
-    """(17,Q+1) float32 per-rectangle constants gathered per pixel by the shader (rows documented inline);
+    """(20,Q+1) float32 per-rectangle constants gathered per pixel by the shader (rows documented inline);
     the extra last column (all zeros) serves the pixels that hit nothing."""
     fx, fy = float(intr[0]), float(intr[1])
     Q = len(quads)
@@ -267,7 +267,7 @@ def _shade_table(quads: QuadSet, ras: _Raster, light, intr, lod_bias: float) -> 
     lit = ~quads.emissive
     sun = np.maximum(n_w @ light.sun_dir, 0.0)[:, None] * light.sun_colour + light.ambient
     gain[lit] = gain[lit] * sun[lit]
-    table = np.zeros((17, Q + 1))
+    table = np.zeros((20, Q + 1))
     table[0:3, :Q] = (ras.coef[:, 3:6] * quads.uv_scale[:, :1]).T  # texel u = (c0 u + c1 v + c2) z + off_u
     table[3, :Q] = quads.uv_offset[:, 0]
     table[4:7, :Q] = (ras.coef[:, 6:9] * quads.uv_scale[:, 1:2]).T
@@ -278,18 +278,147 @@ def _shade_table(quads: QuadSet, ras: _Raster, light, intr, lod_bias: float) -> 
     table[10:13, :Q] = gain.T
     table[13:16, :Q] = ras.n_cam.T
     table[16, :Q] = lit
+    table[17, :Q] = np.log2(quads.detail[:, 0])  # detail layer: coordinate scale (log2) and strength / 128
+    table[18, :Q] = quads.detail[:, 0]
+    table[19, :Q] = quads.detail[:, 1] / 128.0
     return torch.from_numpy(np.nan_to_num(table, posinf=0.0, neginf=0.0).astype(np.float32))
 
 
 _LOG2_MIN_COS = float(np.log2(0.02))
 
 
+def _shade_points(scene: Scene, quads: QuadSet, table: torch.Tensor, q: torch.Tensor, A: torch.Tensor,
+                  u: torch.Tensor, v: torch.Tensor, rx: torch.Tensor, ry: torch.Tensor, lr: torch.Tensor,
+                  T_c_w: np.ndarray) -> torch.Tensor:
+    """Colours (3,P) of surface hits: rectangle q (P,) (Q = none: black), inverse depth A, pixel position
+    (u, v), ray (rx, ry, 1) and log2 |ray| `lr` of each point."""
+    light = scene.lighting
+    z = torch.reciprocal(A)
+    T = table.index_select(1, q)
+    tu = torch.addcmul(T[2], T[0], u).addcmul_(T[1], v).mul_(z).add_(T[3])
+    tv = torch.addcmul(T[6], T[4], u).addcmul_(T[5], v).mul_(z).add_(T[7])
+    la = torch.log2(A)
+    # footprint of a pixel in texels: tpm * range / f, stretched by 1/sqrt(cos) at oblique incidence
+    log_cos = (T[9] + la).sub_(lr).clamp_(_LOG2_MIN_COS, 0.0)
+    lod = (T[8] - la).add_(lr).sub_(log_cos, alpha=0.5)
+    tex = torch.from_numpy(np.append(quads.tex, 0)).index_select(0, q)
+    image = scene.textures.sample(tex, tu, tv, lod)
+    if scene.detail is not None:  # fine grain: colour *= 1 + strength * (grain / 128 - 1)
+        k = T[18]
+        grain = scene.detail.sample(torch.zeros_like(tex), tu.mul_(k), tv.mul_(k), lod.add_(T[17]))[0]
+        image.mul_(grain.sub_(128.0).mul_(T[19]).add_(1.0))
+    shade = T[10:13]
+    if light.point_lights:
+        X = torch.stack([rx * z, ry * z, z])
+        extra = torch.zeros_like(X)
+        for pos, col, radius in light.point_lights:
+            Lc = torch.from_numpy((T_c_w[:3, :3] @ pos + T_c_w[:3, 3]).astype(np.float32)).view(3, 1)
+            d = Lc - X
+            dist2 = (d * d).sum(0)
+            ndl = (T[13:16] * d).sum(0).mul_(torch.rsqrt(dist2)).clamp_min_(0)
+            ndl.div_(dist2.mul_(1.0 / float(radius) ** 2).add_(1.0)).mul_(light.exposure)
+            extra.addcmul_(torch.from_numpy(np.asarray(col, np.float32)).view(3, 1), ndl.unsqueeze(0))
+        tint = torch.from_numpy(np.append(quads.tint.T, np.zeros((3, 1)), axis=1).astype(np.float32))
+        shade = shade + extra.mul_(T[16]).mul_(tint.index_select(1, q))
+    return image.mul_(shade)
+
+
+def _sky_colour(scene: Scene, rx: torch.Tensor, ry: torch.Tensor, T_w_c: np.ndarray, f: float,
+                lod_bias: float) -> torch.Tensor:
+    """Colours (3,P) of rays (rx, ry, 1) that hit nothing: outdoors a sky (a function of the world direction
+    only: gradient + clouds), indoors a dark void."""
+    light = scene.lighting
+    if not scene.outdoor:
+        return torch.full((3, rx.shape[0]), 20.0)
+    R = torch.from_numpy(T_w_c[:3, :3].astype(np.float32))
+    d_w = R[:, 0:1] * rx + R[:, 1:2] * ry + R[:, 2:3]  # (3,P) world direction
+    d_w.mul_(torch.rsqrt((d_w * d_w).sum(0, keepdim=True)))
+    elev = -d_w[1]
+    zen = torch.from_numpy(light.sky_zenith.astype(np.float32)).view(3, 1)
+    hor = torch.from_numpy(light.sky_horizon.astype(np.float32)).view(3, 1)
+    colour = hor + (zen - hor) * elev.clamp(0, 1).sqrt()
+    colour = torch.where(elev < 0, hor * 0.8, colour)
+    if light.cloud_tex >= 0:
+        e = elev.clamp_min(0.03)
+        scale = light.cloud_scale
+        cu, cv = d_w[0] / e * scale, d_w[2] / e * scale
+        lod = torch.log2(scale / (f * e * e)) + lod_bias
+        tex = torch.full(rx.shape, light.cloud_tex, dtype=torch.int64)
+        cloud = scene.textures.sample(tex, cu, cv, lod)[0] / 255.0
+        cloud.mul_((elev / 0.08).clamp_(0, 1)).mul_(0.85)
+        colour = colour * (1 - cloud) + 245.0 * cloud
+    return colour.mul_(light.exposure)
+
+
+# rotated-grid 4x supersampling pattern (offsets in pixels from the pixel centre)
+_AA_OFFSETS = ((-0.125, -0.375), (0.375, -0.125), (0.125, 0.375), (-0.375, 0.125))
+
+
+def _edge_pixels(prim: torch.Tensor) -> torch.Tensor:
+    """Flat indices of pixels whose rectangle differs from a 4-neighbour's (silhouettes and creases)."""
+    edge = torch.zeros_like(prim, dtype=torch.bool)
+    d = prim[:, 1:] != prim[:, :-1]
+    edge[:, 1:] |= d
+    edge[:, :-1] |= d
+    d = prim[1:] != prim[:-1]
+    edge[1:] |= d
+    edge[:-1] |= d
+    return torch.nonzero(edge.view(-1)).squeeze(1)
+
+
+def _antialias_edges(scene, quads, ras: _Raster, table, image, T_w_c, T_c_w, intr, H, W, lod_bias) -> None:
+    """Replace the colour of edge pixels by the mean of 4 subsamples (rotated grid). Each subsample is ray cast
+    against the rectangles seen in the pixel's 3x3 neighbourhood. Depth, ids and flow stay point samples at
+    the pixel centre."""
+    Q = len(quads)
+    prim = ras.prim
+    idx = _edge_pixels(prim)
+    if not len(idx):
+        return
+    fx, fy, cx, cy = (float(x) for x in intr)
+    bg = 1.0 / SKY_DEPTH
+    padded = torch.full((H + 2, W + 2), Q, dtype=torch.int64)
+    padded[1:-1, 1:-1] = torch.where(prim < 0, Q, prim)
+    ue, ve = idx % W, idx // W
+    flat = padded.view(-1)
+    cand = torch.stack([flat.index_select(0, (ve + 1 + dy) * (W + 2) + ue + 1 + dx)
+                        for dy in (-1, 0, 1) for dx in (-1, 0, 1)])  # (9,P)
+    coef = np.nan_to_num(np.vstack([ras.coef, np.zeros((1, 9))]), nan=0.0, posinf=0.0, neginf=0.0)
+    C = torch.from_numpy(coef.astype(np.float32)).T.contiguous()  # (9 coefficients, Q+1)
+    Cc = [C[k].index_select(0, cand.view(-1)).view(cand.shape) for k in range(9)]
+    uf, vf = ue.to(torch.float32), ve.to(torch.float32)
+    qs, As, us, vs = [], [], [], []
+    for ox, oy in _AA_OFFSETS:
+        u, v = uf + ox, vf + oy
+        A = Cc[0] * u + Cc[1] * v + Cc[2]
+        S = Cc[3] * u + Cc[4] * v + Cc[5]
+        R = Cc[6] * u + Cc[7] * v + Cc[8]
+        inside = (S >= 0) & (S <= A) & (R >= 0) & (R <= A) & (A > bg)
+        best, arg = torch.where(inside, A, 0.0).max(dim=0)
+        q = cand.gather(0, arg.unsqueeze(0))[0]
+        hit = best > 0
+        qs.append(torch.where(hit, q, Q))
+        As.append(torch.where(hit, best, bg))
+        us.append(u)
+        vs.append(v)
+    q, A, u, v = torch.cat(qs), torch.cat(As), torch.cat(us), torch.cat(vs)
+    rx, ry = (u - cx) / fx, (v - cy) / fy
+    lr = torch.log2(rx * rx + ry * ry + 1).mul_(0.5)
+    colour = _shade_points(scene, quads, table, q, A, u, v, rx, ry, lr, T_c_w)
+    sky = torch.nonzero(q == Q).squeeze(1)
+    if len(sky):
+        colour.index_copy_(1, sky, _sky_colour(scene, rx.index_select(0, sky), ry.index_select(0, sky), T_w_c,
+                                               float(np.sqrt(fx * fy)), lod_bias))
+    image.index_copy_(1, idx, colour.view(3, len(_AA_OFFSETS), -1).mean(dim=1))
+
+
 @_threaded
 def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, int], time: float = 0.0,
                 lod_bias: float = 0.75, noise_sigma: float = 0.0, noise_seed: int | None = None,
-                quads: QuadSet | None = None) -> View:
+                quads: QuadSet | None = None, antialias: bool = True) -> View:
     """Render `scene` at frame time `time` from camera pose `T_w_c` (4,4) with intrinsics (fx, fy, cx, cy) and
-    size (H, W): image, depth and object ids. Works for any pose and intrinsics (e.g. a transformed scene)."""
+    size (H, W): image, depth and object ids. Works for any pose and intrinsics (e.g. a transformed scene).
+    `antialias`: 4x supersample the pixels on silhouettes and creases (colour only)."""
     H, W = int(size[0]), int(size[1])
     T_w_c = np.asarray(T_w_c, np.float64)
     intr = np.asarray(intrinsics, np.float64)
@@ -301,58 +430,17 @@ def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, in
     A, prim = ras.inv_z.view(-1), ras.prim.view(-1)
     is_sky = prim < 0
     grid = _pixel_grid(H, W, intr)
-    light = scene.lighting
+    table = _shade_table(quads, ras, scene.lighting, intr, lod_bias)
     # geometry: shade every pixel (sky pixels use the table's zero column and are overwritten below)
-    q = torch.where(is_sky, Q, prim)
-    z = torch.reciprocal(A)
-    T = _shade_table(quads, ras, light, intr, lod_bias).index_select(1, q)
-    u, v, lr = grid.u, grid.v, grid.log2_r
-    tu = torch.addcmul(T[2], T[0], u).addcmul_(T[1], v).mul_(z).add_(T[3])
-    tv = torch.addcmul(T[6], T[4], u).addcmul_(T[5], v).mul_(z).add_(T[7])
-    la = torch.log2(A)
-    # footprint of a pixel in texels: tpm * range / f, stretched by 1/sqrt(cos) at oblique incidence
-    log_cos = (T[9] + la).sub_(lr).clamp_(_LOG2_MIN_COS, 0.0)
-    lod = (T[8] - la).add_(lr).sub_(log_cos, alpha=0.5)
-    tex = torch.from_numpy(np.append(quads.tex, 0)).index_select(0, q)
-    image = scene.textures.sample(tex, tu, tv, lod)
-    shade = T[10:13]
-    if light.point_lights:
-        X = torch.stack([grid.rx * z, grid.ry * z, z])
-        extra = torch.zeros_like(X)
-        for pos, col, radius in light.point_lights:
-            Lc = torch.from_numpy((T_c_w[:3, :3] @ pos + T_c_w[:3, 3]).astype(np.float32)).view(3, 1)
-            d = Lc - X
-            dist2 = (d * d).sum(0)
-            ndl = (T[13:16] * d).sum(0).mul_(torch.rsqrt(dist2)).clamp_min_(0)
-            ndl.div_(dist2.mul_(1.0 / float(radius) ** 2).add_(1.0)).mul_(light.exposure)
-            extra.addcmul_(torch.from_numpy(np.asarray(col, np.float32)).view(3, 1), ndl.unsqueeze(0))
-        tint = torch.from_numpy(np.append(quads.tint.T, np.zeros((3, 1)), axis=1).astype(np.float32))
-        shade = shade + extra.mul_(T[16]).mul_(tint.index_select(1, q))
-    image.mul_(shade)
-    depth = torch.where(is_sky, SKY_DEPTH, z)
+    image = _shade_points(scene, quads, table, torch.where(is_sky, Q, prim), A, grid.u, grid.v, grid.rx, grid.ry,
+                          grid.log2_r, T_c_w)
+    depth = torch.where(is_sky, SKY_DEPTH, torch.reciprocal(A))
     sky = torch.nonzero(is_sky).squeeze(1)
     if len(sky):
-        rx, ry = grid.rx.index_select(0, sky), grid.ry.index_select(0, sky)
-        R = torch.from_numpy(T_w_c[:3, :3].astype(np.float32))
-        d_w = R[:, 0:1] * rx + R[:, 1:2] * ry + R[:, 2:3]  # (3,P) world direction
-        d_w.mul_(torch.rsqrt((d_w * d_w).sum(0, keepdim=True)))
-        if scene.outdoor:
-            elev = -d_w[1]
-            zen = torch.from_numpy(light.sky_zenith.astype(np.float32)).view(3, 1)
-            hor = torch.from_numpy(light.sky_horizon.astype(np.float32)).view(3, 1)
-            colour = hor + (zen - hor) * elev.clamp(0, 1).sqrt()
-            colour = torch.where(elev < 0, hor * 0.8, colour)
-            if light.cloud_tex >= 0:
-                e = elev.clamp_min(0.03)
-                scale = light.cloud_scale
-                cu, cv = d_w[0] / e * scale, d_w[2] / e * scale
-                lod = torch.log2(scale / (float(np.sqrt(fx * fy)) * e * e)) + lod_bias
-                cloud = scene.textures.sample(torch.full_like(sky, light.cloud_tex), cu, cv, lod)[0] / 255.0
-                cloud.mul_((elev / 0.08).clamp_(0, 1)).mul_(0.85)
-                colour = colour * (1 - cloud) + 245.0 * cloud
-            image.index_copy_(1, sky, colour.mul_(light.exposure))
-        else:
-            image.index_fill_(1, sky, 20.0)
+        image.index_copy_(1, sky, _sky_colour(scene, grid.rx.index_select(0, sky), grid.ry.index_select(0, sky),
+                                              T_w_c, float(np.sqrt(fx * fy)), lod_bias))
+    if antialias:
+        _antialias_edges(scene, quads, ras, table, image, T_w_c, T_c_w, intr, H, W, lod_bias)
     if noise_sigma > 0:
         gen = torch.Generator().manual_seed(int(noise_seed or 0))
         image += torch.randn(image.shape, generator=gen) * noise_sigma

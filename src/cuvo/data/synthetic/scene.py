@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from cuvo.data.synthetic.textures import TEX_SIZE, TextureBank, make_cloud_texture, make_texture
+from cuvo.data.synthetic.textures import TEX_SIZE, TextureBank, make_cloud_texture, make_detail_bank, make_texture
 
 SCENE_PRESETS = ("room", "corridor", "street", "open")
 
@@ -47,6 +47,11 @@ class QuadSet:
     emissive: np.ndarray  # (Q,) bool: colour = texture * tint, unlit
     group: np.ndarray  # (Q,) int64 object (box / plane) the rectangle belongs to: self- vs cross-occlusion
     owner: np.ndarray  # (Q,) int64 0 = static scene, k >= 1 = moving object k
+    detail: np.ndarray | None = None  # (Q,2) detail layer: coordinate scale over the texture's, strength
+
+    def __post_init__(self):
+        if self.detail is None:
+            self.detail = np.tile(np.array([1.0, 0.0]), (len(self.tex), 1))
 
     @classmethod
     def empty(cls) -> "QuadSet":
@@ -71,7 +76,7 @@ class QuadSet:
         """The rectangles moved by the rigid transform T (4,4) (applied to points)."""
         R, t = T[:3, :3], T[:3, 3]
         return QuadSet(self.origin @ R.T + t, self.edge_a @ R.T, self.edge_b @ R.T, self.tex, self.uv_scale,
-                       self.uv_offset, self.tint, self.emissive, self.group, self.owner)
+                       self.uv_offset, self.tint, self.emissive, self.group, self.owner, self.detail)
 
 
 @dataclass
@@ -108,6 +113,7 @@ class Scene:
     outdoor: bool  # rays that hit nothing see the sky
     movers: list = field(default_factory=list)  # list[MovingObject]
     info: dict = field(default_factory=dict)
+    detail: TextureBank | None = None  # grey fine-grain textures (row 0 used), see `make_detail_bank`
 
     def quads_at(self, t: float) -> QuadSet:
         """All rectangles at (possibly fractional) frame time t: static ones, then each moving object's."""
@@ -163,8 +169,9 @@ class SceneBuilder:
         return self.groups - 1
 
     def quad(self, origin, edge_a, edge_b, tex: int, texels_per_m: float | None = None, group: int | None = None,
-             tint=None, emissive: bool = False, fit: bool = False) -> None:
-        """Add one rectangle. `fit`: the texture spans the rectangle exactly once (posters)."""
+             tint=None, emissive: bool = False, fit: bool = False, detail: tuple[float, float] | None = None) -> None:
+        """Add one rectangle. `fit`: the texture spans the rectangle exactly once (posters). `detail`: (scale,
+        strength) of the fine grain layer (default: random, none on emissive or fitted surfaces)."""
         origin, edge_a, edge_b = (np.asarray(v, np.float64) for v in (origin, edge_a, edge_b))
         la, lb = np.linalg.norm(edge_a), np.linalg.norm(edge_b)
         if fit:
@@ -176,7 +183,13 @@ class SceneBuilder:
         self.rows.append(QuadSet(
             origin[None], edge_a[None], edge_b[None], np.array([tex], np.int64), scale[None], offset[None],
             np.asarray(self._tint() if tint is None else tint, np.float64)[None], np.array([emissive]),
-            np.array([self.new_group() if group is None else group], np.int64), np.zeros(1, np.int64)))
+            np.array([self.new_group() if group is None else group], np.int64), np.zeros(1, np.int64),
+            np.array([self._detail(emissive, fit) if detail is None else detail], np.float64)))
+
+    def _detail(self, emissive: bool, fit: bool) -> tuple[float, float]:
+        if emissive:
+            return (1.0, 0.0)
+        return (float(self.rng.uniform(3.0, 8.0)), float(self.rng.uniform(0.03, 0.08) if fit else self.rng.uniform(0.08, 0.22)))
 
     def box(self, centre, half, yaw: float = 0.0, kind: str = "object", tex: int | None = None,
             texels_per_m: float | None = None, inward: bool = False, emissive: bool = False, tint=None,
@@ -323,9 +336,9 @@ def build_room(rng, pool, positions, yaws) -> Scene:
         kind = rng.choice(["table", "cabinet", "crate", "crate", "pillar", "poster", "poster", "shelf"])
         yaw = rng.uniform(-np.pi, np.pi)
         if kind == "table":
-            hx, hz = rng.uniform(0.35, 0.9), rng.uniform(0.3, 0.6)
-            h = np.array([hx, 0.38, hz])
-            c = np.array([rng.uniform(x0 + hx, x1 - hx), -0.38, rng.uniform(z0 + hz, z1 - hz)])
+            hx, hz, hy = rng.uniform(0.35, 0.9), rng.uniform(0.3, 0.6), rng.uniform(0.34, 0.42)
+            h = np.array([hx, hy, hz])
+            c = np.array([rng.uniform(x0 + hx, x1 - hx), -hy, rng.uniform(z0 + hz, z1 - hz)])
         elif kind == "crate":
             s = rng.uniform(0.15, 0.5)
             h = np.array([s, s, s]) * rng.uniform(0.7, 1.3, 3)
@@ -338,7 +351,8 @@ def build_room(rng, pool, positions, yaws) -> Scene:
             yaw = 0.0
         else:  # against a wall: cabinet, shelf, poster
             wall = int(rng.integers(4))
-            depth = {"cabinet": 0.3, "shelf": 0.2, "poster": 0.01}[kind]
+            # random depths: two overlapping items against a wall must not have coplanar fronts (z-fighting)
+            depth = {"cabinet": 0.3, "shelf": 0.2, "poster": 0.01}[kind] * rng.uniform(0.7, 1.3)
             width = rng.uniform(0.4, 1.2) if kind != "shelf" else rng.uniform(0.8, 2.0)
             tall = {"cabinet": rng.uniform(0.6, 1.1), "shelf": rng.uniform(0.8, 1.2), "poster": rng.uniform(0.25, 0.6)}[kind]
             y = -tall if kind != "poster" else -rng.uniform(1.1, min(2.0, height - 0.7))
@@ -392,7 +406,8 @@ def build_corridor(rng, pool, positions, yaws) -> Scene:
         tpm = rng.uniform(60, 110)
         for i in range(len(cl)):
             yaw = _yaw_of(tang[i])
-            c2 = cl[i] + side * normal[i] * (w + thick)
+            # consecutive segments overlap; alternate their offset by 3 mm so overlapping faces are not coplanar
+            c2 = cl[i] + side * normal[i] * (w + thick + 0.003 * (i % 2))
             c = np.array([c2[0], -height / 2, c2[1]])
             h = np.array([thick, height / 2, spacing / 2 + 0.35])
             if not _clear(positions, c, h, yaw, 0.35):
@@ -417,9 +432,9 @@ def build_corridor(rng, pool, positions, yaws) -> Scene:
                            tint=np.ones(3))
         if rng.random() < 0.6:  # a pipe along the ceiling
             for i in range(len(cl)):
-                p2 = cl[i] + side * normal[i] * (w - 0.25)
+                p2 = cl[i] + side * normal[i] * (w - 0.25 - 0.003 * (i % 2))
                 c = np.array([p2[0], -height + 0.2, p2[1]])
-                h = np.array([0.06, 0.06, spacing / 2 + 0.05])
+                h = np.array([0.06 + 0.002 * (i % 2), 0.06 + 0.002 * (i % 2), spacing / 2 + 0.05])
                 if _clear(positions, c, h, _yaw_of(tang[i]), 0.3):
                     b.box(c, h, _yaw_of(tang[i]), kind="object", texels_per_m=200)
     lamp_tex = pool.get("ceiling")
@@ -470,7 +485,8 @@ def build_street(rng, pool, positions, yaws) -> Scene:
         for i in range(0, s_total, 6):  # sidewalk, parked cars, poles and trees
             yaw = _yaw_of(tang[i])
             c2 = cl[i] + side * normal[i] * (w - sidewalk / 2)
-            c, h = np.array([c2[0], -0.07, c2[1]]), np.array([sidewalk / 2, 0.07, 3.0])
+            hs = 0.07 + 0.003 * ((i // 6) % 2)  # overlapping segments in turns: tops not coplanar
+            c, h = np.array([c2[0], -hs, c2[1]]), np.array([sidewalk / 2, hs, 3.0])
             if _clear(positions, c, h, yaw, 1.0):
                 b.box(c, h, yaw, tex=walk_tex, texels_per_m=80, faces=(0, 1, 2, 4, 5))
             r = rng.random()
@@ -556,4 +572,5 @@ def build_scene(preset: str, rng: np.random.Generator, positions: np.ndarray, ya
     scene = _BUILDERS[preset](rng, pool, np.asarray(positions, np.float64), np.asarray(yaws, np.float64))
     if pack:
         scene.textures = pool.bank()
+    scene.detail = make_detail_bank(rng)
     return scene

@@ -163,7 +163,7 @@ def _wood(rng: np.random.Generator, size: int) -> np.ndarray:
 
 
 def _noise_texture(rng: np.random.Generator, size: int) -> np.ndarray:
-    t = fractal_noise(rng, size, base=int(rng.integers(2, 9)), persistence=rng.uniform(0.45, 0.7))
+    t = fractal_noise(rng, size, octaves=6, base=int(rng.integers(3, 12)), persistence=rng.uniform(0.55, 0.75))
     return _colourise(t, _palette(rng, int(rng.integers(2, 5))))
 
 
@@ -221,7 +221,9 @@ def make_texture(rng: np.random.Generator, kind: str = "object", size: int = TEX
         name = str(rng.choice(procedural))
         img = _PROCEDURAL[name](rng, size)
         recipe = f"procedural:{name}"
-    return _normalise(img, rng, (35.0, 60.0) if kind == "poster" else (25.0, 55.0)), recipe
+    contrast = {"poster": (35.0, 60.0), "object": (25.0, 50.0), "ground": (15.0, 35.0), "floor": (18.0, 40.0),
+                "facade": (20.0, 42.0)}.get(kind, (20.0, 45.0))
+    return _normalise(img, rng, contrast), recipe
 
 
 def make_cloud_texture(rng: np.random.Generator, size: int = TEX_SIZE) -> np.ndarray:
@@ -232,12 +234,24 @@ def make_cloud_texture(rng: np.random.Generator, size: int = TEX_SIZE) -> np.nda
     return np.repeat((alpha * 255)[..., None], 3, axis=2).astype(np.float32)
 
 
+def make_detail_bank(rng: np.random.Generator, size: int = TEX_SIZE) -> "TextureBank":
+    """A one-channel bank with a fine-grain texture (values around 128, std ~40): high-frequency fractal
+    noise multiplied onto surfaces at several times their texture's density, so close-up surfaces keep
+    detail instead of showing magnified texels. Its coarse mip levels average to 128 (no effect) where the
+    grain is too fine to resolve."""
+    grain = fractal_noise(rng, size, octaves=5, base=16, persistence=0.7)
+    img = np.clip(128 + 40 * grain, 0, 255).astype(np.float32)[..., None]
+    return TextureBank.from_images([img], ["detail:grain"])
+
+
 def mip_pyramid(img: np.ndarray) -> list[np.ndarray]:
     """Mip levels of a square power-of-two (S,S,3) image: 2x2 box averages down to 1x1."""
+    channels = img.shape[2]
     levels = [np.ascontiguousarray(img, dtype=np.float32)]
     while levels[-1].shape[0] > 1:
         s = levels[-1].shape[0] // 2
-        levels.append(cv2.resize(levels[-1], (s, s), interpolation=cv2.INTER_AREA))  # exact 2x2 box average
+        level = cv2.resize(levels[-1], (s, s), interpolation=cv2.INTER_AREA)  # exact 2x2 box average
+        levels.append(level.reshape(s, s, channels))
     return levels
 
 
@@ -267,7 +281,7 @@ class TextureBank:
     """
 
     atlas: torch.Tensor
-    """(1,3,AH,AW) float32 all levels of all textures, one 1.5S x S slot per texture."""
+    """(1,C,AH,AW) float32 all levels of all textures (C = 3, or 1 for grey banks), one 1.5S x S slot each."""
     origin: torch.Tensor
     """(T*L, 2) float32 atlas pixel (x, y) of level l of texture t at row t*L + l."""
     size: int
@@ -286,21 +300,21 @@ class TextureBank:
 
     @classmethod
     def from_images(cls, images: list[np.ndarray], recipes: list[str] | None = None) -> "TextureBank":
-        size = images[0].shape[0]
-        if any(im.shape != (size, size, 3) for im in images) or size & (size - 1):
-            raise ValueError("textures must all be (S,S,3) with S a power of two")
+        size, C = images[0].shape[0], images[0].shape[2]
+        if any(im.shape != (size, size, C) for im in images) or size & (size - 1) or C not in (1, 3):
+            raise ValueError("textures must all be (S,S,C) with S a power of two and C = 1 or 3")
         T = len(images)
         cols = int(np.ceil(np.sqrt(T * 2 / 3)))
         rows = int(np.ceil(T / cols))
         slot_w, slot_h = size * 3 // 2, size
-        atlas = np.zeros((3, rows * slot_h, cols * slot_w), np.float32)
+        atlas = np.zeros((C, rows * slot_h, cols * slot_w), np.float32)
         local = _level_origins(size)
         origin = []
         for t, im in enumerate(images):
             sx, sy = (t % cols) * slot_w, (t // cols) * slot_h
             for (lx, ly), level in zip(local, mip_pyramid(im)):
                 s = level.shape[0]
-                atlas[:, sy + ly:sy + ly + s, sx + lx:sx + lx + s] = level.reshape(s, s, 3).transpose(2, 0, 1)
+                atlas[:, sy + ly:sy + ly + s, sx + lx:sx + lx + s] = level.reshape(s, s, C).transpose(2, 0, 1)
                 origin.append((sx + lx, sy + ly))
         levels = len(local)
         return cls(torch.from_numpy(atlas)[None],
@@ -319,7 +333,7 @@ class TextureBank:
         return x.add_(o).mul_(2.0 / extent).sub_(1.0)
 
     def sample(self, tex: torch.Tensor, tu: torch.Tensor, tv: torch.Tensor, lod: torch.Tensor) -> torch.Tensor:
-        """Colours (3,P) float32 (channel first) of textures `tex` (P,) int64 at level-0 texel coordinates
+        """Colours (C,P) float32 (channel first) of textures `tex` (P,) int64 at level-0 texel coordinates
         (tu, tv) (P,), level of detail `lod` (P,) (0 = full resolution; fractional levels blend two levels)."""
         P = tex.shape[0]
         lod = lod.clamp(0, self.levels - 1)

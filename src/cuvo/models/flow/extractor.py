@@ -102,9 +102,10 @@ class ResNetEncoder(nn.Module):
                 nn.init.zeros_(module.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8)."""
+        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8) (contiguous NCHW)."""
+        x = x.contiguous(memory_format=torch.channels_last)  # NHWC: the faster layout for these convolutions
         x = self.relu(conv_bn(x, self.conv1, self.bn1))
         x = self.layer1(x)
         x = self.layer2(x)
         x = self.layer3(x)
-        return self.final_conv(x)
+        return self.final_conv(x.contiguous())

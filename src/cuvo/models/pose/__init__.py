@@ -2,12 +2,12 @@
 with uncertainty selection, fusion; the network encoding and the pose-network inputs.
 
     from cuvo.models.pose import PoseNet, PoseNetConfig, intrinsics_layer, flow_input
-    net = PoseNet(PoseNetConfig.for_variant("full"))
+    net = PoseNet(PoseNetConfig.for_variant("full"))            # width_multiplier=0.5 for a small one
     out = net(flow_input(flow), intrinsics_layer(K, (448, 640)), context=C, uncertainty=U_quarter)
 """
 
 from cuvo.models.pose.attention import ChannelAttention, ContextAttention, PixelAttention
-from cuvo.models.pose.config import VARIANTS, PoseNetConfig
+from cuvo.models.pose.config import VARIANTS, PoseNetConfig, scaled_widths
 from cuvo.models.pose.decoder import UNetDecoder
 from cuvo.models.pose.encoder import STAGES, TartanVOEncoder
 from cuvo.models.pose.fusion import fuse_poses
@@ -16,6 +16,7 @@ from cuvo.models.pose.inputs import (
     flow_input,
     intrinsics_layer,
     make_intrinsics_layer,
+    pose_downscale,
     tartanvo_intrinsics_layer,
     uncertainty_input,
 )
@@ -27,6 +28,6 @@ from cuvo.models.pose.uncertainty import UncertaintyMaps
 __all__ = [
     "ChannelAttention", "ContextAttention", "PixelAttention", "PoseHead", "PoseNet", "PoseNetConfig",
     "PoseNetOutput", "STAGES", "Selection", "TartanVOEncoder", "TartanVOPoseNet", "UNetDecoder", "UncertaintyMaps",
-    "VARIANTS", "flow_input", "fuse_poses", "intrinsics_layer", "make_intrinsics_layer", "select_by_uncertainty",
-    "tartanvo_intrinsics_layer", "uncertainty_input",
+    "VARIANTS", "flow_input", "fuse_poses", "intrinsics_layer", "make_intrinsics_layer", "pose_downscale",
+    "scaled_widths", "select_by_uncertainty", "tartanvo_intrinsics_layer", "uncertainty_input",
 ]

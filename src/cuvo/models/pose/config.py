@@ -2,13 +2,82 @@
 
 from __future__ import annotations
 
+import dataclasses
+import operator
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 from cuvo.errors import UserError
-from cuvo.models.pose.encoder import STAGES
+from cuvo.models.pose.encoder import (
+    STAGES,
+    TARTANVO_FIRSTCONV_CHANNELS,
+    TARTANVO_STAGE_BLOCKS,
+    TARTANVO_STAGE_CHANNELS,
+    check_widths,
+)
 
 VARIANTS = ("baseline", "context", "uncertainty", "full")
 """Table VI: Baseline (TartanVO pose network), +C (context attention), +U (uncertainty selection), full."""
+
+DEFAULT_DECODER_CHANNELS = (256, 256, 128, 64, 32)
+"""The decoder widths of the paper-size model (mirroring the encoder)."""
+
+SWITCHES = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True), "full": (True, True)}
+"""Variant -> (use_context, use_uncertainty)."""
+
+
+def _scale(channels: int, multiplier: float, divisor: int) -> int:
+    return max(divisor, int(round(channels * multiplier / divisor)) * divisor)
+
+
+def scaled_widths(multiplier: float, divisor: int = 8) -> dict[str, object]:
+    """TartanVO's encoder widths and the default decoder widths times `multiplier`, each rounded to a multiple
+    of `divisor` (at least `divisor`): the `firstconv_channels`, `stage_channels` and `decoder_channels`
+    fields of a `PoseNetConfig`. `scaled_widths(1.0)` gives the defaults; `scaled_widths(0.5)` gives
+    16, (32, 64, 64, 128, 128) and (128, 128, 64, 32, 16). Block counts are not changed."""
+    if isinstance(multiplier, bool) or not isinstance(multiplier, (int, float)) or not multiplier > 0:
+        raise UserError(f"width_multiplier must be a positive number, got {multiplier!r}")
+    if isinstance(divisor, bool) or not isinstance(divisor, int) or divisor < 1:
+        raise UserError(f"divisor must be a positive integer, got {divisor!r}")
+    return {
+        "firstconv_channels": _scale(TARTANVO_FIRSTCONV_CHANNELS, multiplier, divisor),
+        "stage_channels": tuple(_scale(c, multiplier, divisor) for c in TARTANVO_STAGE_CHANNELS),
+        "decoder_channels": tuple(_scale(c, multiplier, divisor) for c in DEFAULT_DECODER_CHANNELS),
+    }
+
+
+def _int_tuple(name: str, value) -> tuple[int, ...]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise UserError(f"{name} must be a list of integers, got {value!r}")
+    try:
+        items = tuple(value)
+        if any(isinstance(v, bool) for v in items):
+            raise TypeError
+        return tuple(operator.index(v) for v in items)
+    except TypeError:
+        raise UserError(f"{name} must be a list of integers, got {value!r}") from None
+
+
+def dataclass_from_dict(cls, data: Mapping, what: str | None = None) -> dict:
+    """Check a plain dict against the fields of dataclass `cls`: -> the keyword arguments, lists turned into
+    tuples. An unknown key (or a non-mapping) is a `UserError` naming it."""
+    what = what or cls.__name__
+    if not isinstance(data, Mapping):
+        raise UserError(f"{what} must be a mapping of its fields, got {type(data).__name__}")
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise UserError(f"unknown {what} key {unknown[0]!r}; known keys: {', '.join(names)}")
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+
+
+def to_plain(value):
+    """Tuples -> lists, recursively (for JSON/YAML)."""
+    if isinstance(value, (tuple, list)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: to_plain(v) for k, v in value.items()}
+    return value
 
 
 @dataclass(frozen=True)
@@ -23,9 +92,16 @@ class PoseNetConfig:
     """Encoder stage whose output the context attention refines ("the encoder's second layer")."""
     context_channels: int = 128
     """Channels of the context features C (SEA-RAFT's hidden state)."""
+    firstconv_channels: int = TARTANVO_FIRSTCONV_CHANNELS
+    """Width of the encoder's `firstconv` (TartanVO: 32). Other widths do not take TartanVO's weights."""
+    stage_channels: tuple[int, ...] = TARTANVO_STAGE_CHANNELS
+    """Widths of the encoder stages `layer1..layer5` (TartanVO: 64, 128, 128, 256, 256); the FC heads take
+    `stage_channels[-1] x 2 x 3` features. See `scaled_widths` / `for_variant(..., width_multiplier=)`."""
+    stage_blocks: tuple[int, ...] = TARTANVO_STAGE_BLOCKS
+    """Residual blocks of `layer1..layer5` (TartanVO: 3, 4, 6, 7, 3)."""
     attention_reduction: int = 8
     """Channel reduction inside CA and PA (FFA-Net uses 8)."""
-    decoder_channels: tuple[int, ...] = (256, 256, 128, 64, 32)
+    decoder_channels: tuple[int, ...] = DEFAULT_DECODER_CHANNELS
     """Decoder widths at the layer4, layer3, layer2, layer1 and firstconv resolutions (deep to shallow)."""
     patch_size: int = 8
     """k of the k x k selection patches (the pose input's H and W must be multiples of it)."""
@@ -59,11 +135,17 @@ class PoseNetConfig:
             raise UserError(f"missing_context must be 'skip' or 'error', got {self.missing_context!r}")
         if self.missing_uncertainty not in ("constant", "error"):
             raise UserError(f"missing_uncertainty must be 'constant' or 'error', got {self.missing_uncertainty!r}")
-        if len(self.decoder_channels) != 5:
-            raise UserError(f"decoder_channels needs 5 widths, got {self.decoder_channels!r}")
+        for name in ("stage_channels", "stage_blocks", "decoder_channels"):
+            object.__setattr__(self, name, _int_tuple(name, getattr(self, name)))
+        check_widths(self.firstconv_channels, self.stage_channels, self.stage_blocks)
+        if len(self.decoder_channels) != 5 or min(self.decoder_channels) < 1:
+            raise UserError(f"decoder_channels needs 5 positive widths, got {self.decoder_channels!r}")
+        for name in ("context_channels", "attention_reduction"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise UserError(f"{name} must be a positive integer, got {value!r}")
         if self.patch_size < 1:
             raise UserError(f"patch_size must be positive, got {self.patch_size}")
-        object.__setattr__(self, "decoder_channels", tuple(int(c) for c in self.decoder_channels))
 
     @property
     def variant(self) -> str:
@@ -71,15 +153,38 @@ class PoseNetConfig:
         return {(False, False): "baseline", (True, False): "context", (False, True): "uncertainty",
                 (True, True): "full"}[(self.use_context, self.use_uncertainty)]
 
+    @property
+    def is_tartanvo_layout(self) -> bool:
+        """True when the encoder widths and block counts are TartanVO's (its weights fit the encoder/heads)."""
+        return (self.firstconv_channels == TARTANVO_FIRSTCONV_CHANNELS
+                and self.stage_channels == TARTANVO_STAGE_CHANNELS and self.stage_blocks == TARTANVO_STAGE_BLOCKS)
+
+    def encoder_layout(self) -> dict:
+        """The `TartanVOEncoder` arguments: `firstconv_channels`, `stage_channels`, `stage_blocks`."""
+        return {"firstconv_channels": self.firstconv_channels, "stage_channels": self.stage_channels,
+                "stage_blocks": self.stage_blocks}
+
     @classmethod
-    def for_variant(cls, variant: str, **overrides) -> PoseNetConfig:
+    def for_variant(cls, variant: str, width_multiplier: float = 1.0, **overrides) -> PoseNetConfig:
         """The config of a Table VI variant (`baseline`, `context`, `uncertainty`, `full`), other fields from
-        `overrides`."""
-        switches = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True),
-                    "full": (True, True)}
-        if variant not in switches:
+        `overrides`.
+
+        `width_multiplier` scales the encoder and decoder widths (`scaled_widths`; 1.0 = the paper's);
+        explicit `firstconv_channels` / `stage_channels` / `decoder_channels` overrides win over it.
+        """
+        if variant not in SWITCHES:
             raise UserError(f"unknown CUVO variant {variant!r}; choose one of {VARIANTS}")
-        use_context, use_uncertainty = switches[variant]
+        if width_multiplier != 1.0:
+            overrides = {**scaled_widths(width_multiplier), **overrides}
+        use_context, use_uncertainty = SWITCHES[variant]
         return replace(cls(**overrides), use_context=use_context, use_uncertainty=use_uncertainty)
 
+    def to_dict(self) -> dict:
+        """A plain (JSON/YAML-able) dict of every field; tuples become lists. `from_dict` reverses it."""
+        return to_plain(dataclasses.asdict(self))
 
+    @classmethod
+    def from_dict(cls, data: Mapping) -> PoseNetConfig:
+        """The config from a dict of its fields (missing ones take their defaults; lists are accepted for the
+        tuple fields). An unknown key is a `UserError` naming it."""
+        return cls(**dataclass_from_dict(cls, data, "PoseNetConfig"))

@@ -14,6 +14,8 @@ values multiplied by 0.05, *not* divided by 4 (TartanVO's PWC-Net output scale).
 
 from __future__ import annotations
 
+import operator
+
 import torch
 import torch.nn.functional as F
 
@@ -27,6 +29,26 @@ DOWNSCALE = 4
 
 NETWORK_SIZE = (448, 640)
 """(H, W) of the flow-network input in the paper; the pose input is 112x160."""
+
+POSE_INPUT_SIZE = (112, 160)
+"""(H, W) of the pose input (the FC heads need a 2x3 last stage); `CUVOConfig.image_size` is d times it."""
+
+
+def pose_downscale(image_size: tuple[int, int], pose_size: tuple[int, int] = POSE_INPUT_SIZE) -> int:
+    """The integer factor d >= 1 from a flow-network input `image_size` (H, W) to the pose input `pose_size`:
+    (448, 640) -> 4 (the paper), (224, 320) -> 2. Raises `UserError` unless both axes give the same integer."""
+    try:
+        height, width = (operator.index(v) for v in image_size)
+    except (TypeError, ValueError):
+        raise UserError(f"image_size must be two integers (H, W), got {image_size!r}") from None
+    ph, pw = pose_size
+    if height < 1 or width < 1 or height % ph or width % pw or height // ph != width // pw:
+        raise UserError(
+            f"image_size {height}x{width} must be the {ph}x{pw} pose input times one integer d >= 1 on both axes "
+            f"(the flow-to-pose downscale), e.g. {4 * ph}x{4 * pw} (d = 4, the paper) or {2 * ph}x{2 * pw} (d = 2); "
+            f"{height}/{ph} = {height / ph:g} and {width}/{pw} = {width / pw:g}"
+        )
+    return height // ph
 
 
 def make_intrinsics_layer(width: int, height: int, fx: float, fy: float, cx: float, cy: float,

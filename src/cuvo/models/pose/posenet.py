@@ -9,7 +9,13 @@
     T, R     = α_g (T_g, R_g) + α_l (T_l, R_l)
 
 The encoder and global heads keep TartanVO's parameter names at the top level of the state dict, so a
-TartanVO checkpoint loads into the `baseline` variant unchanged and stage 2 copies them from stage 1.
+TartanVO checkpoint loads into the `baseline` variant unchanged and stage 2 copies them from stage 1. The
+widths are config fields (`firstconv_channels`, `stage_channels`, `stage_blocks`, `decoder_channels`;
+`PoseNetConfig.for_variant(v, width_multiplier=0.5)` for a small model); TartanVO's weights fit only its own.
+
+C may come from any flow-network input that is an integer multiple d of the pose input (d = 4 in the paper:
+C at 1/8 of 448x640 = 56x80 for a 112x160 pose input; d = 2: 28x40): the context attention derives its
+convolution stride (or a resize) from the actual sizes.
 """
 
 from __future__ import annotations
@@ -24,13 +30,13 @@ from cuvo.errors import UserError
 from cuvo.models.pose.attention import ContextAttention
 from cuvo.models.pose.config import PoseNetConfig
 from cuvo.models.pose.decoder import UNetDecoder
-from cuvo.models.pose.encoder import STAGE_CHANNELS, STAGES, stage_size
+from cuvo.models.pose.encoder import STAGES, stage_size
 from cuvo.models.pose.fusion import fuse_poses
 from cuvo.models.pose.heads import global_pose
 from cuvo.models.pose.selection import select_by_uncertainty
 from cuvo.models.pose.tartanvo import TartanVOPoseNet, check_pose_input
 from cuvo.models.pose.uncertainty import UncertaintyMaps
-from cuvo.weights.safe_load import load_strict
+from cuvo.weights.safe_load import WeightsError, load_strict
 from cuvo.weights.tartanvo import GLOBAL_PREFIXES, posenet_state_dict
 
 
@@ -61,17 +67,20 @@ class PoseNet(TartanVOPoseNet):
     pose through a U-Net decoder and uncertainty selection (+U)."""
 
     def __init__(self, config: PoseNetConfig | None = None):
-        super().__init__()
-        self.config = config = config or PoseNetConfig()
+        config = config or PoseNetConfig()
+        super().__init__(**config.encoder_layout())
+        self.config = config
         if config.use_context:
+            # the stride at the paper's layout (C at 1/2 of the pose input); other sizes derive it per call
             stride = 2 ** STAGES.index(config.context_stage)
             self.context_attention = ContextAttention(
-                STAGE_CHANNELS[config.context_stage], config.context_channels, stride, config.attention_reduction
+                self.stage_widths[config.context_stage], config.context_channels, stride, config.attention_reduction,
+                adaptive=True,
             )
         else:
             self.context_attention = None
         if config.use_uncertainty:
-            self.decoder = UNetDecoder(tuple(STAGE_CHANNELS[s] for s in STAGES), config.decoder_channels)
+            self.decoder = UNetDecoder(tuple(self.stage_widths[s] for s in STAGES), config.decoder_channels)
             self.uncertainty_maps = UncertaintyMaps(config.uncertainty_kernel_size, config.uncertainty_init)
         else:
             self.decoder = None
@@ -88,13 +97,15 @@ class PoseNet(TartanVOPoseNet):
 
         flow_input (B,2,H,W): flow at 1/4 resolution, full-resolution pixels × 0.05 (paper: H, W = 112, 160);
         intrinsics_layer (B,2,H,W): K^c at the same resolution;
-        context (B,128,ceil(H/2),ceil(W/2)) or None: SEA-RAFT features C at 1/8 of the flow input (56x80);
+        context (B,128,ceil(d·H/8),ceil(d·W/8)) or None: SEA-RAFT features C at 1/8 of a flow input d times
+            the pose input (paper: d = 4, 56x80; d = 2: 28x40);
         uncertainty (B,1,H,W) or None: SEA-RAFT's U average-pooled to the pose input.
         Inputs a variant does not use are ignored; a missing one it uses follows `missing_context` /
         `missing_uncertainty`. Returns a `PoseNetOutput`.
         """
-        check_pose_input(flow_input, 2, "flow_input")
-        check_pose_input(intrinsics_layer, 2, "intrinsics_layer")
+        head_channels = self.stage_widths["layer5"]
+        check_pose_input(flow_input, 2, "flow_input", head_channels)
+        check_pose_input(intrinsics_layer, 2, "intrinsics_layer", head_channels)
         if intrinsics_layer.shape != flow_input.shape:
             raise UserError(f"intrinsics_layer {tuple(intrinsics_layer.shape)} must match flow_input "
                             f"{tuple(flow_input.shape)}")
@@ -133,10 +144,18 @@ class PoseNet(TartanVOPoseNet):
             if self.config.missing_context == "error":
                 raise UserError(f"the {self.variant} pose network needs context features C (missing_context='error')")
             return None
-        expected = (B, self.config.context_channels, stage_size(H, "firstconv"), stage_size(W, "firstconv"))
-        if not isinstance(context, torch.Tensor) or tuple(context.shape) != expected:
+        paper = (B, self.config.context_channels, stage_size(H, "firstconv"), stage_size(W, "firstconv"))
+        ok = isinstance(context, torch.Tensor) and context.ndim == 4 and tuple(context.shape[:2]) == paper[:2]
+        if ok:
+            # C at 1/8 of a flow input d times the pose input, for an integer d >= 1
+            d = max(1, round(8 * int(context.shape[2]) / H))
+            ok = tuple(context.shape[2:]) == (-(-d * H // 8), -(-d * W // 8))
+        if not ok:
             shape = tuple(context.shape) if isinstance(context, torch.Tensor) else type(context).__name__
-            raise UserError(f"context must be {expected} (1/8 of the flow input) for a {H}x{W} pose input, got {shape}")
+            raise UserError(
+                f"context must be {paper} (1/8 of a {4 * H}x{4 * W} flow input) for a {H}x{W} pose input, or the "
+                f"1/8 grid of another integer multiple d of it (ceil(d*{H}/8), ceil(d*{W}/8)); got {shape}"
+            )
         return context
 
     def _check_uncertainty(self, uncertainty, flow_input: torch.Tensor) -> torch.Tensor:
@@ -166,8 +185,19 @@ class PoseNet(TartanVOPoseNet):
         entry must be present (strict, `WeightsError` otherwise); the context attention, decoder and
         uncertainty convolutions keep their current (initial) values.
         """
-        donor = TartanVOPoseNet()
-        load_strict(donor, posenet_state_dict(source, extra="ignore"), what="encoder and global pose heads")
+        donor = TartanVOPoseNet(**self.encoder_layout())
+        try:
+            load_strict(donor, posenet_state_dict(source, extra="ignore"), what="encoder and global pose heads")
+        except WeightsError as exc:
+            if self.is_tartanvo_layout:
+                raise
+            layout = self.encoder_layout()
+            raise WeightsError(
+                f"{exc} (this pose network has firstconv_channels={layout['firstconv_channels']}, "
+                f"stage_channels={layout['stage_channels']}, stage_blocks={layout['stage_blocks']}; TartanVO's "
+                "weights fit only TartanVO's widths 32, (64, 128, 128, 256, 256), (3, 4, 6, 7, 3), and a stage-1 "
+                "checkpoint only the widths it was trained with)"
+            ) from None
         own = self.state_dict()
         with torch.no_grad():
             for name, value in donor.state_dict().items():

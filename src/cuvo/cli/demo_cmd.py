@@ -1,0 +1,148 @@
+"""`cuvo demo`: the whole pipeline on an embedded default, in a few minutes on a CPU.
+
+1. generates a synthetic sequence (the built-in renderer, TartanAir-like camera, exact ground truth);
+2. runs the bundled CUVO model on it in sequence mode (trajectory written frame by frame);
+3. prints the ATE under the `sim3` and `tartanvo` protocols (and tartanvo with per-frame ground-truth scale)
+   next to a constant-velocity baseline and a classical ORB + essential-matrix VO;
+4. writes the trajectory, a trajectory plot, an uncertainty figure and the per-frame uncertainty plot.
+
+`--quick` is the reduced CI mode (fewer, smaller frames, 2 SEA-RAFT iterations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from cuvo.errors import UserError
+
+FULL = {"frames": 30, "size": (448, 640), "flow_iters": None}
+QUICK = {"frames": 6, "size": (288, 544), "flow_iters": 2}
+
+
+def register(subparsers) -> None:
+    from cuvo.cli.run_cmd import _positive_int, add_model_arguments
+
+    p = subparsers.add_parser(
+        "demo",
+        help="synthetic sequence -> bundled model -> ATE vs a constant-velocity baseline, plots",
+        description=("Generate a synthetic sequence, run the bundled CUVO model on it, print the ATE under the "
+                     "sim3 and tartanvo protocols next to a constant-velocity baseline and a classical VO, and "
+                     "write the trajectory, a plot and an uncertainty figure."),
+    )
+    p.add_argument("--out", default="cuvo-demo", metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 288x544, 2 flow iterations")
+    p.add_argument("--frames", type=_positive_int, default=None, help="number of frames (default 30, quick 6)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the synthetic world (default 1)")
+    p.add_argument("--style", default="handheld", help="camera motion: driving, handheld, rotation, hover")
+    p.add_argument("--moving-objects", type=int, default=1, help="independently moving boxes (default 1)")
+    add_model_arguments(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from cuvo.cli.run_cmd import _progress, build_model
+    from cuvo.data.synthetic import SynthConfig, build_world
+    from cuvo.report.figures import pair_visuals, plot_trajectories, plot_uncertainty_map, plot_uncertainty_series
+    from cuvo.trajectory.io import write_tum
+    from cuvo.trajectory.protocols import evaluate_pair
+    from cuvo.trajectory.trajectory import Trajectory
+    from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
+    from cuvo.vo.runner import VORunner, check_network_size
+    from cuvo.vo.writer import RunWriter, check_output_dir, read_uncertainty
+
+    start = time.perf_counter()
+    mode = QUICK if args.quick else FULL
+    frames = args.frames or mode["frames"]
+    if frames < 3:
+        raise UserError(f"--frames {frames}: the demo needs at least 3 frames")
+    out = check_output_dir(args.out)
+    model = build_model(args)  # refuses clearly when the bundled weights are missing or altered
+    size = mode["size"]
+    check_network_size(model, size)
+
+    # 1. the synthetic sequence, rendered at the network size (no crop), written next to the results
+    config = SynthConfig(frames=frames, seed=args.seed, style=args.style, width=size[1], height=size[0],
+                         moving_objects=args.moving_objects).validate()
+    world = build_world(config)
+    gt = Trajectory(world.timestamps, world.T_w_c)
+    seq_dir = out / "sequence"
+    (seq_dir / "image_left").mkdir(parents=True, exist_ok=True)
+    write_tum(seq_dir / "groundtruth.txt", gt)
+    images = []
+
+    def rendered():
+        import cv2
+
+        for i in range(frames):
+            image = world.render(i).image
+            cv2.imwrite(str(seq_dir / "image_left" / f"{i:06d}.png"), image[:, :, ::-1])
+            images.append(image)
+            yield float(world.timestamps[i]), image
+
+    # 2. CUVO, sequence mode, written frame by frame
+    print(f"cuvo demo: {frames} synthetic frames {size[0]}x{size[1]} ({config.style}, seed {config.seed}), "
+          f"weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, device {args.device}")
+    runner = VORunner(model, intrinsics=world.intrinsics, scale="unit", device=args.device, size=size,
+                      flow_iters=mode["flow_iters"])
+    metadata = {"command": "cuvo demo", "dataset": "synthetic", "sequence": f"synthetic_seed{config.seed}",
+                "synthetic": config.to_dict(), "intrinsics": world.intrinsics.tolist(), "network_size": list(size),
+                "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
+                "ground_truth": str(seq_dir / "groundtruth.txt"),
+                "open_args": {"input": str(seq_dir / "image_left"),
+                              "intrinsics": ",".join(f"{v:g}" for v in world.intrinsics), "fps": config.fps,
+                              "gt": str(seq_dir / "groundtruth.txt")}}
+    progress = _progress(frames, args.no_progress)
+    with RunWriter(out / "cuvo", metadata=metadata) as writer:
+        try:
+            result = runner.run(rendered(), writer=writer, progress=progress.update)
+        finally:
+            progress.close()
+        writer.metadata.update(seconds=round(result.seconds, 3), model_seconds=round(result.model_seconds, 3))
+    est = result.trajectory
+
+    # 3. baselines and the ATE table
+    baseline = constant_velocity_trajectory(gt.timestamps)
+    classical = ClassicalVO(tuple(world.intrinsics)).run(zip(gt.timestamps, images))
+    rows = {"CUVO": est, "constant velocity": baseline, "classical (ORB + E)": classical}
+    columns = (("sim3", "none"), ("tartanvo", "none"), ("tartanvo", "per-frame"))
+    print()
+    print(f"ATE [m] on the synthetic sequence ({frames} frames, ground-truth path {gt.length_m:.2f} m):")
+    header = f"{'method':<22}" + "".join(f"{(p if s == 'none' else p + ' + gt-scale'):>22}" for p, s in columns)
+    print(header)
+    ates = {}
+    for name, traj in rows.items():
+        values = []
+        for protocol, gt_scale in columns:
+            try:
+                values.append(evaluate_pair(traj, gt, protocol=protocol, gt_scale=gt_scale, match="index").ate.rmse)
+            except UserError:
+                values.append(float("nan"))
+        ates[name] = values
+        print(f"{name:<22}" + "".join(f"{v:>22.4f}" for v in values))
+    print("(sim3: Umeyama with scale; tartanvo: TartanVO's evaluator; gt-scale: each step rescaled to the "
+          "ground-truth step length first, TartanVO's monocular protocol)")
+
+    # 4. figures
+    write_tum(out / "constant_velocity.txt", baseline)
+    write_tum(out / "classical.txt", classical)
+    plot = plot_trajectories(out / "trajectory.png", rows, gt, protocol="sim3",
+                             title=f"synthetic {config.style} sequence: estimates aligned (sim3) to ground truth")
+    k = frames // 2 - 1
+    visuals = pair_visuals(model, images[k], images[k + 1], world.intrinsics, size, device=args.device)
+    u_map = plot_uncertainty_map(out / "uncertainty.png", visuals, title=f"synthetic frame pair ({k}, {k + 1})")
+    t, values = read_uncertainty(writer.uncertainty_path)
+    series = plot_uncertainty_series(out / "uncertainty_series.png", t, values)
+    elapsed = time.perf_counter() - start
+    print()
+    print(f"trajectory -> {writer.trajectory_path}; plots -> {plot}, {u_map}, {series}; "
+          f"sequence -> {seq_dir}")
+    print(f"done in {elapsed:.0f} s ({result.frames / max(result.model_seconds, 1e-9):.2f} frames/s in the model)")
+    if not np.isfinite(ates["CUVO"]).all():
+        print("warning: some ATE values could not be computed", file=sys.stderr)
+    return 0
