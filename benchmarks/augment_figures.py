@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -54,7 +55,7 @@ def figure(rows, title, path):
     max_flow = max(float(s.flow[:, s.valid].norm(dim=0).quantile(0.99)) for s, _ in rows)
     for (sample, label), ax in zip(rows, axes):
         show(sample, ax, label, max_flow)
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(textwrap.fill(title, 150), fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

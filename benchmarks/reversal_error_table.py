@@ -12,7 +12,7 @@ reversed pair). On the synthetic generator's `handheld` and `driving` motions th
 - the part of that EPE caused by the paper's motion alone: rigid flow of (depth 1, paper motion) against
   rigid flow of (depth 1, exact motion).
 
-    .venv/bin/python benchmarks/reversal_error_table.py [--size 640x480] [--seeds 3] [--frames 9] [--json out]
+    .venv/bin/python benchmarks/reversal_error_table.py [--size 640x480] [--seeds 3] [--pairs 12] [--json out]
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import torch
 
 from cuvo.augment import ReversalParams, apply_reversal
 from cuvo.augment.functional import reverse_motion
-from cuvo.data.synthetic.world import SynthConfig, render_sequence
+from cuvo.data.synthetic.world import SynthConfig, build_world, render_pair
 from cuvo.geometry import in_view, rigid_flow, so3_log
 
 
@@ -76,7 +76,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", default="640x480", help="WxH of the rendered images (default TartanAir's 640x480)")
     parser.add_argument("--seeds", type=int, default=3, help="sequences per style")
-    parser.add_argument("--frames", type=int, default=9, help="frames per sequence (pairs = frames - 1)")
+    parser.add_argument("--frames", type=int, default=120, help="frames of each generated camera path")
+    parser.add_argument("--pairs", type=int, default=12, help="consecutive-frame pairs taken from each path")
     parser.add_argument("--styles", default="handheld,driving")
     parser.add_argument("--json", default=None, help="write the per-pair rows and summaries here")
     args = parser.parse_args(argv)
@@ -87,15 +88,17 @@ def main(argv=None) -> int:
     for style in args.styles.split(","):
         rows = []
         for seed in range(args.seeds):
-            seq = render_sequence(SynthConfig(frames=args.frames, seed=seed, style=style, width=width, height=height))
-            for i in range(len(seq) - 1):
-                rows.append(pair_errors(seq.pair(i)))
+            # pairs (i, i+1) spread evenly over a long path, so turns and straight stretches are both sampled
+            world = build_world(SynthConfig(frames=args.frames, seed=seed, style=style, width=width, height=height))
+            for i in np.linspace(0, args.frames - 2, args.pairs).round().astype(int):
+                sample = render_pair(world, world.T_w_c[i], world.T_w_c[i + 1], world.intrinsics, (height, width))
+                rows.append(pair_errors(sample))
         results[style] = {"rows": rows, "summary": summarise(rows)}
     elapsed = time.time() - start
 
     print(f"Paper reversal (-I_6 on the pose, -F in place) vs exact (T^-1, backward flow from depth 1); "
-          f"synthetic {width}x{height}, fx = {320 * width / 640:g}, 10 fps, {args.seeds} sequences x "
-          f"{args.frames - 1} pairs per style ({elapsed:.0f} s)\n")
+          f"synthetic {width}x{height}, fx = {320 * width / 640:g}, 10 fps, {args.seeds} paths x "
+          f"{args.pairs} pairs per style ({elapsed:.0f} s)\n")
     header = ("| style | pairs | translation per frame (m) | rotation per frame (deg) | translation direction error (deg) "
               "| translation error (% of ‖t‖) | rotation error (deg) | flow EPE (px) | EPE / mean flow | "
               "EPE from the motion alone (px) |")

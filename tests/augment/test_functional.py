@@ -219,7 +219,8 @@ def test_warp_field_identity_and_validity():
     both = valid[..., :-1] & valid[..., 1:]
     assert torch.equal(ok, both)
     mean = 0.5 * (field[..., :-1] + field[..., 1:])
-    assert torch.allclose(out[..., :10][ok.unsqueeze(1).expand(1, 2, 9, 10)], mean[both.unsqueeze(1).expand(1, 2, 9, 10)])
+    assert torch.allclose(out[..., :10][ok.unsqueeze(1).expand(1, 2, 9, 10)], mean[both.unsqueeze(1).expand(1, 2, 9, 10)],
+                          atol=1e-5)  # float32 sampling grid
 
 
 def test_motion_boundaries_are_flagged_and_not_smeared():

@@ -181,13 +181,13 @@ def test_theta_then_minus_theta_gives_the_input_back(setup, theta):
 
 
 def test_quarter_turns_are_permutations():
-    img = torch.arange(2 * 3 * 4 * 6, dtype=torch.float32).reshape(2, 3, 4, 6)  # B=2 images of 4x6
+    """A quarter turn about the centre of a square image permutes its pixels, counter-clockwise as displayed
+    (numpy / torch `rot90`)."""
+    square = torch.arange(36, dtype=torch.float32).reshape(1, 1, 6, 6)
     for k in (1, 2, 3):
         A = rotation_affine((6, 6), k * math.pi / 2, crop=False).A
-        square = torch.arange(36, dtype=torch.float32).reshape(1, 1, 6, 6)
         out = fn.warp_images(square, A, (6, 6))
         assert torch.allclose(out, torch.rot90(square, k, dims=(-2, -1)), atol=1e-4)
-    assert img.shape == (2, 3, 4, 6)
 
 
 # ------------------------------------------------------------------------------- intrinsics and policy

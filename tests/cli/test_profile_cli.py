@@ -7,10 +7,39 @@ import pytest
 from cuvo.cli.main import main
 
 
-def test_profile_cli_table_and_json(tmp_path, capsys):
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
+    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def _tiny_cuvo(*args, **kwargs):
+    import torch
+
+    from cuvo.models.cuvo import CUVO, CUVOConfig
+    from cuvo.models.flow import SEARAFT, SEARAFTConfig
+    from cuvo.models.pose.config import PoseNetConfig
+
+    torch.manual_seed(0)
+    flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16, block_dims=(16, 24, 32),
+                                 dim=32, radius=2, iters=1))
+    pose = PoseNetConfig.for_variant("full", context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
+    return CUVO(CUVOConfig(variant="full", pose=pose, flow_iters=1), flow_net=flow)
+
+
+def test_profile_cli_table_and_json(tmp_path, capsys, monkeypatch):
+    """The CLI plumbing on a small CUVO (the full-size network is profiled in the slow test below)."""
+    import cuvo.weights.bundled
+
+    monkeypatch.setattr(cuvo.weights.bundled, "load_cuvo", _tiny_cuvo)
     out = tmp_path / "profile.json"
-    rc = main(["profile", "--size", "288x544", "--flow-iters", "0", "--warmup", "0", "--repeats", "1", "--no-memory",
-               "--json", str(out)])
+    rc = main(["profile", "--size", "288x544", "--warmup", "0", "--repeats", "1", "--no-memory", "--json", str(out)])
     text = capsys.readouterr().out
     assert rc == 0
     for name in ("| Flow |", "| Flow (sequence) |", "| Pose |", "| Total |", "Params (M)", "FLOPs (G)", "FPS"):
@@ -18,7 +47,6 @@ def test_profile_cli_table_and_json(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["size"] == [288, 544] and data["device"] == "cpu" and data["variant"] == "full"
     rows = {r["name"]: r for r in data["rows"]}
-    assert rows["Flow"]["params"] == 8_883_460
     assert rows["Total"]["params"] == rows["Flow"]["params"] + rows["Pose"]["params"]
     assert rows["Total"]["latency_ms"] > 0 and rows["Total"]["gflops"] > rows["Pose"]["gflops"]
 
@@ -29,7 +57,7 @@ def test_profile_cli_at_the_paper_size(tmp_path, capsys):
     assert main(["profile", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     rows = {r["name"]: r for r in data["rows"]}
-    assert data["size"] == [448, 640] and data["flow_iters"] == 4
+    assert data["size"] == [448, 640] and data["flow_iters"] == 4 and rows["Flow"]["params"] == 8_883_460
     assert rows["Pose"]["peak_memory_bytes"] > 0 and rows["Total"]["peak_memory_bytes"] >= rows["Flow"]["peak_memory_bytes"]
     assert 100 < rows["Flow"]["gmacs"] < 200  # the paper's 144.42 G (multiply-adds)
 

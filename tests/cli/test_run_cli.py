@@ -9,6 +9,18 @@ import pytest
 
 from cuvo.cli.main import main
 
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
+    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
 FAST = ["--weights", "random", "--size", "288x544", "--flow-iters", "1", "--no-progress"]
 
 
@@ -148,3 +160,61 @@ def test_other_input_errors(kitti, tmp_path, capsys):
             args += ["--weights", "random"]
         line = _error_line(capsys, main(args))
         assert expect in line, line
+
+
+def test_run_on_a_video(kitti, tmp_path, capsys):
+    import cv2
+
+    clip, intrinsics = kitti
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (1226, 370))
+    for i in range(3):
+        writer.write(cv2.imread(str(clip / "image_0" / f"{i:06d}.png")))
+    writer.release()
+    out = tmp_path / "out"
+    rc = main(["run", "--input", str(video), "--intrinsics", intrinsics, "--out", str(out), "--max-frames", "2",
+               "--no-plot", *FAST])
+    assert rc == 0 and "2 poses" in capsys.readouterr().out
+    from cuvo.trajectory.io import read_tum
+
+    traj = read_tum(out / "trajectory.txt")
+    assert len(traj) == 2 and traj.timestamps[1] == pytest.approx(0.1, abs=1e-3)
+
+
+def test_demo_quick(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc = main(["demo", "--quick", "--frames", "3", "--weights", "random", "--out", str(out), "--no-progress"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    for row in ("CUVO", "constant velocity", "classical (ORB + E)"):
+        assert row in text
+    assert "sim3" in text and "tartanvo" in text
+    from cuvo.trajectory.io import read_tum
+
+    assert len(read_tum(out / "cuvo" / "trajectory.txt")) == 3
+    assert len(read_tum(out / "sequence" / "groundtruth.txt")) == 3
+    for name in ("trajectory.png", "uncertainty.png", "uncertainty_series.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert len(list((out / "sequence" / "image_left").glob("*.png"))) == 3
+
+
+def test_demo_refuses_without_the_bundled_weights(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("CUVO_BUNDLED_DIR", str(tmp_path / "empty"))
+    rc = main(["demo", "--quick", "--out", str(tmp_path / "demo")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1
+    assert "bundled weights 'cuvo_synthetic' are not installed" in err[0] and "--weights" in err[0]
+
+
+@pytest.mark.slow
+def test_demo_full_with_a_checkpoint(tmp_path, capsys):
+    """The default demo (30 frames at 448x640) end to end, from a checkpoint file standing in for the bundled one."""
+    import time
+
+    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+
+    weights = save_cuvo_checkpoint(load_cuvo("random"), tmp_path / "w.safetensors")
+    start = time.perf_counter()
+    assert main(["demo", "--weights", str(weights), "--out", str(tmp_path / "demo"), "--no-progress"]) == 0
+    assert "ATE [m]" in capsys.readouterr().out
+    print(f"demo took {time.perf_counter() - start:.0f} s")

@@ -219,7 +219,8 @@ def test_config_dict_round_trip():
         assert CUVOConfig.from_dict(json.loads(json.dumps(plain))) == config
     assert CUVOConfig.from_dict({}) == CUVOConfig()
     # the pose switches default to the variant's
-    config = CUVOConfig.from_dict({"variant": "context", "image_size": [224, 320], "pose": {"stage_channels": [32, 64, 64, 128, 128]}})
+    config = CUVOConfig.from_dict({"variant": "context", "image_size": [224, 320],
+                                   "pose": {"stage_channels": [32, 64, 64, 128, 128]}})
     assert config.pose.variant == "context" and config.pose.stage_channels == (32, 64, 64, 128, 128)
     with pytest.raises(UserError, match="unknown CUVOConfig key 'imagesize'"):
         CUVOConfig.from_dict({"imagesize": [224, 320]})

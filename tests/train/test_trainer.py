@@ -145,7 +145,7 @@ def test_loss_modes_run(tmp_path, mode):
     records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     logged = set([r for r in records if r["split"] == "train"][-1])
     if mode in ("analogous", "separate"):
-        assert {"loss_orig", "loss_hmirror"} <= logged
+        assert {"loss_original", "loss_hmirror"} <= logged
 
 
 def test_views_at_pose_resolution_from_full_size_flow(tmp_path):

@@ -12,6 +12,9 @@ radians and a positive `theta` turns the picture counter-clockwise as displayed 
 Image-space resampling uses an affine map `A` (B,2,3), float64, from input pixel coordinates to output pixel
 coordinates: `p_out = A[:, :, :2] @ p_in + A[:, :, 2]` (`cuvo.augment.rotation.rotation_affine` builds it for
 rotate + crop + resize in one map).
+
+Augmentation runs on the data-loading side: the functions expect CPU tensors (`warp_images` also accepts
+images on another device; the field and flow functions build their grids on the CPU).
 """
 
 from __future__ import annotations
@@ -21,14 +24,14 @@ import torch.nn.functional as F
 
 from cuvo.augment.splat import forward_splat, invert_flow_splat, splat_mask
 from cuvo.errors import UserError
-from cuvo.geometry.camera import backproject, pixel_grid
-from cuvo.geometry.flow import in_view, rigid_flow
-from cuvo.geometry.se3 import pose6_to_transform, se3_inverse, transform_points, transform_to_pose6
+from cuvo.geometry.flow import in_view
+from cuvo.geometry.se3 import pose6_to_transform, se3_inverse, transform_to_pose6
 
 __all__ = [
     "affine_intrinsics",
     "affine_roll",
     "backward_flow_from_depth",
+    "FieldSampler",
     "forward_splat",
     "invert_flow_splat",
     "mirror_intrinsics",
@@ -250,23 +253,38 @@ def backward_flow_from_depth(
     """
     _check_T(T_c0_c1)
     _check_K(K)
-    if depth1.ndim != 3:
-        raise UserError(f"depth1 must be (B,H,W), got shape {tuple(depth1.shape)}")
-    T_c1_c0 = se3_inverse(T_c0_c1)
-    flow, valid = rigid_flow(depth1, T_c1_c0, K)
-    valid = valid & in_view(flow) & torch.isfinite(flow).all(1)
+    if depth1.ndim != 3 or depth1.shape[0] != T_c0_c1.shape[0]:
+        raise UserError(f"depth1 must be (B,H,W) matching T_c0_c1, got shape {tuple(depth1.shape)}")
+    B, H, W = depth1.shape
+    dtype = torch.float64
+    z = depth1.to(dtype)
+    k = K.to(dtype)
+    fx, fy, cx, cy = (k[:, i].view(B, 1, 1) for i in range(4))
+    u = torch.arange(W, dtype=dtype).view(1, 1, W)
+    v = torch.arange(H, dtype=dtype).view(1, H, 1)
+    xr, yr = (u - cx) / fx, (v - cy) / fy  # (B,1,W), (B,H,1): the ray of every pixel of frame 1
+    T = T_c0_c1.to(dtype)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    # the point of frame 1 in frame 0: X0 = z (R ray) + t, ray = (xr, yr, 1); broadcast per row / column
+    X0, Y0, Z0 = (z * (R[:, i, 0].view(B, 1, 1) * xr + (R[:, i, 1].view(B, 1, 1) * yr + R[:, i, 2].view(B, 1, 1)))
+                  + t[:, i].view(B, 1, 1) for i in range(3))
+    good = torch.isfinite(z) & (z > 0) & (Z0 > 1e-6)
+    Zs = torch.where(good, Z0, torch.ones((), dtype=dtype))
+    flow_u = fx * X0 / Zs + cx - u
+    flow_v = fy * Y0 / Zs + cy - v
+    flow = torch.stack([flow_u, flow_v], dim=1).to(depth1.dtype if depth1.is_floating_point() else torch.float32)
+    x1, y1 = flow_u + u, flow_v + v
+    valid = good & (x1 >= 0) & (x1 <= W - 1) & (y1 >= 0) & (y1 <= H - 1)
     if depth0 is not None:
-        B, H, W = depth1.shape
-        points0 = transform_points(T_c0_c1.to(depth1.dtype), backproject(depth1, K).reshape(B, H * W, 3))
-        z0 = points0[..., 2].reshape(B, H, W)
         # the inverse depth of frame 0 at the target, bilinear (exact on planes, even at grazing angles);
         # across a depth edge it mixes in the front surface, so points just behind an occluder count as hidden
         ok0 = torch.isfinite(depth0) & (depth0 > 0)
-        inv0 = torch.where(ok0, 1.0 / depth0.clamp_min(1e-30), torch.zeros_like(depth0)).to(flow.dtype)
-        grid = pixel_grid(H, W, flow.dtype).unsqueeze(0) + torch.nan_to_num(flow, nan=-2.0)
-        norm = torch.stack([2 * grid[:, 0] / max(W - 1, 1) - 1, 2 * grid[:, 1] / max(H - 1, 1) - 1], dim=-1)
-        inv_at = F.grid_sample(inv0.unsqueeze(1), norm, mode="bilinear", padding_mode="border", align_corners=True)[:, 0]
-        valid = valid & (z0 * inv_at <= 1 + occlusion_tolerance)
+        inv0 = torch.where(ok0, 1.0 / depth0.clamp_min(1e-30), torch.zeros_like(depth0)).to(torch.float32)
+        gx = torch.where(valid, 2 * x1 / max(W - 1, 1) - 1, torch.full_like(x1, -2.0))
+        gy = torch.where(valid, 2 * y1 / max(H - 1, 1) - 1, torch.full_like(y1, -2.0))
+        grid = torch.stack([gx, gy], dim=-1).to(torch.float32)
+        inv_at = F.grid_sample(inv0.unsqueeze(1), grid, mode="bilinear", padding_mode="border", align_corners=True)[:, 0]
+        valid = valid & (Z0 * inv_at <= 1 + occlusion_tolerance)
     return torch.where(valid.unsqueeze(1), flow, torch.zeros_like(flow)), valid
 
 
@@ -317,8 +335,8 @@ def _normalised_grid(A: torch.Tensor, in_size: tuple[int, int], out_size: tuple[
 
 
 def warp_images(
-    images, A: torch.Tensor, out_size: tuple[int, int], fill: str = "border"
-):
+    images: torch.Tensor | list[torch.Tensor], A: torch.Tensor, out_size: tuple[int, int], fill: str = "border"
+) -> torch.Tensor | list[torch.Tensor]:
     """Resample (B,C,H,W) images with the affine map `A` (input -> output pixels), bilinear, one pass.
 
     Args:
@@ -335,62 +353,62 @@ def warp_images(
             raise UserError(f"images must be (B,C,H,W) of one size, got shape {tuple(x.shape)}")
     A = _check_A(A, batch[0].shape[0])
     dtype = batch[0].dtype if batch[0].dtype in (torch.float32, torch.float64) else torch.float32
-    grid = _normalised_grid(A, tuple(batch[0].shape[-2:]), out_size, dtype)
+    grid = _normalised_grid(A, tuple(batch[0].shape[-2:]), out_size, dtype).to(batch[0].device)
     out = [F.grid_sample(x.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False) for x in batch]
     return out if many else out[0]
 
 
-def _shift(x: torch.Tensor, k: int, dim: int) -> torch.Tensor:
-    """x[j + k] along `dim` at position j, NaN where j + k is outside."""
-    n = x.shape[dim]
-    if k == 0:
-        return x
-    pad_shape = list(x.shape)
-    pad_shape[dim] = min(abs(k), n)
-    pad = torch.full(pad_shape, float("nan"), dtype=x.dtype)
-    if k > 0:
-        return torch.cat([x.narrow(dim, k, n - k), pad], dim=dim) if k < n else pad
-    return torch.cat([pad, x.narrow(dim, 0, n + k)], dim=dim) if -k < n else pad
-
-
-def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int) -> torch.Tensor:
+def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int,
+                jumps_only: bool = False) -> torch.Tensor:
     """Edge flag of every neighbour pair (j, j+1) along `dim` (-1 or -2) of a (B,C,H,W) field.
 
     With `d_k` the differences of consecutive pairs, the second differences next to the pair are
     `s0 = d_j - d_{j-1}` and `s1 = d_{j+1} - d_j`. Bilinear interpolation inside the pair errs by up to the
     jump `J` for a jump between the two pixels (then `s0 ≈ J`, `s1 ≈ -J`), by up to a quarter of the slope
-    change `|b - a|` for a crease (a change of slope, e.g. where two faces of an object meet; `|s0| + |s1|`
-    is about `|b - a|`), and by about `|s| / 8` for a smooth field of curvature `s`. Smooth curvature `c` is
-    removed first where it is trustworthy — where the four second differences `s_{j-1}, s0, s1, s_{j+2}`
-    agree within the threshold; `c` is their median — and the pair is flagged when
-    `max(|s0 - c|, |s1 - c|)` or `|c| / 8` exceeds `threshold` (absolute, or relative to the pair's
-    magnitude). The test errs on the safe side: thin structures and pairs next to a jump are flagged too.
+    change `|b - a|` for a crease (a change of slope, e.g. where two faces of an object meet;
+    `|s0| + |s1| ≈ |b - a|`), and by about `|s| / 8` for a smooth field of curvature `s`. Where the four
+    second differences `s_{j-1}, s0, s1, s_{j+2}` agree within the threshold the field is smooth there and the
+    pair is flagged when `|s0| / 8` exceeds `threshold`; elsewhere when `max(|s0|, |s1|)` does (absolute, or
+    relative to the pair's magnitude). The test errs on the safe side: thin structures and pairs next to a
+    jump are flagged too. With `jumps_only`, a pair is flagged when both `|s0|` and `|s1|` exceed the
+    threshold (cheaper; blind to creases).
     """
     n = f.shape[dim]
-    d = f.narrow(dim, 1, n - 1) - f.narrow(dim, 0, n - 1)  # (B,C,...) pair differences
-    pair_ok = ok.narrow(dim, 1, n - 1) & ok.narrow(dim, 0, n - 1)  # (B,...)
-    d = torch.where(pair_ok.unsqueeze(1), d, torch.full((), float("nan"), dtype=d.dtype))
-    dm2, dm1, dp1, dp2 = (_shift(d, k, dim) for k in (-2, -1, 1, 2))
-    s0, s1 = d - dm1, dp1 - d  # second differences on either side of the pair
-    sm, sp = dm1 - dm2, dp2 - dp1
+    m = n - 1
+    d = f.narrow(dim, 1, m) - f.narrow(dim, 0, m)  # (B,C,...) pair differences
+    pair_ok = ok.narrow(dim, 1, m) & ok.narrow(dim, 0, m)  # (B,...)
+    d = torch.where(pair_ok.unsqueeze(1), d, torch.zeros((), dtype=d.dtype))
+    # pad by two pairs on each side once; the neighbours are then views
+    pad = [0, 0] * (-dim - 1) + [2, 2]
+    dp = F.pad(d, pad)
+    okp = F.pad(pair_ok.unsqueeze(1).to(torch.uint8), pad).bool()
     if relative:
-        limit = threshold * 0.5 * (f.narrow(dim, 1, n - 1).abs() + f.narrow(dim, 0, n - 1).abs())
+        limit = threshold * 0.5 * (f.narrow(dim, 1, m).abs() + f.narrow(dim, 0, m).abs())
     else:
-        limit = torch.full_like(d, threshold)
-    four = torch.stack([sm, s0, s1, sp])
-    complete = ~torch.isnan(four).any(0)
-    four = torch.nan_to_num(four, nan=0.0)
-    hi, lo = four.amax(0), four.amin(0)
-    curvature = (four.sum(0) - hi - lo) / 2  # median of four
-    smooth = complete & (hi - lo <= limit)  # the curvature is only trusted where all four agree
-    curvature = torch.where(smooth, curvature, torch.zeros_like(curvature))
-    estimate = torch.nan_to_num(torch.fmax((s0 - curvature).abs(), (s1 - curvature).abs()), nan=0.0)
-    flagged = (estimate > limit) | (curvature.abs() / 8 > limit)
+        limit = threshold
+    # second differences between consecutive pairs, once; s_{j-1}, s0, s1, s_{j+2} of pair j are views
+    S = dp.narrow(dim, 1, m + 3) - dp.narrow(dim, 0, m + 3)
+    VS = okp.narrow(dim, 1, m + 3) & okp.narrow(dim, 0, m + 3)
+    s_m, s_0, s_1, s_p = (S.narrow(dim, k, m) for k in range(4))
+    v_m, v_0, v_1, v_p = (VS.narrow(dim, k, m) for k in range(4))
+    zero = torch.zeros((), dtype=d.dtype)
+    a0 = torch.where(v_0, s_0.abs(), zero)
+    a1 = torch.where(v_1, s_1.abs(), zero)
+    if jumps_only:  # a jump between the two pixels moves the pair's difference away from both neighbours'
+        big0, big1 = a0 > limit, a1 > limit
+        return pair_ok & ((big0 & (big1 | ~v_1)) | (big1 & ~v_0)).any(1)
+    # smooth where the four second differences agree within the limit: then bilinear errs by the curvature
+    # |s| / 8 only; elsewhere (a jump, a crease, a thin structure) by up to max(|s0|, |s1|)
+    hi = torch.maximum(torch.maximum(s_m, s_0), torch.maximum(s_1, s_p))
+    lo = torch.minimum(torch.minimum(s_m, s_0), torch.minimum(s_1, s_p))
+    smooth = v_m & v_0 & v_1 & v_p & (hi - lo <= limit)
+    flagged = torch.where(smooth, a0 * 0.125 > limit, torch.maximum(a0, a1) > limit)
     return pair_ok & flagged.any(1)
 
 
 def motion_boundary_blocks(
-    field: torch.Tensor, valid: torch.Tensor | None = None, threshold: float = 0.05, relative: bool = False
+    field: torch.Tensor, valid: torch.Tensor | None = None, threshold: float = 0.05, relative: bool = False,
+    jumps_only: bool = False,
 ) -> torch.Tensor:
     """(B,H,W) bool: the 2x2 block with top-left pixel (i, j) straddles a discontinuity of `field`.
 
@@ -403,6 +421,8 @@ def motion_boundary_blocks(
     Args:
         field: (B,C,H,W) (flow: C = 2; inverse depth with `relative=True`: C = 1).
         valid: (B,H,W) bool; pairs touching invalid pixels are ignored.
+        jumps_only: only look for jumps (both second differences next to the pair above `threshold`): cheaper,
+            blind to creases; used for depth maps, where the flow test covers what matters for the flow.
     """
     if field.ndim != 4:
         raise UserError(f"field must be (B,C,H,W), got shape {tuple(field.shape)}")
@@ -416,19 +436,47 @@ def motion_boundary_blocks(
     # block (i, j) holds pixels (i..i+1, j..j+1): the horizontal pairs (i, j) and (i+1, j), the vertical pairs
     # (i, j) and (i, j+1)
     if W >= 3:
-        fx = _pair_flags(f, ok, threshold, relative, dim=-1)  # (B,H,W-1): pair (j, j+1) in row i
+        fx = _pair_flags(f, ok, threshold, relative, -1, jumps_only)  # (B,H,W-1): pair (j, j+1) in row i
         blocks[:, :H, : W - 1] |= fx
         blocks[:, : H - 1, : W - 1] |= fx[:, 1:]  # row i+1's pair also belongs to block (i, j)
     if H >= 3:
-        fy = _pair_flags(f, ok, threshold, relative, dim=-2)  # (B,H-1,W): pair (i, i+1) in column j
+        fy = _pair_flags(f, ok, threshold, relative, -2, jumps_only)  # (B,H-1,W): pair (i, i+1) in column j
         blocks[:, : H - 1, :W] |= fy
         blocks[:, : H - 1, : W - 1] |= fy[:, :, 1:]  # column j+1's pair also belongs to block (i, j)
     return blocks[:, :H, :W].contiguous()
 
 
+class FieldSampler:
+    """The sampling grids of one affine map, shared by every field resampled with it (`warp_field`).
+
+    Holds the `grid_sample` grid (align_corners=False) of the output pixel centres, the grid shifted by half
+    a pixel (its nearest sample is the top-left pixel of the 2x2 block around each point, for edge-flag
+    lookups), the support mask and the largest bilinear weight of every output pixel.
+    """
+
+    def __init__(self, A: torch.Tensor, in_size: tuple[int, int], out_size: tuple[int, int], batch: int = 1):
+        self.A = _check_A(A, batch)
+        self.in_size, self.out_size = tuple(in_size), tuple(out_size)
+        self._grids: dict = {}
+        H, W = self.in_size
+        xs, ys = source_coordinates(self.A, self.out_size)
+        eps = 1e-6
+        self.support = (xs >= -0.5 - eps) & (xs <= W - 0.5 + eps) & (ys >= -0.5 - eps) & (ys <= H - 0.5 + eps)
+        fx, fy = xs - torch.floor(xs), ys - torch.floor(ys)
+        self.wmax = (torch.maximum(fx, 1 - fx) * torch.maximum(fy, 1 - fy)).to(torch.float32)
+
+    def grids(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        if dtype not in self._grids:
+            H, W = self.in_size
+            grid = _normalised_grid(self.A, self.in_size, self.out_size, dtype)
+            block = grid - torch.tensor([1.0 / W, 1.0 / H], dtype=dtype)  # half a pixel up-left: nearest = floor
+            self._grids[dtype] = (grid, block)
+        return self._grids[dtype]
+
+
 def warp_field(
     field: torch.Tensor,
-    A: torch.Tensor,
+    A: torch.Tensor | FieldSampler,
     out_size: tuple[int, int],
     valid: torch.Tensor | None = None,
     edges: torch.Tensor | None = None,
@@ -442,7 +490,7 @@ def warp_field(
     pixel instead. Values are not transformed (rotate flow vectors with `rotate_flow`).
 
     Args:
-        field: (B,C,H,W) float; A: (B,2,3) or (2,3); out_size: (Ho, Wo).
+        field: (B,C,H,W) float; A: (B,2,3) or (2,3), or a `FieldSampler` (shared grids); out_size: (Ho, Wo).
         valid: (B,H,W) bool validity of the input (None = all valid).
         edges: (B,H,W) bool block flags, or None.
         edge_policy: ``"nearest"``: flagged pixels keep the nearest value and stay valid; ``"invalid"``: they
@@ -455,64 +503,46 @@ def warp_field(
         nearest input value is copied (whatever the input holds there). An output pixel is valid when its source
         point lies inside the input image (pixel-centre support [-0.5, W-0.5] x [-0.5, H-0.5]) and its
         interpolation used valid input pixels only (up to `max_invalid_weight`); in a flagged block, when its
-        nearest input pixel is valid and ``edge_policy="nearest"``.
+        nearest input pixel is valid and ``edge_policy="nearest"`` (or the point sits on that pixel).
     """
     if edge_policy not in ("nearest", "invalid"):
         raise UserError(f"edge_policy must be 'nearest' or 'invalid', got {edge_policy!r}")
     if field.ndim != 4:
         raise UserError(f"field must be (B,C,H,W), got shape {tuple(field.shape)}")
     B, C, H, W = field.shape
-    A = _check_A(A, B)
-    xs, ys = source_coordinates(A, out_size)
-    Ho, Wo = out_size
-    N = Ho * Wo
-    eps = 1e-6
-    support = (xs >= -0.5 - eps) & (xs <= W - 0.5 + eps) & (ys >= -0.5 - eps) & (ys <= H - 0.5 + eps)
+    sampler = A if isinstance(A, FieldSampler) else FieldSampler(A, (H, W), out_size, B)
+    if sampler.in_size != (H, W) or sampler.out_size != tuple(out_size):
+        raise UserError(f"sampler built for {sampler.in_size} -> {sampler.out_size}, field is {(H, W)} -> {out_size}")
     wdtype = field.dtype if field.dtype == torch.float64 else torch.float32
-    x0f, y0f = torch.floor(xs), torch.floor(ys)
-    fx, fy = (xs - x0f).to(wdtype), (ys - y0f).to(wdtype)
-    x0, y0 = x0f.long(), y0f.long()
-    flat = field.to(wdtype).reshape(B, C, H * W)
-    vflat = None if valid is None else valid.bool().reshape(B, H * W)
-    acc = torch.zeros(B, C, N, dtype=wdtype)
-    wsum = torch.zeros(B, N, dtype=wdtype)
-    wbad = torch.zeros(B, N, dtype=wdtype)
-    for dy, dx, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
-        xi, yi = x0 + dx, y0 + dy
-        inside = ((xi >= 0) & (xi < W) & (yi >= 0) & (yi < H)).reshape(B, N)
-        idx = (yi.clamp(0, H - 1) * W + xi.clamp(0, W - 1)).reshape(B, N)
-        w = w.reshape(B, N)
-        use = inside if vflat is None else inside & vflat.gather(1, idx)
-        # weight on invalid or out-of-image neighbours (the half-pixel rim): renormalising it away extrapolates
-        wbad += torch.where(use, torch.zeros((), dtype=wdtype), w)
-        wk = torch.where(use, w, torch.zeros((), dtype=wdtype))
-        acc += wk.unsqueeze(1) * flat.gather(2, idx.unsqueeze(1).expand(B, C, N))
-        wsum += wk
-    interp = acc / wsum.clamp_min(1e-12).unsqueeze(1)
-    xn = torch.round(xs).long().clamp(0, W - 1)
-    yn = torch.round(ys).long().clamp(0, H - 1)
-    nidx = (yn * W + xn).reshape(B, N)
-    nearest = flat.gather(2, nidx.unsqueeze(1).expand(B, C, N))
-    supp = support.reshape(B, N)
-    nvalid = supp if vflat is None else supp & vflat.gather(1, nidx)
-    # interpolated pixels: valid when (almost) all of their bilinear weight comes from valid input pixels
-    ok = supp & (wsum > 0) & (wbad <= max_invalid_weight)
-    use_nearest = wsum <= 0
+    grid, block_grid = sampler.grids(wdtype)
+    f = field.to(wdtype)
+    ok_in = torch.isfinite(f).all(1) if valid is None else valid.bool() & torch.isfinite(f).all(1)
+    okf = ok_in.unsqueeze(1).to(wdtype)
+    # one bilinear pass over (valid-masked values, validity): zeros padding, so 1 - weight is the weight that
+    # fell on invalid or out-of-image pixels
+    masked = torch.where(ok_in.unsqueeze(1), f, torch.zeros((), dtype=wdtype))
+    lin = F.grid_sample(torch.cat([masked, okf], 1), grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    wsum = lin[:, C]
+    interp = lin[:, :C] / wsum.clamp_min(1e-12).unsqueeze(1)
+    near = F.grid_sample(torch.cat([f, okf], 1), grid, mode="nearest", padding_mode="border", align_corners=False)
+    nearest, nvalid = near[:, :C], (near[:, C] > 0.5) & sampler.support
+    ok = sampler.support & (wsum > 0) & (1 - wsum <= max_invalid_weight)
+    # no interpolation where none is needed (points on a pixel, up to float32 grid rounding): exact copies
+    use_nearest = (wsum <= 0) | (sampler.wmax >= 1 - 1e-5)
     if edges is not None:
-        bidx = (y0.clamp(0, H - 1) * W + x0.clamp(0, W - 1)).reshape(B, N)
-        flagged = edges.bool().reshape(B, H * W).gather(1, bidx)
+        flagged = F.grid_sample(edges.to(wdtype).unsqueeze(1), block_grid, mode="nearest", padding_mode="border",
+                                align_corners=False)[:, 0] > 0.5
         use_nearest = use_nearest | flagged
         # a sample point (almost) on a pixel takes that pixel's value, which is then right whatever the edge
-        wmax = (torch.maximum(fx, 1 - fx) * torch.maximum(fy, 1 - fy)).reshape(B, N)
-        on_pixel = wmax >= 1 - max_invalid_weight
+        on_pixel = sampler.wmax >= 1 - max_invalid_weight
         ok = torch.where(flagged, nvalid & (on_pixel | (edge_policy == "nearest")), ok)
     out = torch.where(use_nearest.unsqueeze(1), nearest, interp)
-    return out.reshape(B, C, Ho, Wo).to(field.dtype), ok.reshape(B, Ho, Wo)
+    return out.to(field.dtype), ok
 
 
 def rotate_flow(
     flow: torch.Tensor,
-    A: torch.Tensor,
+    A: torch.Tensor | FieldSampler,
     out_size: tuple[int, int],
     valid: torch.Tensor | None = None,
     edges: torch.Tensor | None = None,
@@ -526,9 +556,9 @@ def rotate_flow(
     output image (a crop cuts frame 1 as well).
     """
     _check_flow(flow)
-    A = _check_A(A, flow.shape[0])
-    out, ok = warp_field(flow, A, out_size, valid, edges, edge_policy)
-    L = A[:, :, :2].to(out.dtype)
+    sampler = A if isinstance(A, FieldSampler) else FieldSampler(A, tuple(flow.shape[-2:]), out_size, flow.shape[0])
+    out, ok = warp_field(flow, sampler, out_size, valid, edges, edge_policy)
+    L = sampler.A[:, :, :2].to(out.dtype)
     out = torch.einsum("bij,bjhw->bihw", L, out)
     ok = ok & in_view(out)
     return out, ok

@@ -80,12 +80,12 @@ class RotationParams:
         out_size: (H, W) of the output; None = the input size. Must be None (or the input size) without crop.
         anisotropic: fx != fy: ``"error"`` (default, raise) or ``"resample"`` (fold a y-scaling by fx/fy into
             the same affine so the output camera has square pixels).
-        flow_edge_px: a 2x2 source block whose flow has a second difference above this (output pixels: the
-            threshold is divided by the resize scale) straddles a motion boundary or crease: the output takes its
-            nearest pixel instead of interpolating across it. Below the threshold interpolation errs by at most
-            about this much.
-        depth_edge: the same for depth, on inverse depth relative to its value (silhouettes whose flow jump is
-            too small to see in the flow).
+        flow_edge_px: a 2x2 source block in which bilinear interpolation of the flow would err by more than
+            this (output pixels; estimated from second differences: jumps, creases, thin structures, strong
+            curvature — see `functional.motion_boundary_blocks`) is not interpolated: the output takes the
+            nearest pixel instead.
+        depth_edge: the same test on inverse depth, relative to its value (5 %): silhouettes whose flow jump
+            is too small to see in the flow; depth 0's flags gate the flow too.
         edge_policy: ``"invalid"`` (default): output flow pixels in such blocks keep the nearest value but are
             marked invalid (which surface the new pixel's ray meets is unknown); ``"nearest"``: they stay valid.
     """

@@ -12,10 +12,11 @@ motion is conjugated by the roll, `Q T Qᵀ`. With fx != fy the turned picture i
 `anisotropic="error"` (default) raises; `"resample"` folds a y-scaling by fx/fy into the same affine first.
 
 Fields: flow vectors are mapped by the linear part of `A` and the field resampled bilinearly over valid
-pixels, taking the nearest pixel inside 2x2 blocks that straddle a motion (or depth) boundary, so values are
-never averaged across an edge, and (by default) marking those pixels invalid, since which surface the new
-pixel's ray meets is unknown there; pixels whose source lies outside the input are invalid. Depth is resampled
-the same way (the roll does not change z). The intrinsics layer is rebuilt from the new intrinsics with
+pixels, taking the nearest pixel inside 2x2 blocks where interpolation would err by more than
+`flow_edge_px` (motion boundaries, creases, thin structures; `functional.motion_boundary_blocks`), so values
+are never averaged across an edge, and (by default) marking those pixels invalid, since which surface the new
+pixel's ray meets is unknown there; pixels whose source lies outside the input, or whose target leaves the
+output image, are invalid. Depth is resampled the same way through inverse depth (the roll does not change z). The intrinsics layer is rebuilt from the new intrinsics with
 TartanVO's construction at the output size (`functional.tartanvo_layer`): the rotated crop is treated as the
 camera's original image, which is what the layer of such an image would be at inference time.
 """
@@ -27,6 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 
 from cuvo.augment import functional as fn
 from cuvo.augment._base import AnalogyTransform, as_batch, log_params, unbatch
@@ -163,12 +165,9 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
         T_c0_c1=fn.rotate_motion(s.T_c0_c1, params.theta),
         meta=log_params(s.meta, params),
     )
-    support = None
-    if not params.crop:
-        xs, ys = fn.source_coordinates(A, out_size)
-        H, W = size
-        eps = 1e-6
-        support = (xs >= -0.5 - eps) & (xs <= W - 0.5 + eps) & (ys >= -0.5 - eps) & (ys <= H - 0.5 + eps)
+    has_fields = any(getattr(s, n) is not None for n in ("flow", "depth0", "depth1", "dynamic"))
+    sampler = fn.FieldSampler(A, size, out_size, B) if has_fields or not params.crop else None
+    support = None if params.crop else sampler.support
     if s.image0 is not None:
         names = ["image0"] + (["image1"] if s.image1 is not None else [])
         warped = fn.warp_images([getattr(s, n) for n in names], A, out_size, fill="border" if params.crop else "zeros")
@@ -181,45 +180,49 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
     if s.depth0 is not None:
         depth_ok0 = torch.isfinite(s.depth0) & (s.depth0 > 0)
         inv = torch.where(depth_ok0, 1.0 / s.depth0.clamp_min(1e-12), torch.zeros_like(s.depth0))
+        # depth 0's edges also gate the flow (silhouettes, creases and thin structures the flow barely shows)
         edges0 = fn.motion_boundary_blocks(inv.unsqueeze(1), depth_ok0, params.depth_edge, relative=True)
     if s.flow is not None:
         # the threshold holds in output pixels: the resize scales flow jumps (and their smear) by `scale`
         scale = max(g.scale for g in geoms)
         flow_edges = fn.motion_boundary_blocks(s.flow, s.valid, params.flow_edge_px / max(scale, 1.0))
         edges0 = flow_edges if edges0 is None else edges0 | flow_edges
-        flow, valid = fn.rotate_flow(s.flow, A, out_size, s.valid, edges0, params.edge_policy)
+        flow, valid = fn.rotate_flow(s.flow, sampler, out_size, s.valid, edges0, params.edge_policy)
         changes["flow"] = flow
         changes["valid"] = valid if (s.valid is not None or not bool(valid.all())) else None
     if s.depth0 is not None:
-        changes["depth0"] = _warp_depth(s.depth0, inv, depth_ok0, A, out_size, edges0)
+        changes["depth0"] = _warp_depth(s.depth0, inv, depth_ok0, sampler, out_size, edges0)
     if s.depth1 is not None:
         ok1 = torch.isfinite(s.depth1) & (s.depth1 > 0)
         inv1 = torch.where(ok1, 1.0 / s.depth1.clamp_min(1e-12), torch.zeros_like(s.depth1))
-        edges1 = fn.motion_boundary_blocks(inv1.unsqueeze(1), ok1, params.depth_edge, relative=True)
-        changes["depth1"] = _warp_depth(s.depth1, inv1, ok1, A, out_size, edges1)
+        edges1 = fn.motion_boundary_blocks(inv1.unsqueeze(1), ok1, params.depth_edge, relative=True,
+                                           jumps_only=True)  # only for depth 1 itself
+        changes["depth1"] = _warp_depth(s.depth1, inv1, ok1, sampler, out_size, edges1)
     if s.dynamic is not None:
-        all_edges = torch.ones(s.dynamic.shape, dtype=torch.bool)
-        dyn, ok = fn.warp_field(s.dynamic.unsqueeze(1).float(), A, out_size, None, all_edges)
-        changes["dynamic"] = (dyn[:, 0] > 0.5) & ok
+        grid, _ = sampler.grids(torch.float32)
+        dyn = F.grid_sample(s.dynamic.unsqueeze(1).float(), grid, mode="nearest", padding_mode="border",
+                            align_corners=False)[:, 0]
+        changes["dynamic"] = (dyn > 0.5) & sampler.support
     if s.intrinsics_layer is not None:
         layer = fn.tartanvo_layer(K_new.to(torch.float64), out_size, tuple(s.intrinsics_layer.shape[-2:]))
         changes["intrinsics_layer"] = layer.to(s.intrinsics_layer.dtype)
     return unbatch(s.replace(**changes), unbatched)
 
 
-def _warp_depth(depth, inv, ok, A, out_size, edges):
+def _warp_depth(depth, inv, ok, sampler, out_size, edges):
     """Resample depth through inverse depth (affine in the pixel coordinates on planes, so bilinear
     interpolation is exact there); depth edges take the nearest pixel, pixels without valid depth around copy
     the nearest input value."""
-    warped, valid = fn.warp_field(inv.unsqueeze(1), A, out_size, ok, edges, edge_policy="nearest")
+    warped, valid = fn.warp_field(inv.unsqueeze(1), sampler, out_size, ok, edges, edge_policy="nearest")
     inv_out = warped[:, 0]
     good = valid & (inv_out > 0)
     if bool(good.all()):
         return (1.0 / inv_out).to(depth.dtype)
     # elsewhere copy the nearest input depth (keeps the input's convention for "no depth": 0, inf or nan)
-    nearest, _ = fn.warp_field(depth.unsqueeze(1), A, out_size, None, torch.ones_like(ok), edge_policy="nearest",
-                               max_invalid_weight=0.0)
-    return torch.where(good, 1.0 / inv_out.clamp_min(1e-30), nearest[:, 0]).to(depth.dtype)
+    grid, _ = sampler.grids(torch.float32)
+    nearest = F.grid_sample(depth.unsqueeze(1).float(), grid, mode="nearest", padding_mode="border",
+                            align_corners=False)[:, 0]
+    return torch.where(good, 1.0 / inv_out.clamp_min(1e-30), nearest).to(depth.dtype)
 
 
 class Rotation(AnalogyTransform):

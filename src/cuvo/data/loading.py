@@ -20,7 +20,6 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler
@@ -94,7 +93,8 @@ class WorkerInit:
     def __call__(self, worker_id: int) -> None:
         seed_everything(derive_seed(self.seed, self.epoch, self.rank, worker_id))
         torch.set_num_threads(1)
-        cv2.setNumThreads(1)  # workers are the parallelism; OpenCV's own threads would oversubscribe
+        # (not cv2.setNumThreads: in a forked worker it can deadlock on the thread pool inherited from a
+        # parent that already ran parallel OpenCV code)
 
 
 def make_loader(dataset: Dataset, batch_size: int, *, shuffle: bool = True, seed: int = 0, epoch: int = 0,

@@ -10,9 +10,11 @@ neighbour was valid; depth is resized bilinearly (z does not change). Images are
 `to_network` is TartanVO's `CropCenter`: upscale (sizes rounded) only when the image is smaller than the
 crop in a direction, then cut the centre; `RandomResizeCrop` is TartanVO's training-time random
 resize-crop (crop a random window, upscale it by a random factor in [1, max_scale] per axis, keep the
-top-left target size), with the flow scaled by the same factors. Both also build the TartanVO intrinsics
-layer K^c the official way — made at the original image size, transformed like the image, then resized by
-1/4 — and store it in `PairSample.intrinsics_layer`. `pose_network_input` concatenates the 1/4 flow
+top-left target size), with the flow scaled by the same factors. Both also give the TartanVO intrinsics
+layer K^c of the official construction — made at the original image size, transformed like the image, then
+resized by 1/4 — in `PairSample.intrinsics_layer` (for the centre crop `tartanvo_intrinsics_layer`, cached per
+camera; for the random crop its closed form: the layer is linear in the source pixel, so crop + resizes
+reduce to sampling that line; tests compare both with the step-by-step construction). `pose_network_input` concatenates the 1/4 flow
 (× 0.05) and K^c into the pose network's 4-channel input (`cuvo.models.pose.inputs`).
 """
 

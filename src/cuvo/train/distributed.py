@@ -127,15 +127,17 @@ def broadcast_object(obj, info: DistInfo, src: int = 0):
     return box[0]
 
 
-def wrap_ddp(model: torch.nn.Module, info: DistInfo, device: torch.device) -> torch.nn.Module:
+def wrap_ddp(model: torch.nn.Module, info: DistInfo, device: torch.device, find_unused: bool = False) -> torch.nn.Module:
     """`DistributedDataParallel(model)` when distributed, else `model`. Frozen parameters (SEA-RAFT in stage
-    2) are left out of the gradient reduction automatically (they have requires_grad=False)."""
+    2) are left out of the gradient reduction automatically (they have requires_grad=False); `find_unused`
+    for models whose trainable parameters are not all used in a step."""
     if not info.distributed:
         return model
     from torch.nn.parallel import DistributedDataParallel
 
     ids = [device.index] if device.type == "cuda" else None
-    return DistributedDataParallel(model, device_ids=ids, output_device=ids[0] if ids else None)
+    return DistributedDataParallel(model, device_ids=ids, output_device=ids[0] if ids else None,
+                                   find_unused_parameters=find_unused)
 
 
 def unwrap(model: torch.nn.Module) -> torch.nn.Module:

@@ -38,6 +38,10 @@ class Stage1Task(Task):
 
         return PoseNet(self.cfg.model.pose)
 
+    def has_unused_parameters(self) -> bool:
+        # without context features (stage 1 has none) the context attention of a +C pose network is skipped
+        return self.cfg.model.pose.use_context
+
     def init_weights(self, model: nn.Module) -> None:
         if self.cfg.init.checkpoint:
             load_pose_init(model, self.cfg.init.checkpoint, self.cfg.init.source)

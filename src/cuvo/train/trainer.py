@@ -108,6 +108,10 @@ class Task:
     def trainable_parameters(self, model: nn.Module):
         return [p for p in model.parameters() if p.requires_grad]
 
+    def has_unused_parameters(self) -> bool:
+        """True when some trainable parameters get no gradient in a step (DDP must then look for them)."""
+        return False
+
     def prepare(self, sample) -> dict[str, torch.Tensor]:
         """An unbatched (possibly augmented) `PairSample` -> network inputs + "target" (runs in workers)."""
         raise NotImplementedError
@@ -277,7 +281,7 @@ class Trainer:
         else:
             seed_everything(rank_seed(cfg.seed, info.rank))
 
-        train_module = wrap_ddp(model, info, self.device)
+        train_module = wrap_ddp(model, info, self.device, find_unused=self.task.has_unused_parameters())
         if cfg.trainer.compile:
             train_module = torch.compile(train_module)
 
@@ -474,7 +478,7 @@ class Trainer:
                 return self.task.predict(train_module, b).float()
 
         terms: dict[str, float] = {}
-        names = ("orig",) + augment_names(cfg.augment.strategy)
+        names = ("original",) + augment_names(cfg.augment.strategy)
         if self.loss_mode == "separate" and len(batch.views) > 1:
             total, norm, skipped_any = 0.0, 0.0, False
             for v, view in enumerate(batch.views):
@@ -526,8 +530,8 @@ class Trainer:
 
     def _report_bad(self, batch: ViewBatch, counters: dict, bad_log: Path, progress: Progress) -> None:
         info = self.info
-        local = torch.tensor([float(len(batch.bad)), float(batch.size)])
-        total = all_reduce_sum(local, info)
+        local = torch.tensor([float(len(batch.bad)), float(batch.size)], device=self._flag_device())
+        total = all_reduce_sum(local, info).cpu()
         counters["bad_samples"] += int(total[0])
         counters["samples_seen"] += int(total[1])
         if batch.bad:

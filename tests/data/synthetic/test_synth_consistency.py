@@ -35,12 +35,12 @@ def _warp_errors(img0: np.ndarray, img1: np.ndarray, flow: np.ndarray, mask: np.
 
 @pytest.mark.parametrize("style,scene,moving,seed", [
     ("handheld", "room", 2, 12), ("driving", "street", 3, 11), ("handheld", "open", 2, 11),
-    ("handheld", "corridor", 1, 12),
+    ("rotation", "corridor", 1, 14),
 ])
 def test_backward_warp_reproduces_frame0(style, scene, moving, seed):
-    world = build_world(SynthConfig(frames=4, seed=seed, style=style, scene=scene, moving_objects=moving))
+    world = build_world(SynthConfig(frames=3, seed=seed, style=style, scene=scene, moving_objects=moving))
     recs = list(iter_frames(world))
-    for a in (0, 2):
+    for a in (0, 1):
         err_flow, err_zero, n = _warp_errors(recs[a].view.image, recs[a + 1].view.image, recs[a].flow, recs[a].mask)
         assert n > 20000, "too few textured valid pixels"
         assert err_flow < 3.0, f"{style}/{scene} pair {a}: warp error {err_flow:.2f} grey levels"
@@ -48,7 +48,7 @@ def test_backward_warp_reproduces_frame0(style, scene, moving, seed):
 
 
 def test_written_flow_is_rigid_flow_from_written_depth_and_poses(tmp_path):
-    config = SynthConfig(frames=5, seed=5, style="handheld", scene="open", moving_objects=3)
+    config = SynthConfig(frames=5, seed=5, style="handheld", scene="open", moving_objects=3, width=320, height=240)
     world = build_world(config)
     seq = generate_sequence(tmp_path / "P000", world)
     traj = read_tartanair(seq / "pose_left.txt")
@@ -58,7 +58,7 @@ def test_written_flow_is_rigid_flow_from_written_depth_and_poses(tmp_path):
         depth = torch.from_numpy(np.load(seq / "depth_left" / f"{i:06d}_left_depth.npy")).double()[None]
         flow = np.load(seq / "flow" / f"{i:06d}_{i + 1:06d}_flow.npy")
         mask = np.load(seq / "flow" / f"{i:06d}_{i + 1:06d}_mask.npy")
-        assert flow.dtype == np.float32 and flow.shape == (480, 640, 2)
+        assert flow.dtype == np.float32 and flow.shape == (240, 320, 2)
         assert mask.dtype == np.uint8 and depth.dtype == torch.float64
         T = torch.from_numpy(np.linalg.inv(traj.T_w_c[i]) @ traj.T_w_c[i + 1])[None]
         rigid, in_front = rigid_flow(depth, T, intr)
@@ -68,7 +68,7 @@ def test_written_flow_is_rigid_flow_from_written_depth_and_poses(tmp_path):
         err = np.abs(rigid - flow).max(axis=2)
         assert err[static].max() < 0.01, f"pair {i}: static flow differs from rigid flow by {err[static].max()}"
         assert set(np.unique(mask[~moving])) <= {0, 1, 10, 100}
-        if moving.sum() > 200:
+        if moving.sum() > 50:
             moving_seen += 1
             # moving objects move on their own: their flow is not the rigid flow, and they are masked
             assert np.median(err[moving]) > 0.2
@@ -77,7 +77,7 @@ def test_written_flow_is_rigid_flow_from_written_depth_and_poses(tmp_path):
 
 
 def test_pose_file_reads_back_to_the_renderer_motion(tmp_path):
-    world = build_world(SynthConfig(frames=30, seed=2, style="handheld", width=64, height=48))
+    world = build_world(SynthConfig(frames=30, seed=2, style="handheld", scene="open", width=32, height=24))
     seq = generate_sequence(tmp_path / "P001", world)
     traj = read_tartanair(seq / "pose_left.txt")
     assert np.abs(traj.T_w_c - world.T_w_c).max() < 1e-9

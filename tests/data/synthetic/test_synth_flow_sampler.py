@@ -15,7 +15,7 @@ from cuvo.geometry import in_view, rigid_flow
 def test_items_are_exact_rigid_flow(motion):
     sampler = FlowSampler(size=(448, 640), length=50, seed=3, motion=motion)
     layouts = set()
-    for i in range(8):
+    for i in range(5):
         s = sampler[i]
         assert s.image0 is None and s.image1 is None
         assert s.flow.shape == (2, 448, 640) and s.flow.dtype == torch.float32

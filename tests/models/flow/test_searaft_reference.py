@@ -227,3 +227,15 @@ def test_size_one_pyramid_level_is_bilinear_with_zero_padding():
     with torch.no_grad():
         out = model(torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255, iters=2)
     assert out.flow.shape == (1, 2, 64, 96) and torch.isfinite(out.flow).all()
+
+
+def test_bf16_autocast_keeps_flow_and_info_in_float32(ref):
+    model = model_from(ref, perturbed=True)
+    with torch.no_grad():
+        full = model(ref["image1"], ref["image2"], iters=2)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            half = model(ref["image1"], ref["image2"], iters=2)
+    assert all(f.dtype == torch.float32 for f in half.flows + half.infos)
+    scale = float(full.flow.abs().max())
+    assert scale > 1.0
+    assert float((half.flow - full.flow).abs().max()) < 0.05 * scale

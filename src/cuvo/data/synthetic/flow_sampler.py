@@ -10,7 +10,7 @@ Depth field of frame 0 (inverse depth w = 1/z is composed, which makes planes af
   plane it leaves the cell through, i.e. w = max_k (n_k . r) / d_k; rays that leave through no plane see
   the sky at `SKY_DEPTH` (1000 m);
 - or a `smooth` field: log-depth = a random smooth surface (1-40 m);
-- plus 0-6 boxes in view (z-buffered, the renderer's rectangle rasteriser), and a smooth multiplicative
+- plus 0-4 boxes in view (z-buffered, the renderer's rectangle rasteriser), and a smooth multiplicative
   depth perturbation (separable and a product term) on half of the samples.
 Motion `T_c0_c1` (OpenCV camera frame):
 - `tartanair`: translation magnitude U(0, 0.3) m along normalise(N(0, I) + (0, 0, 1)) (any direction,
@@ -35,7 +35,6 @@ from torch.utils.data import Dataset
 from cuvo.data.sample import PairSample
 from cuvo.data.synthetic import render as _render
 from cuvo.data.synthetic.render import SKY_DEPTH, rasterize
-from cuvo.data.synthetic.scene import QuadSet, box_faces
 from cuvo.data.synthetic.trajectories import euler_to_matrix
 
 MOTIONS = ("tartanair", "kitti")
@@ -125,7 +124,7 @@ class FlowSampler(Dataset):
     """
 
     def __init__(self, size: tuple[int, int] = (448, 640), length: int = 10000, seed: int = 0,
-                 motion: str = "tartanair", intrinsics=None, occlusion: bool = False, max_boxes: int = 6):
+                 motion: str = "tartanair", intrinsics=None, occlusion: bool = False, max_boxes: int = 4):
         H, W = (int(s) for s in size)
         if H < 1 or W < 1:
             raise ValueError(f"size must be positive, got {size}")
@@ -146,7 +145,7 @@ class FlowSampler(Dataset):
 
     def _scratch(self) -> list[torch.Tensor]:
         if self._work is None:
-            self._work = [torch.empty(self.size, dtype=torch.float32) for _ in range(2)]
+            self._work = [torch.empty(self.size, dtype=torch.float32) for _ in range(3)]
         return self._work
 
     def __getstate__(self):  # scratch buffers are not pickled to DataLoader workers
@@ -199,75 +198,121 @@ class FlowSampler(Dataset):
         if layout == "smooth":
             mu = rng.uniform(np.log(1.5), np.log(40.0))
             sig = rng.uniform(0.2, 0.8)
-            logz = (_smooth_1d(rng, H, int(rng.integers(2, 6))) * sig).unsqueeze(1) \
-                + (_smooth_1d(rng, W, int(rng.integers(2, 8))) * sig).unsqueeze(0)
-            w = torch.exp_(logz.add_(mu).neg_())
+            # w = exp(-(mu + sig (a(v) + b(u)))) = exp(-mu - sig a(v)) exp(-sig b(u)): an outer product
+            ev = torch.exp_(_smooth_1d(rng, H, int(rng.integers(2, 6))).mul_(-sig).sub_(mu))
+            eu = torch.exp_(_smooth_1d(rng, W, int(rng.integers(2, 8))).mul_(-sig))
+            w = torch.outer(ev, eu)
         else:
-            w = torch.full((H, W), -1.0, dtype=torch.float32)
+            w = None
             tmp = self._scratch()[0]
             for n_s, d in _cell_planes(rng, layout, self.motion):
                 n = R_s_c.T @ n_s  # normal in the camera frame
                 row = (xs * float(n[0] / d)).unsqueeze(0)
                 col = (ys * float(n[1] / d) + float(n[2] / d)).unsqueeze(1)
-                torch.maximum(w, torch.add(col, row, out=tmp), out=w)
+                if w is None:
+                    w = col + row
+                else:
+                    torch.maximum(w, torch.add(col, row, out=tmp), out=w)
         # boxes in view
         n_boxes = int(rng.integers(0, self.max_boxes + 1))
-        if n_boxes:
-            rows = []
-            hfov = np.arctan(W / 2 / fx)
-            vfov = np.arctan(H / 2 / fy)
-            for _ in range(n_boxes):
-                z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion == "kitti" else 25.0))))
-                x = z * np.tan(rng.uniform(-hfov, hfov))
-                y = z * np.tan(rng.uniform(-vfov, vfov))
-                half = z * rng.uniform(0.05, 0.3, 3)
-                centre = np.array([x, y, z])
-                if np.linalg.norm(centre) - np.linalg.norm(half) < 0.5:
-                    continue
-                Rb = euler_to_matrix(rng.uniform(-np.pi, np.pi), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))[0]
-                faces = box_faces(centre, half, Rb)
-                o, a, b = (np.array([f[i] for f in faces]) for i in range(3))
-                k = len(faces)
-                rows.append(QuadSet(o, a, b, np.zeros(k, np.int64), np.zeros((k, 2)), np.zeros((k, 2)),
-                                    np.ones((k, 3)), np.zeros(k, bool), np.zeros(k, np.int64), np.zeros(k, np.int64), None))
-            if rows:
-                rasterize(QuadSet.concat(rows), np.eye(4), intr, H, W, target=w, with_prim=False)
+        hfov = np.arctan(W / 2 / fx)
+        vfov = np.arctan(H / 2 / fy)
+        for _ in range(n_boxes):
+            z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion == "kitti" else 25.0))))
+            x = z * np.tan(rng.uniform(-hfov, hfov))
+            y = z * np.tan(rng.uniform(-vfov, vfov))
+            half = z * rng.uniform(0.05, 0.3, 3)
+            centre = np.array([x, y, z])
+            Rb = euler_to_matrix(rng.uniform(-np.pi, np.pi), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))[0]
+            if np.linalg.norm(centre) - np.linalg.norm(half) < 0.5:
+                continue
+            self._draw_box(w, centre, half, Rb, intr)
         # smooth multiplicative perturbation of depth
         if rng.random() < 0.5:
             s1, s2, s3 = rng.uniform(0, 0.15, 3)
             w.mul_(torch.exp_(_smooth_1d(rng, H, int(rng.integers(2, 6))).mul_(s1)).unsqueeze(1))
             w.mul_(torch.exp_(_smooth_1d(rng, W, int(rng.integers(2, 8))).mul_(s2)).unsqueeze(0))
+            # and a product term, to first order: w *= 1 + s3 a(v) b(u)
             prod = torch.mul(_smooth_1d(rng, H, int(rng.integers(2, 5))).mul_(s3).unsqueeze(1),
                              _smooth_1d(rng, W, int(rng.integers(2, 5))).unsqueeze(0), out=self._scratch()[0])
-            w.mul_(prod.exp_())
+            w.mul_(prod.add_(1.0))
         w.clamp_min_(1.0 / SKY_DEPTH)  # sky
         return w, layout
 
+    def _draw_box(self, w: torch.Tensor, centre: np.ndarray, half: np.ndarray, R: np.ndarray, intr) -> None:
+        """Z-buffer a box (camera frame, the camera outside it) into inverse depth w, slab method: along a ray the
+        box is entered at the farthest front plane and left at the nearest back plane, so in inverse depth
+        A_k = n_k.r / d_k the hit is inv_in = min(front A_k) where inv_in > 0 and inv_in >= max(back A_k)."""
+        H, W = self.size
+        fx, fy, cx, cy = (float(v) for v in intr)
+        corners = centre + (np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half) @ R.T
+        if corners[:, 2].min() > 1e-3:
+            u, v = fx * corners[:, 0] / corners[:, 2] + cx, fy * corners[:, 1] / corners[:, 2] + cy
+            u0, u1 = max(int(np.floor(u.min())), 0), min(int(np.ceil(u.max())) + 1, W)
+            v0, v1 = max(int(np.floor(v.min())), 0), min(int(np.ceil(v.max())) + 1, H)
+        else:
+            u0, u1, v0, v1 = 0, W, 0, H
+        if u1 <= u0 or v1 <= v0:
+            return
+        xs = (self._u[u0:u1] - cx) / fx
+        ys = (self._v[v0:v1] - cy) / fy
+        shape = (v1 - v0, u1 - u0)
+        bufs = [b[: shape[0] * shape[1]].view(shape) for b in _render._scratch(H * W, 4)]
+        inv_in, inv_out, tmp = bufs[0], bufs[1], bufs[2]
+        first_front = first_back = True
+        for k in range(3):
+            for sign in (-1.0, 1.0):
+                n = sign * R[:, k]
+                d = float(n @ centre + half[k])  # plane n.X = d, outward normal n
+                col = (ys * float(n[1] / d)).add_(float(n[2] / d)).unsqueeze(1)
+                row = (xs * float(n[0] / d)).unsqueeze(0)
+                if d < 0:  # front plane (the camera is outside it)
+                    if first_front:
+                        torch.add(col, row, out=inv_in)
+                        first_front = False
+                    else:
+                        torch.minimum(inv_in, torch.add(col, row, out=tmp), out=inv_in)
+                else:
+                    if first_back:
+                        torch.add(col, row, out=inv_out)
+                        first_back = False
+                    else:
+                        torch.maximum(inv_out, torch.add(col, row, out=tmp), out=inv_out)
+        if first_front:  # the camera is inside the box: not drawn
+            return
+        if not first_back:
+            inv_in.masked_fill_(inv_in < inv_out, 0.0)
+        target = w[v0:v1, u0:u1]
+        torch.maximum(target, inv_in, out=target)
+
     # --------------------------------------------------------------------------------------------- flow
     def _flow(self, w: torch.Tensor, intr: np.ndarray, T_c0_c1: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """Flow and validity from inverse depth w: X1 = z (R r + t w) with R, t of T_c1_c0."""
+        """Flow and validity from inverse depth w: X1 = z (R r + t w) with R, t of T_c1_c0, projected as
+        u1 = (fx X1 + cx Z1) / Z1; every term is an affine map of the pixel grid plus a multiple of w."""
         H, W = self.size
         fx, fy, cx, cy = (float(v) for v in intr)
         T10 = np.linalg.inv(T_c0_c1)
-        R, t = T10[:3, :3], T10[:3, 3]
+        K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+        M, m = K @ T10[:3, :3], K @ T10[:3, 3]  # rows: numerators of u1, v1 and the denominator Z1 / z
         xs = (self._u - cx) / fx
         ys = (self._v - cy) / fy
 
-        def affine(i: int, out=None) -> torch.Tensor:  # (R r)_i + t_i w, with (R r)_i affine in (u, v)
-            col = (ys * float(R[i, 1]) + float(R[i, 2])).unsqueeze(1)
-            row = (xs * float(R[i, 0])).unsqueeze(0)
-            return torch.add(col, row, out=out).add_(w, alpha=float(t[i]))
+        def affine(i: int, out: torch.Tensor) -> torch.Tensor:  # M_i . r + m_i w
+            col = (ys * float(M[i, 1])).add_(float(M[i, 2])).unsqueeze(1)
+            row = (xs * float(M[i, 0])).unsqueeze(0)
+            return torch.add(col, row, out=out).add_(w, alpha=float(m[i]))
 
         flow = torch.empty(2, H, W, dtype=torch.float32)
-        tmp0, tmp1 = self._scratch()
+        tmp0, tmp1, tmp2 = self._scratch()
         nz = affine(2, tmp0)
-        valid = nz > 1e-6  # z1 = z * nz > 0: in front of camera 1
-        inv = nz.reciprocal_()
-        u1 = affine(0, flow[0]).mul_(inv).mul_(fx).add_(cx)
-        v1 = affine(1, flow[1]).mul_(inv).mul_(fy).add_(cy)
-        # inside [0, W-1] x [0, H-1]: |u1 - (W-1)/2| <= (W-1)/2 and the same for v
-        valid &= torch.sub(u1, (W - 1) / 2, out=tmp1).abs_() <= (W - 1) / 2
-        valid &= torch.sub(v1, (H - 1) / 2, out=tmp1).abs_() <= (H - 1) / 2
+        inv = torch.reciprocal(nz, out=tmp1)
+        u1 = affine(0, flow[0]).mul_(inv)
+        v1 = affine(1, flow[1]).mul_(inv)
+        # valid <=> in front of camera 1 (nz > 0, as z1 = z * nz) and inside [0, W-1] x [0, H-1]
+        cu, cv = (W - 1) / 2, (H - 1) / 2
+        d = torch.sub(u1, cu, out=tmp1).abs_().mul_(1 / cu)
+        torch.maximum(d, torch.sub(v1, cv, out=tmp2).abs_().mul_(1 / cv), out=d)
+        valid = (d <= 1.0).logical_and_(nz > 1e-6)
         u1.sub_(self._u.unsqueeze(0))
         v1.sub_(self._v.unsqueeze(1))
         return flow, valid

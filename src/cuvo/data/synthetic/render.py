@@ -15,7 +15,10 @@ Flow (frame 0 -> frame 1): every pixel's 3D point (from its rendered depth) is m
 motion `T_c1_c0 = inv(T_w_c1) T_w_c0` (static scene and sky) or with its object's own motion
 (`inv(T_w_c1) T_w_o(t1) inv(T_w_o(t0)) T_w_c0`) and projected into camera 1: exact by construction.
 Mask codes (TartanAir): 0 valid, 1 cross-occlusion (hidden in frame 1 behind another object), 10
-self-occlusion (hidden behind the same object), 100 out of view (outside image 1 or behind camera 1);
+self-occlusion (hidden behind the same object), 100 out of view (outside image 1 or behind camera 1).
+Hidden = the nearest target pixel in frame 1 shows neither the point's own rectangle nor a surface at least
+(1 - 2 %) as deep as the point (creases excepted: see `CREASE_TOLERANCE`); the occluder there decides self
+vs cross;
 pixels of moving objects additionally carry the flag `MASK_MOVING` (128), so `mask == 0` means "valid and
 static" and `mask & 127` is TartanAir's code.
 """
@@ -38,8 +41,11 @@ MASK_VALID, MASK_CROSS_OCCLUSION, MASK_SELF_OCCLUSION, MASK_OUT_OF_VIEW = 0, 1, 
 MASK_MOVING = 128
 """Flag bit OR-ed into the code of pixels that belong to an independently moving object."""
 OCCLUSION_TOLERANCE = 0.02
-"""A point is hidden in frame 1 if the rendered depth at its target is below (1 - tol) * its own depth there
-(and the target pixel shows a different rectangle)."""
+"""A point is hidden in frame 1 if the nearest pixel to its target shows neither its own rectangle nor a
+surface at a depth of at least (1 - tol) times its own depth there."""
+CREASE_TOLERANCE = 0.25
+"""Creases: a point whose nearest target pixel shows an adjacent surface stays visible if one of the 4 pixels
+around its target shows its own rectangle and the adjacent surface is less than 25 % nearer."""
 NEAR = 1e-3
 THREADS: int | None = 1
 """torch intra-op threads while rendering, computing flow and sampling (restored afterwards; None = leave torch's
@@ -187,36 +193,41 @@ def rasterize(quads: QuadSet, T_c_w: np.ndarray, intr, H: int, W: int, backgroun
     u1 = np.clip(np.ceil(bbox[:, 1]) + 1, 0, W).astype(np.int64)
     v0 = np.clip(np.floor(bbox[:, 2]), 0, H).astype(np.int64)
     v1 = np.clip(np.ceil(bbox[:, 3]) + 1, 0, H).astype(np.int64)
-    us = torch.arange(W, dtype=torch.float32)
-    vs = torch.arange(H, dtype=torch.float32)
-    coef32 = coef.astype(np.float32)
+    us, vs = _aranges(W), _aranges(H)
+    coefs = coef.astype(np.float32).tolist()
     scratch = _scratch(H * W, 4)
     # front-to-back order (by nearest corner) lets later, farther rectangles fail the depth test early
     order = np.argsort(-np.where(allfront, 1.0 / np.maximum(z[idx].min(axis=1), NEAR), 1.0 / NEAR))
-    for j in order:
-        if u1[j] <= u0[j] or v1[j] <= v0[j]:
+    boxes = np.stack([u0, u1, v0, v1], axis=1)[order].tolist()
+    for j, (a0, a1, b0, b1) in zip(order.tolist(), boxes):
+        if a1 <= a0 or b1 <= b0:
             continue
         q = int(idx[j])
-        c = coef32[q]
-        uu, vv = us[u0[j]:u1[j]], vs[v0[j]:v1[j]]
-        shape = (len(vv), len(uu))
+        c = coefs[q]
+        uu, vv = us[a0:a1], vs[b0:b1]
+        shape = (b1 - b0, a1 - a0)
         bufA, bufS, bufR, bufT = (b[: shape[0] * shape[1]].view(shape) for b in scratch)
-        A = torch.add((vv * c[1] + c[2]).unsqueeze(1), uu * c[0], out=bufA)
-        S = torch.add((vv * c[4] + c[5]).unsqueeze(1), uu * c[3], out=bufS)
-        Rr = torch.add((vv * c[7] + c[8]).unsqueeze(1), uu * c[6], out=bufR)
+        A = torch.add((vv * c[1]).add_(c[2]).unsqueeze(1), uu * c[0], out=bufA)
+        S = torch.add((vv * c[4]).add_(c[5]).unsqueeze(1), uu * c[3], out=bufS)
+        Rr = torch.add((vv * c[7]).add_(c[8]).unsqueeze(1), uu * c[6], out=bufR)
         # inside the rectangle <=> min(S, A - S, R, A - R) >= 0 (with A > 0)
         torch.minimum(S, torch.sub(A, S, out=bufT), out=S)
         torch.minimum(Rr, torch.sub(A, Rr, out=bufT), out=Rr)
         torch.minimum(S, Rr, out=S)
         A.masked_fill_(S < 0, 0.0)
-        best = inv_z[v0[j]:v1[j], u0[j]:u1[j]]
+        best = inv_z[b0:b1, a0:a1]
         if prim is not None:
-            prim[v0[j]:v1[j], u0[j]:u1[j]].masked_fill_(A > best, q)
+            prim[b0:b1, a0:a1].masked_fill_(A > best, q)
         torch.maximum(best, A, out=best)
     return _Raster(inv_z, prim, coef, dn, n)
 
 
 _LOCAL = threading.local()
+
+
+@functools.lru_cache(maxsize=16)
+def _aranges(n: int) -> torch.Tensor:
+    return torch.arange(n, dtype=torch.float32)
 
 
 def _scratch(numel: int, count: int) -> list[torch.Tensor]:
@@ -490,15 +501,34 @@ def pair_flow(scene: Scene, view0: View, view1: View,
     v1 = y1.mul_(inv).mul_(fy1).add_(cy1)
     flow = torch.stack([u1 - grid.u64, v1 - grid.v64], dim=1).float().reshape(H, W, 2).numpy()
     out = (z1 <= 1e-6) | (u1 < 0) | (u1 > W1 - 1) | (v1 < 0) | (v1 > H1 - 1)
-    iu = torch.round(u1).clamp_(0, W1 - 1).long()
-    iv = torch.round(v1).clamp_(0, H1 - 1).long()
-    target = iv.mul_(W1).add_(iu)
+    # visibility in frame 1, at the nearest target pixel: the same rectangle, or a surface not nearer than
+    # (1 - tolerance) times the point's depth; at creases and on grazing surfaces (the nearest pixel shows an
+    # adjacent surface) also: one of the 4 pixels around the target shows the same rectangle and the nearest
+    # surface is not nearer than (1 - CREASE_TOLERANCE) times the point's depth
+    prim0 = torch.from_numpy(view0.prim).reshape(-1)
+    prim1 = torch.from_numpy(view1.prim).reshape(-1)
+    depth1 = torch.from_numpy(view1.depth).reshape(-1)
+    iu = torch.round(u1).clamp_(0, W1 - 1)
+    iv = torch.round(v1).clamp_(0, H1 - 1)
+    target = (iv * W1).add_(iu).long()
+    d_near = depth1.index_select(0, target).double()
+    visible = (prim1.index_select(0, target) == prim0) | (d_near >= z1 * (1 - tolerance))
+    crease = d_near >= z1 * (1 - CREASE_TOLERANCE)
+    crease &= ~visible
+    if bool(crease.any()):
+        sel = torch.nonzero(crease).squeeze(1)
+        fu = torch.floor(u1.index_select(0, sel)).clamp_(0, W1 - 1)
+        fv = torch.floor(v1.index_select(0, sel)).clamp_(0, H1 - 1)
+        p0 = prim0.index_select(0, sel)
+        same = torch.zeros(len(sel), dtype=torch.bool)
+        for du, dv in ((0, 0), (1, 0), (0, 1), (1, 1)):
+            t = ((fv + dv).clamp_(max=H1 - 1) * W1 + (fu + du).clamp_(max=W1 - 1)).long()
+            same |= prim1.index_select(0, t) == p0
+        visible.index_fill_(0, sel[same], True)
 
     def at_target(a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(a).reshape(-1).index_select(0, target)
 
-    prim0 = torch.from_numpy(view0.prim).reshape(-1)
-    visible = (at_target(view1.prim) == prim0) | (at_target(view1.depth).double() >= z1.mul_(1 - tolerance))
     occluded = ~(visible | out)
     same_object = at_target(view1.group) == torch.from_numpy(view0.group).reshape(-1)
     mask = torch.zeros(H * W, dtype=torch.uint8)

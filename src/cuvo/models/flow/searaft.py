@@ -14,6 +14,7 @@ The parameter names are the official ones (`cnet`, `init_conv`, `upsample_weight
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 
 import torch
@@ -166,10 +167,13 @@ class SEARAFT(nn.Module):
         return FlowOutput(flow=flows[-1], flows=flows, infos=infos, hidden=hidden, context=context, pads=padder.pads)
 
     def predict(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """hidden (B, dim, h, w) -> flow (update) (B,2,h,w), info (B,4,h,w), upsampling mask (B,576,h,w)."""
+        """hidden (B, dim, h, w) -> flow (update) (B,2,h,w), info (B,4,h,w), upsampling mask (B,576,h,w),
+        all in float32 (float64 in a float64 model) also under half-precision autocast."""
         head = self.flow_head(hidden)
         upsample_mask = 0.25 * self.upsample_weight(hidden)
-        return head[:, :2], head[:, 2:], upsample_mask
+        # geometry stays in (at least) float32 under half-precision autocast
+        dtype = torch.promote_types(head.dtype, torch.float32)
+        return head[:, :2].to(dtype), head[:, 2:].to(dtype), upsample_mask.to(dtype)
 
     # -- helpers --------------------------------------------------------------------------------------
 
@@ -181,9 +185,13 @@ class SEARAFT(nn.Module):
 
     def _check_iters(self, iters: int | None) -> int:
         iters = self.config.iters if iters is None else iters
-        if not isinstance(iters, int) or isinstance(iters, bool) or iters < 0:
+        try:
+            count = operator.index(iters)
+        except TypeError:
+            count = -1
+        if isinstance(iters, bool) or count < 0:
             raise UserError(f"SEA-RAFT: iters must be an integer >= 0, got {iters!r}")
-        return iters
+        return count
 
     def _check_pair(self, image1: torch.Tensor, image2: torch.Tensor) -> InputPadder:
         for name, image in (("image1", image1), ("image2", image2)):

@@ -1,0 +1,177 @@
+"""Per-frame latency of the VO runner with a CUVO model at 448x640, its FLOPs and the fraction of the machine's
+measured peak that this is.
+
+    .venv/bin/python benchmarks/bench_runner.py                      # CPU, current thread count
+    .venv/bin/python benchmarks/bench_runner.py --threads 1 --frames 8
+    .venv/bin/python benchmarks/bench_runner.py --device cuda        # bf16 autocast, batch 1 and 8
+    .venv/bin/python benchmarks/bench_runner.py --json out.json
+
+Modes timed (random weights: the cost does not depend on them; random frames):
+- `pairwise`: `CUVO.forward` on each consecutive pair (no reuse: both feature encodings every pair);
+- `streaming`: `VORunner.step` frame by frame (the previous frame's features reused);
+- `sequence bN`: `VORunner.run` with N pairs per batch (features reused, pairs batched).
+Latency is per frame (= per pair) in steady state (the first frame / warm-up excluded). FLOPs per frame come
+from `cuvo.models.summary` (flop_counter; 2 FLOPs per multiply-add): a full pair for `pairwise`, a pair
+minus one feature encoding for the reuse modes. "% of peak" = achieved FLOP/s over the float32 matmul peak
+measured by `benchmarks/peak.py` with the same thread count (bf16 peak on CUDA with --amp).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def _sync(device):
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def feature_encoder_flops(model, size) -> int:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with torch.device("meta"):
+        from cuvo.models.flow import SEARAFT
+
+        net = SEARAFT(model.config.flow_variant).eval()
+        image = torch.zeros(1, 3, *size)
+    counter = FlopCounterMode(display=False)
+    with counter, torch.no_grad():
+        net.encode_features(net.prepare_image(image, net.padder_for(size)))
+    return int(counter.get_total_flops())
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: torch's default)")
+    p.add_argument("--frames", type=int, default=None, help="frames per mode (default 6 CPU, 50 CUDA)")
+    p.add_argument("--size", default="448x640")
+    p.add_argument("--batches", default=None, help="sequence-mode batch sizes, e.g. 1,4 (default 4 CPU, 1,8 CUDA)")
+    p.add_argument("--amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
+    p.add_argument("--no-peak", action="store_true", help="skip the matmul peak measurement")
+    p.add_argument("--json", default=None, help="write the results here")
+    args = p.parse_args(argv)
+
+    from cuvo.models.summary import model_summary
+    from cuvo.vo.runner import VORunner, prepare_frame, resolve_device
+    from cuvo.weights.bundled import load_cuvo
+
+    device = resolve_device(args.device)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    threads = torch.get_num_threads()
+    cuda = device.type == "cuda"
+    frames_n = args.frames or (50 if cuda else 6)
+    batches = [int(b) for b in (args.batches or ("1,8" if cuda else "4")).split(",")]
+    amp = cuda if args.amp is None else args.amp
+    H, W = (int(v) for v in args.size.lower().split("x"))
+    model = load_cuvo("random")
+    summary = model_summary(model.config.variant, image_size=(H, W), flow_iters=model.config.flow_iters)
+    pair_flops = summary["total_flops"]
+    reuse_flops = pair_flops - feature_encoder_flops(model, (H, W))
+    K = (0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 255, (H, W, 3), dtype=np.uint8) for _ in range(frames_n + 1)]
+
+    results = {"device": str(device), "threads": threads, "size": [H, W], "amp": amp, "frames": frames_n,
+               "variant": model.config.variant, "flow_iters": model.config.flow_iters,
+               "pair_gflops": pair_flops / 1e9, "reuse_gflops": reuse_flops / 1e9, "modes": {},
+               "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+               "torch": torch.__version__}
+    if cuda:
+        results["device_name"] = torch.cuda.get_device_name(device)
+    else:
+        from cuvo.report.profile import device_name
+
+        results["device_name"] = device_name(device)
+
+    model = model.to(device).eval()
+    autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if amp else None
+
+    # pairwise: CUVO.forward per pair
+    prepared = [prepare_frame(f, K, (H, W)) for f in frames]
+    times = []
+    with torch.inference_mode():
+        for i in range(frames_n):
+            a, k = prepared[i]
+            b, _ = prepared[i + 1]
+            a, b, k = a[None].to(device), b[None].to(device), k[None].float().to(device)
+            _sync(device)
+            start = time.perf_counter()
+            if autocast:
+                with autocast():
+                    model(a, b, k)
+            else:
+                model(a, b, k)
+            _sync(device)
+            times.append(time.perf_counter() - start)
+    results["modes"]["pairwise"] = _summary(times[1:] or times, pair_flops)
+
+    # streaming
+    runner = VORunner(model, K, size=(H, W), device=device, amp=amp)
+    times = []
+    for i, f in enumerate(frames):
+        _sync(device)
+        start = time.perf_counter()
+        runner.step(f, float(i))
+        _sync(device)
+        times.append(time.perf_counter() - start)
+    results["modes"]["streaming"] = _summary(times[2:] or times[1:], reuse_flops)
+
+    # sequence mode
+    for batch in batches:
+        runner = VORunner(model, K, size=(H, W), device=device, amp=amp, batch_size=batch)
+        runner.run(frames[: batch + 1])  # warm-up at this batch size
+        start = time.perf_counter()
+        result = runner.run(frames)
+        elapsed = time.perf_counter() - start
+        per_frame = elapsed / (len(frames) - 1)
+        results["modes"][f"sequence b{batch}"] = _summary([per_frame], reuse_flops, model_seconds=result.model_seconds)
+
+    if not args.no_peak:
+        from peak import measure_matmul_peak_gflops
+
+        dtype = torch.bfloat16 if amp else torch.float32
+        results["peak_gflops"] = measure_matmul_peak_gflops(dtype=dtype, device=device)
+        results["peak_dtype"] = str(dtype)
+        for mode in results["modes"].values():
+            mode["fraction_of_peak"] = mode["gflops_per_s"] / results["peak_gflops"]
+
+    print(f"bench_runner: CUVO ({results['variant']}, SEA-RAFT-S {results['flow_iters']} iters) at {H}x{W} on "
+          f"{results['device_name']}, {threads} threads, {'bf16' if amp else 'fp32'}; load average "
+          f"{results['load_average']}")
+    print(f"FLOPs per frame: {pair_flops / 1e9:.1f} G pairwise, {reuse_flops / 1e9:.1f} G with feature reuse")
+    print(f"{'mode':<14}{'ms/frame':>11}{'FPS':>8}{'GFLOP/s':>10}{'% of peak':>11}")
+    for name, m in results["modes"].items():
+        frac = m.get("fraction_of_peak")
+        print(f"{name:<14}{m['ms_per_frame']:>11.1f}{m['fps']:>8.2f}{m['gflops_per_s']:>10.1f}"
+              f"{'' if frac is None else f'{100 * frac:.1f}':>11}")
+    if "peak_gflops" in results:
+        print(f"machine peak ({results['peak_dtype']} matmul, {threads} threads): {results['peak_gflops']:.1f} GFLOP/s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+def _summary(times, flops, model_seconds=None):
+    latency = statistics.median(times)
+    out = {"ms_per_frame": 1000 * latency, "fps": 1 / latency, "gflops_per_s": flops / latency / 1e9,
+           "runs": len(times)}
+    if model_seconds is not None:
+        out["model_seconds"] = model_seconds
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
