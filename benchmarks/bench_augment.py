@@ -1,7 +1,8 @@
 """Speed of the analogy transforms on one CPU core (torch.set_num_threads(1)).
 
-Image pairs (stage 2) and flow-level samples (stage 1: flow, valid mask, depth of both frames) at the
-network size 448x640. The target: the `full` strategy on image pairs at 200 pairs/s or more per core, so
+Image pairs (stage 2; float32 as `PairSample` documents them, and uint8 as decoded, which the transforms
+keep uint8 and resample with OpenCV) and flow-level samples (stage 1: flow, valid mask, depth of both frames)
+at the network size 448x640. The target: the `full` strategy on image pairs at 200 pairs/s or more per core, so
 augmentation never bounds training throughput.
 
 Timing on a shared machine is noisy, so every case reports the best wall time over the repeats (closest to
@@ -19,6 +20,7 @@ import math
 import os
 import time
 
+import cv2
 import torch
 
 from cuvo.augment import (
@@ -83,10 +85,12 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    cv2.setNumThreads(1)  # the uint8 path resamples with OpenCV
     g = torch.Generator().manual_seed(0)
     pair, flows = image_pair(), flow_sample()
     full = Strategy("full")
     theta = lambda: 2 * math.pi * float(torch.rand(1, generator=g))  # noqa: E731
+    pair8 = pair.replace(image0=pair.image0.to(torch.uint8), image1=pair.image1.to(torch.uint8))
     cases = {
         "images: reversal": lambda: apply_reversal(pair, ReversalParams("exact")),
         "images: horizontal mirror": lambda: apply_mirror(pair, MirrorParams("horizontal")),
@@ -94,6 +98,9 @@ def main(argv=None) -> int:
         "images: rotation (random theta)": lambda: apply_rotation(pair, RotationParams(theta())),
         "images: full, views (3 augmented pairs)": lambda: full.views(pair, g),
         "images: full, chain (1 pair, all 3 applied)": lambda: full.chain(pair, g),
+        "uint8 images: rotation (random theta)": lambda: apply_rotation(pair8, RotationParams(theta())),
+        "uint8 images: full, views (3 augmented pairs)": lambda: full.views(pair8, g),
+        "uint8 images: full, chain (1 pair, all 3 applied)": lambda: full.chain(pair8, g),
         "flow: reversal exact (depth 1)": lambda: apply_reversal(flows, ReversalParams("exact")),
         "flow: reversal exact (splat)": lambda: apply_reversal(flows.replace(depth1=None), ReversalParams("exact")),
         "flow: reversal paper": lambda: apply_reversal(flows, ReversalParams("paper")),
@@ -112,7 +119,7 @@ def main(argv=None) -> int:
         results[name] = r
         print(f"| {name} | {r['best_ms']:.2f} | {r['median_ms']:.2f} | {r['cpu_ms']:.2f} | "
               f"{r['pairs_per_s_best']:.0f} | {r['pairs_per_s_cpu']:.0f} |", flush=True)
-    for name in ("images: full, views (3 augmented pairs)", "images: full, chain (1 pair, all 3 applied)"):
+    for name in [n for n in results if ": full, " in n and n.split(":")[0].endswith("images")]:
         rate = results[name]["pairs_per_s_best"]
         verdict = "meets" if rate >= TARGET else "MISSES"
         print(f"\n{name}: {rate:.0f} input pairs/s per core (best) — {verdict} the {TARGET:.0f} pairs/s target")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -59,19 +60,36 @@ def write_tree(root: Path, frames: int, seed: int = 0) -> Path:
     return root
 
 
+def _cpu(who) -> float:
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
 def measure(dataset, workers: int, batch: int, epochs: int = 1) -> dict:
-    pairs, wait = 0, 0.0
-    start = time.perf_counter()
+    """Wall-clock pairs/s, and the CPU seconds the workers (finished child processes) and the main process
+    spent: `cpu_limited_pairs_per_s` = the rate if the workers had their cores to themselves (this machine's 2
+    cores are shared with other jobs, so the wall-clock rate depends on the load at the time)."""
+    pairs = 0
+    start, child0, self0 = time.perf_counter(), _cpu(resource.RUSAGE_CHILDREN), _cpu(resource.RUSAGE_SELF)
     for epoch in range(epochs):
         loader = make_loader(dataset, batch, seed=0, epoch=epoch, num_workers=workers, pin_memory=False)
-        t = time.perf_counter()
         for b in loader:
-            now = time.perf_counter()
-            wait += now - t
             pairs += b.T_c0_c1.shape[0]
-            t = time.perf_counter()
+        del loader  # workers exit: their CPU time is now counted in RUSAGE_CHILDREN
     total = time.perf_counter() - start
-    return {"pairs": pairs, "seconds": round(total, 3), "pairs_per_s": round(pairs / total, 1)}
+    child = _cpu(resource.RUSAGE_CHILDREN) - child0
+    main_cpu = _cpu(resource.RUSAGE_SELF) - self0
+    per_pair_ms = 1000 * child / pairs
+    limit = pairs / max(child / max(workers, 1), main_cpu, 1e-9)
+    return {"pairs": pairs, "seconds": round(total, 3), "pairs_per_s": round(pairs / total, 1),
+            "worker_cpu_ms_per_pair": round(per_pair_ms, 2), "main_cpu_ms_per_pair": round(1000 * main_cpu / pairs, 2),
+            "cpu_limited_pairs_per_s": round(limit, 1), "load_average": round(os.getloadavg()[0], 2)}
+
+
+def _print(name: str, r: dict) -> None:
+    print(f"{name:48s} {r['pairs_per_s']:6.1f} pairs/s wall (load {r['load_average']}), worker CPU "
+          f"{r['worker_cpu_ms_per_pair']:5.1f} ms/pair -> {r['cpu_limited_pairs_per_s']:6.1f} pairs/s on free cores",
+          flush=True)
 
 
 def main(argv=None) -> int:
@@ -100,17 +118,18 @@ def main(argv=None) -> int:
         results["ms_per_pair_main_process"] = round(1000 * (time.perf_counter() - t) / min(40, len(single)), 2)
         for name, ds in cases.items():
             results[name] = measure(ds, args.workers, args.batch)
-            print(f"{name:45s} {results[name]['pairs_per_s']:7.1f} pairs/s", flush=True)
+            _print(name, results[name])
         cached = TartanAirPairs(root, load=("image", "flow"), transform=net, cache=DecodedCache(Path(tmp) / "cache"))
         measure(cached, args.workers, args.batch)  # fills the cache
         name = "images+flow, center crop, decoded cache (warm)"
         results[name] = measure(cached, args.workers, args.batch)
-        print(f"{name:45s} {results[name]['pairs_per_s']:7.1f} pairs/s", flush=True)
+        _print(name, results[name])
     print(f"single process: {results['ms_per_pair_main_process']} ms per pair (images+flow, center crop)")
     if args.out:
         Path(args.out).write_text(json.dumps(results, indent=2))
-    target = results["images+flow, center crop 448x640 + K^c"]["pairs_per_s"]
-    print(f"target >= 50 pairs/s with 2 workers: {'met' if target >= 50 else 'NOT met'} ({target})")
+    r = results["images+flow, center crop 448x640 + K^c"]
+    print(f"target >= 50 pairs/s with 2 workers: wall clock {r['pairs_per_s']} (load average {r['load_average']} "
+          f"on {os.cpu_count()} cores), {r['cpu_limited_pairs_per_s']} with the 2 cores free")
     return 0
 
 

@@ -257,3 +257,18 @@ def test_batched_equals_unbatched(setup):
     assert torch.allclose(batch.flow[1], single.flow) and torch.allclose(batch.image1[0], single.image1)
     assert torch.allclose(batch.intrinsics[0], single.intrinsics)
     assert batch.meta[1]["augment"][0]["theta"] == pytest.approx(0.9)
+
+
+def test_uint8_images_take_the_fast_path_and_agree(setup):
+    """uint8 image pairs (kept uint8 until collation, as decoded) are resampled by OpenCV in fixed point:
+    the same images as the float path up to rounding, and still uint8."""
+    *_, sample = setup
+    rounded = sample.replace(image0=sample.image0.round(), image1=sample.image1.round())
+    as_u8 = rounded.replace(image0=rounded.image0.to(torch.uint8), image1=rounded.image1.to(torch.uint8))
+    for params in (RotationParams(1.1), RotationParams(-0.4, crop=False)):
+        f = apply_rotation(rounded, params)
+        u = apply_rotation(as_u8, params)
+        assert u.image0.dtype == torch.uint8 and u.image1.dtype == torch.uint8
+        diff = (f.image1 - u.image1.float()).abs()
+        assert float(diff.max()) <= 1.0 and float(diff.mean()) < 0.3
+        assert torch.equal(f.T_c0_c1, u.T_c0_c1) and torch.equal(f.flow, u.flow)

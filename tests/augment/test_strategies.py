@@ -97,3 +97,11 @@ def test_invalid_records():
         replay(sample(), [{"name": "shear"}])
     with pytest.raises(UserError, match="unknown fields"):
         replay(sample(), [{"name": "mirror", "axis": "horizontal", "angle": 3}])
+
+
+def test_uint8_image_pairs_stay_uint8():
+    s = sample(flow=False)
+    s = s.replace(image0=s.image0.to(torch.uint8), image1=s.image1.to(torch.uint8))
+    views = Strategy("full").views(s, torch.Generator().manual_seed(3))
+    assert all(v.image0.dtype == torch.uint8 and v.image1.dtype == torch.uint8 for v in views)
+    assert torch.equal(views[2].image0, s.image0.flip(-1))

@@ -8,7 +8,7 @@ from cuvo.cli.main import main
 from cuvo.data.check import check_dataset
 from cuvo.data.roots import ENV_VAR, dataset_root
 from cuvo.errors import UserError
-from test_fixture_trees import (
+from test_data_layouts import (
     N,
     write_eth3d,
     write_euroc,

@@ -340,8 +340,9 @@ def warp_images(
     """Resample (B,C,H,W) images with the affine map `A` (input -> output pixels), bilinear, one pass.
 
     Args:
-        images: (B,C,H,W) float, or a list/tuple of such tensors of one size (e.g. both images of a pair):
-            they share one sampling grid and come back as a list.
+        images: (B,C,H,W) float (`grid_sample`, bilinear) or uint8 (OpenCV `warpAffine`, bilinear in fixed
+            point, about 4x faster; stays uint8), or a list/tuple of such tensors of one size (e.g. both images
+            of a pair): they share one sampling grid and come back as a list.
         A: (B,2,3) or (2,3) float64 affine map; out_size: (Ho, Wo).
         fill: ``"border"`` (replicate the edge; right for outputs inside the input's support, where sample
             points can fall in the half-pixel rim) or ``"zeros"`` (outside the input is 0).
@@ -352,10 +353,32 @@ def warp_images(
         if x.ndim != 4 or x.shape[-2:] != batch[0].shape[-2:] or x.shape[0] != batch[0].shape[0]:
             raise UserError(f"images must be (B,C,H,W) of one size, got shape {tuple(x.shape)}")
     A = _check_A(A, batch[0].shape[0])
+    if all(x.dtype == torch.uint8 and x.device.type == "cpu" for x in batch):
+        out = [_warp_uint8(x, A, out_size, fill) for x in batch]
+        return out if many else out[0]
     dtype = batch[0].dtype if batch[0].dtype in (torch.float32, torch.float64) else torch.float32
     grid = _normalised_grid(A, tuple(batch[0].shape[-2:]), out_size, dtype).to(batch[0].device)
     out = [F.grid_sample(x.to(dtype), grid, mode="bilinear", padding_mode=fill, align_corners=False) for x in batch]
     return out if many else out[0]
+
+
+def _warp_uint8(x: torch.Tensor, A: torch.Tensor, out_size: tuple[int, int], fill: str) -> torch.Tensor:
+    """uint8 images: OpenCV's fixed-point bilinear `warpAffine`, plane by plane (about 4x faster than
+    `grid_sample` on float; sample positions quantised to 1/32 pixel, values rounded to integers)."""
+    import cv2
+
+    x = x.contiguous()
+    B, C = x.shape[:2]
+    Ho, Wo = out_size
+    out = torch.empty(B, C, Ho, Wo, dtype=torch.uint8)
+    src, dst = x.numpy(), out.numpy()
+    border = cv2.BORDER_REPLICATE if fill == "border" else cv2.BORDER_CONSTANT
+    for b in range(B):
+        M = A[b].numpy()
+        for c in range(C):
+            cv2.warpAffine(src[b, c], M, (Wo, Ho), dst=dst[b, c], flags=cv2.INTER_LINEAR, borderMode=border,
+                           borderValue=0)
+    return out
 
 
 def _pair_flags(f: torch.Tensor, ok: torch.Tensor, threshold: float, relative: bool, dim: int,

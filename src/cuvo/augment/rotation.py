@@ -189,7 +189,7 @@ def apply_rotation(sample: PairSample, params: RotationParams) -> PairSample:
         edges0 = flow_edges if edges0 is None else edges0 | flow_edges
         flow, valid = fn.rotate_flow(s.flow, sampler, out_size, s.valid, edges0, params.edge_policy)
         changes["flow"] = flow
-        changes["valid"] = valid if (s.valid is not None or not bool(valid.all())) else None
+        changes["valid"] = valid  # always a mask: the crop, edges and borders make some pixels invalid
     if s.depth0 is not None:
         changes["depth0"] = _warp_depth(s.depth0, inv, depth_ok0, sampler, out_size, edges0)
     if s.depth1 is not None:

@@ -79,12 +79,11 @@ def _front_only(index, weight, depth0, depth_tolerance, total_size):
     quickly from pixel to pixel without any occlusion) above the nearest contribution."""
     z = depth0.reshape(-1).to(weight.dtype)
     z = torch.where(torch.isfinite(z) & (z > 0), z, torch.full_like(z, float("inf")))
-    band = (depth_tolerance + 2 * _relative_slope(depth0).reshape(-1).to(weight.dtype)).expand(4, -1)
-    z = z.expand(4, -1)
-    used = weight > 0
+    band = depth_tolerance + 2 * _relative_slope(depth0).reshape(-1).to(weight.dtype)
+    z4 = torch.where(weight > 0, z, torch.full((), float("inf"), dtype=weight.dtype))  # (4,N); unused: inf
     zmin = torch.full((total_size,), float("inf"), dtype=weight.dtype)
-    zmin.scatter_reduce_(0, index[used], z[used], reduce="amin")
-    front = z <= zmin[index] * (1 + band)
+    zmin.scatter_reduce_(0, index.reshape(-1), z4.reshape(-1), reduce="amin")
+    front = z4 <= zmin[index] * (1 + band)
     return torch.where(front, weight, torch.zeros_like(weight))
 
 

@@ -11,7 +11,6 @@ is missing and prints the layout it expected, and exits with status 1. Without `
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import yaml

@@ -122,7 +122,8 @@ def register(subparsers) -> None:
     p.add_argument("--skip-bad", action="store_true", help="leave out frames that do not decode (default: stop with an error)")
     p.add_argument("--size", type=parse_size, default=None, metavar="HxW",
                    help="network input size (default: the size the weights were trained at, else 448x640, the paper's)")
-    p.add_argument("--batch-size", type=_positive_int, default=4, help="pairs per batch (default 4)")
+    p.add_argument("--batch-size", type=_positive_int, default=None,
+                   help="pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA)")
     p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
     p.add_argument("--fsync", action="store_true", help="fsync the files after every frame (survives power loss)")

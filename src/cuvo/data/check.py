@@ -65,9 +65,15 @@ def _check_frames(seq, deep: bool, problems: list[str]) -> None:
     bad = []
     for i in indices:
         try:
-            seq.image(i)
+            image = seq.image(i)
         except UserError as exc:
             bad.append(str(exc))
+            continue
+        if seq.camera.size is not None and image.shape[:2] != seq.camera.size:
+            h, w = seq.camera.size
+            problems.append(f"{seq.name}: {seq.source.describe(i)} is {image.shape[1]}x{image.shape[0]} but the "
+                            f"camera is {w}x{h}")
+            return
     if bad:
         problems.append(f"{seq.name}: {len(bad)} frame(s) do not decode; first: {bad[0]}")
 
@@ -110,10 +116,11 @@ def check_dataset(name: str, root: str | os.PathLike, deep: bool = False, **opti
         report.problems.append(f"{root}: no {adapter.NAME} sequences found")
         return report
     for seq_name in names:
+        label = root.resolve().name if seq_name == "." else seq_name
         try:
             seq = adapter.open_sequence(root, seq_name, **options)
         except UserError as exc:
-            report.problems.append(f"{seq_name}: {exc}")
+            report.problems.append(f"{label}: {exc}")
             continue
         summary = seq.summary()
         report.sequences.append(summary)
@@ -130,5 +137,5 @@ def check_dataset(name: str, root: str | os.PathLike, deep: bool = False, **opti
             try:
                 _tartanair_extras(root, seq_name, report.problems, report.notes)
             except UserError as exc:
-                report.problems.append(f"{seq_name}: {exc}")
+                report.problems.append(f"{label}: {exc}")
     return report

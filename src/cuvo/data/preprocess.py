@@ -61,11 +61,14 @@ def _interp(x: torch.Tensor, size=None, scale=None) -> torch.Tensor:
     """Bilinear, half-pixel centres, no antialias; `scale` (sy, sx) is used as given in the coordinate map."""
     dtype = x.dtype
     x = x.to(torch.float32) if not x.is_floating_point() else x
+    N, C, H, W = x.shape
+    planes = x.reshape(N * C, 1, H, W)  # one plane per batch item: several times faster than C = 3 on CPU
     if scale is not None:
-        out = F.interpolate(x, scale_factor=scale, mode="bilinear", align_corners=False,
+        out = F.interpolate(planes, scale_factor=scale, mode="bilinear", align_corners=False,
                             recompute_scale_factor=False, antialias=False)
     else:
-        out = F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=False)
+        out = F.interpolate(planes, size=size, mode="bilinear", align_corners=False, antialias=False)
+    out = out.reshape(N, C, *out.shape[-2:])
     return out if dtype.is_floating_point else out.to(dtype)
 
 

@@ -58,10 +58,6 @@ class ImageFiles:
     def describe(self, index: int) -> str:
         return str(self.paths[index])
 
-    def missing(self) -> list[Path]:
-        """Listed files that do not exist."""
-        return [p for p in self.paths if not p.is_file()]
-
     def subset(self, keep: np.ndarray) -> "ImageFiles":
         return ImageFiles([p for p, k in zip(self.paths, keep) if k], self.cache)
 
@@ -92,7 +88,7 @@ class FrameSequence:
             raise UserError(f"{self.dataset}/{self.name}: timestamps are not strictly increasing "
                             f"(frame {bad + 1}: {self.timestamps[bad + 1]!r} after {self.timestamps[bad]!r})")
         if self.poses is not None:
-            self.poses = np.asarray(self.poses, dtype=np.float64)
+            self.poses = np.array(self.poses, dtype=np.float64)  # our own writable copy
             if self.poses.shape != (n, 4, 4):
                 raise UserError(f"{self.dataset}/{self.name}: poses {self.poses.shape} for {n} frames")
             if self.pose_valid is None:

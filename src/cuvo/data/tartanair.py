@@ -210,13 +210,9 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
         traj = load_trajectory(matches[0], camera=camera)
     keep, skipped = filter_readable(traj.images, skip_bad)
     return FrameSequence(NAME, traj.id, np.flatnonzero(keep).astype(np.float64), ImageFiles(traj.images, cache).subset(keep),
-                         traj.camera.with_size(*_size_or(traj.camera)), traj.poses[keep],
+                         traj.camera, traj.poses[keep],
                          ground_truth_path=traj.root / "pose_left.txt", skipped=skipped,
                          meta={"timestamps": "frame index (TartanAir has no time stamps)"})
-
-
-def _size_or(camera: Camera) -> tuple[int, int]:
-    return camera.size if camera.size is not None else (480, 640)
 
 
 def _rigid_flow(depth0: np.ndarray, depth1: np.ndarray, T_c0_c1: np.ndarray, camera: Camera):
@@ -346,8 +342,20 @@ class TartanAirPairs(torch.utils.data.Dataset):
             meta={"dataset": NAME, "sequence": traj.id, "indices": (i, j), "timestamps": (float(i), float(j))},
             **fields,
         )
-        size = sample.size
-        if traj.camera.size is not None and traj.camera.size != size:
-            raise DataFormatError(traj.image_path(i) if "image" in self.load else traj.flow_paths(i, j)[0],
-                                  f"data is {size[1]}x{size[0]} but the camera is {traj.camera.width}x{traj.camera.height}")
+        self._check_sizes(traj, i, j, fields)
         return self.transform(sample) if self.transform is not None else sample
+
+    def _check_sizes(self, traj: TartanAirTrajectory, i: int, j: int, fields: dict) -> None:
+        """Every map of the pair has the camera's size (a mixed-up file gives an error naming it)."""
+        files = {"image0": traj.image_path(i), "image1": traj.image_path(j), "flow": traj.flow_paths(i, j)[0],
+                 "depth0": traj.depth_path(i), "depth1": traj.depth_path(j)}
+        want = traj.camera.size
+        for name, path in files.items():
+            x = fields.get(name)
+            if x is None:
+                continue
+            size = tuple(x.shape[-2:])
+            want = want or size
+            if size != want:
+                raise DataFormatError(path, f"is {size[1]}x{size[0]} but the camera / the pair's other data "
+                                            f"is {want[1]}x{want[0]}")

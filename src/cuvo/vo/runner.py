@@ -246,14 +246,14 @@ class VORunner:
         device: "cpu", "cuda", "cuda:1", ... (or a torch.device).
         size: (H, W) of the network input (448x640 in the paper; the pose network needs 260..512 x 516..768, and
             multiples of 32 for the +U variants).
-        batch_size: pairs per batch in sequence mode.
+        batch_size: pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA; see docs/runner.md).
         flow_iters: SEA-RAFT iterations (default: the model's config).
         amp: bf16 autocast for the networks (default: on for CUDA, off on CPU); geometry stays float64.
         channels_last: NHWC memory format for the convolutions.
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
-                 device: str | torch.device = "cpu", size: tuple[int, int] = NETWORK_SIZE, batch_size: int = 4,
+                 device: str | torch.device = "cpu", size: tuple[int, int] = NETWORK_SIZE, batch_size: int | None = None,
                  flow_iters: int | None = None, amp: bool | None = None, channels_last: bool = False):
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
@@ -263,6 +263,8 @@ class VORunner:
         self.intrinsics = None if intrinsics is None else tuple(float(v) for v in np.asarray(intrinsics).reshape(4))
         self.scale = parse_scale(scale, ground_truth)
         self.size = (int(size[0]), int(size[1]))
+        if batch_size is None:  # batching pairs pays on a GPU; a CPU is already busy with one pair
+            batch_size = 8 if self.device.type == "cuda" else 1
         if batch_size < 1:
             raise UserError(f"batch size must be at least 1, got {batch_size}")
         self.batch_size = int(batch_size)
@@ -325,7 +327,10 @@ class VORunner:
 
     def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
         """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
-        motions = output.T_c0_c1.detach().double().cpu().numpy()
+        from cuvo.models.pose.encoding import encoding_to_motion
+
+        # the motion from the pose encoding in float64 on the host, whatever precision the networks ran in
+        motions = encoding_to_motion(output.pose.detach().double().cpu()).numpy()
         u_pose = pose_uncertainty(output, self.patch_size)
         u_pose = None if u_pose is None else u_pose.detach().double().cpu().numpy()
         u_flow = output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy()

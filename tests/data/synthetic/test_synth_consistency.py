@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from cuvo.data.synthetic import SynthConfig, build_world, decode_mask, generate_sequence, iter_frames, render_pair
-from cuvo.geometry import rigid_flow, warp_backward
+from cuvo.geometry import rigid_flow, so3_exp, warp_backward
 from cuvo.trajectory.io import read_tartanair
 
 
@@ -145,3 +145,15 @@ def test_render_pair_arbitrary_views_match_rotated_camera():
     u, v = np.meshgrid(np.arange(96.0), np.arange(96.0))
     flow = pair.flow.numpy()
     assert np.abs(flow[0] - (v - u)).max() < 1e-3 and np.abs(flow[1] - (95 - u - v)).max() < 1e-3
+
+
+def test_pure_rotation_has_no_occlusion():
+    """A camera rotating about its centre sees the same surfaces: only 'valid' and 'out of view' codes."""
+    world = build_world(SynthConfig(frames=3, seed=4, style="handheld", scene="open", width=320, height=240,
+                                    moving_objects=2))
+    T0 = world.T_w_c[1]
+    R = np.eye(4)
+    R[:3, :3] = so3_exp(torch.tensor([0.03, 0.08, -0.02], dtype=torch.float64)).numpy()
+    pair = render_pair(world, T0, T0 @ R, world.intrinsics, (240, 320), t0=1.0, t1=1.0)
+    codes = set(np.unique(pair.meta["mask"] & 127).tolist())
+    assert codes <= {0, 100} and 100 in codes

@@ -148,8 +148,16 @@ def test_motion_styles_have_their_statistics():
 def test_tartanair_adapter_reads_the_output(tmp_path):
     from cuvo.data import tartanair
 
-    world = build_world(SynthConfig(frames=4, seed=6, style="handheld", width=64, height=48, moving_objects=2))
+    world = build_world(SynthConfig(frames=4, seed=6, style="handheld", scene="open", width=64, height=48,
+                                    moving_objects=2))
     seq = generate_sequence(tmp_path / "P000", world)
-    traj = tartanair.load_trajectory(seq)
     assert np.abs(read_tartanair(seq / "pose_left.txt").T_w_c - world.T_w_c).max() < 1e-9
-    assert traj is not None
+    pairs = tartanair.TartanAirPairs(seq, load=("image", "flow", "depth"))
+    assert len(pairs) == 3
+    s = pairs[1]
+    assert np.allclose(s.intrinsics.numpy(), world.intrinsics)
+    assert torch.allclose(s.T_c0_c1, torch.from_numpy(np.linalg.inv(world.T_w_c[1]) @ world.T_w_c[2]), atol=1e-9)
+    assert s.image0.shape == (3, 48, 64) and s.flow.shape == (2, 48, 64)
+    mask = np.load(seq / "flow" / "000001_000002_mask.npy")
+    assert np.array_equal(s.valid.numpy(), (mask & 127) == 0)
+    assert np.array_equal(s.dynamic.numpy(), (mask & 128) != 0)

@@ -62,7 +62,8 @@ def make_contact_sheet(seq_dir, out_png, rows: int = 4, tile_width: int = 320) -
     image_dir = seq_dir / "image_left"
     if not image_dir.is_dir():
         raise UserError(f"{image_dir}: not a TartanAir-layout sequence (no image_left folder)")
-    frames = sorted(int(m.group(1)) for m in (re.match(r"(\d{6})_left\.png$", p.name) for p in image_dir.iterdir()) if m)
+    names = (re.match(r"(\d{6})_left\.png$", p.name) for p in image_dir.iterdir())
+    frames = sorted(int(m.group(1)) for m in names if m)
     with_flow = [i for i in frames if (seq_dir / "flow" / f"{i:06d}_{i + 1:06d}_flow.npy").is_file()]
     pool = with_flow or frames
     if not pool:

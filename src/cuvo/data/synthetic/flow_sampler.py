@@ -34,7 +34,7 @@ from torch.utils.data import Dataset
 
 from cuvo.data.sample import PairSample
 from cuvo.data.synthetic import render as _render
-from cuvo.data.synthetic.render import SKY_DEPTH, rasterize
+from cuvo.data.synthetic.render import SKY_DEPTH
 from cuvo.data.synthetic.trajectories import euler_to_matrix
 
 MOTIONS = ("tartanair", "kitti")

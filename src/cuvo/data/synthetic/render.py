@@ -16,9 +16,9 @@ motion `T_c1_c0 = inv(T_w_c1) T_w_c0` (static scene and sky) or with its object'
 (`inv(T_w_c1) T_w_o(t1) inv(T_w_o(t0)) T_w_c0`) and projected into camera 1: exact by construction.
 Mask codes (TartanAir): 0 valid, 1 cross-occlusion (hidden in frame 1 behind another object), 10
 self-occlusion (hidden behind the same object), 100 out of view (outside image 1 or behind camera 1).
-Hidden = the nearest target pixel in frame 1 shows neither the point's own rectangle nor a surface at least
-(1 - 2 %) as deep as the point (creases excepted: see `CREASE_TOLERANCE`); the occluder there decides self
-vs cross;
+Hidden = a rectangle other than the point's own covers its exact (sub-pixel) target position in frame 1,
+nearer than the point (relative tolerance 1 %); the candidates are the rectangles seen at the 4 pixels
+around the target, and the nearest occluder's object decides self vs cross;
 pixels of moving objects additionally carry the flag `MASK_MOVING` (128), so `mask == 0` means "valid and
 static" and `mask & 127` is TartanAir's code.
 """
@@ -40,12 +40,9 @@ SKY_DEPTH = 1000.0
 MASK_VALID, MASK_CROSS_OCCLUSION, MASK_SELF_OCCLUSION, MASK_OUT_OF_VIEW = 0, 1, 10, 100
 MASK_MOVING = 128
 """Flag bit OR-ed into the code of pixels that belong to an independently moving object."""
-OCCLUSION_TOLERANCE = 0.02
-"""A point is hidden in frame 1 if the nearest pixel to its target shows neither its own rectangle nor a
-surface at a depth of at least (1 - tol) times its own depth there."""
-CREASE_TOLERANCE = 0.25
-"""Creases: a point whose nearest target pixel shows an adjacent surface stays visible if one of the 4 pixels
-around its target shows its own rectangle and the adjacent surface is less than 25 % nearer."""
+OCCLUSION_TOLERANCE = 0.01
+"""A point is hidden in frame 1 if another rectangle covers its exact target position at a depth below
+(1 - tol) times its own depth there (relative: it absorbs float rounding and near-coplanar neighbours)."""
 NEAR = 1e-3
 THREADS: int | None = 1
 """torch intra-op threads while rendering, computing flow and sampling (restored afterwards; None = leave torch's
@@ -94,6 +91,8 @@ class View:
     T_w_c: np.ndarray  # (4,4) float64 camera-to-world (OpenCV camera)
     intrinsics: np.ndarray  # (4,) float64 fx, fy, cx, cy
     time: float
+    coef: np.ndarray | None = None  # (Q,9) float64 per-rectangle affine maps (inverse depth A, S*A, R*A) in (u, v)
+    quad_group: np.ndarray | None = None  # (Q,) int64 object group of each rectangle
 
     @property
     def size(self) -> tuple[int, int]:
@@ -460,7 +459,8 @@ def render_view(scene: Scene, T_w_c: np.ndarray, intrinsics, size: tuple[int, in
     safe = np.maximum(prim_np, 0)
     group = np.where(prim_np >= 0, quads.group[safe], -1).astype(np.int32)
     owner = np.where(prim_np >= 0, quads.owner[safe], 0).astype(np.int32)
-    return View(img, depth.view(H, W).numpy(), prim_np, group, owner, T_w_c, intr, float(time))
+    return View(img, depth.view(H, W).numpy(), prim_np, group, owner, T_w_c, intr, float(time),
+                np.nan_to_num(ras.coef, nan=0.0, posinf=0.0, neginf=0.0), quads.group.copy())
 
 
 def _transform_rows(T: np.ndarray, x: torch.Tensor, y: torch.Tensor, z: torch.Tensor):
@@ -501,38 +501,49 @@ def pair_flow(scene: Scene, view0: View, view1: View,
     v1 = y1.mul_(inv).mul_(fy1).add_(cy1)
     flow = torch.stack([u1 - grid.u64, v1 - grid.v64], dim=1).float().reshape(H, W, 2).numpy()
     out = (z1 <= 1e-6) | (u1 < 0) | (u1 > W1 - 1) | (v1 < 0) | (v1 > H1 - 1)
-    # visibility in frame 1, at the nearest target pixel: the same rectangle, or a surface not nearer than
-    # (1 - tolerance) times the point's depth; at creases and on grazing surfaces (the nearest pixel shows an
-    # adjacent surface) also: one of the 4 pixels around the target shows the same rectangle and the nearest
-    # surface is not nearer than (1 - CREASE_TOLERANCE) times the point's depth
+    # visibility in frame 1. The point is hidden if a rectangle other than its own covers its exact target
+    # (u1, v1) nearer than (1 - tolerance) times its depth; candidates are the rectangles seen at the 4 pixels
+    # around the target (sub-pixel occluders are ignored). Where all 4 show its own rectangle it is visible.
     prim0 = torch.from_numpy(view0.prim).reshape(-1)
     prim1 = torch.from_numpy(view1.prim).reshape(-1)
-    depth1 = torch.from_numpy(view1.depth).reshape(-1)
-    iu = torch.round(u1).clamp_(0, W1 - 1)
-    iv = torch.round(v1).clamp_(0, H1 - 1)
-    target = (iv * W1).add_(iu).long()
-    d_near = depth1.index_select(0, target).double()
-    visible = (prim1.index_select(0, target) == prim0) | (d_near >= z1 * (1 - tolerance))
-    crease = d_near >= z1 * (1 - CREASE_TOLERANCE)
-    crease &= ~visible
-    if bool(crease.any()):
-        sel = torch.nonzero(crease).squeeze(1)
-        fu = torch.floor(u1.index_select(0, sel)).clamp_(0, W1 - 1)
-        fv = torch.floor(v1.index_select(0, sel)).clamp_(0, H1 - 1)
-        p0 = prim0.index_select(0, sel)
-        same = torch.zeros(len(sel), dtype=torch.bool)
-        for du, dv in ((0, 0), (1, 0), (0, 1), (1, 1)):
-            t = ((fv + dv).clamp_(max=H1 - 1) * W1 + (fu + du).clamp_(max=W1 - 1)).long()
-            same |= prim1.index_select(0, t) == p0
-        visible.index_fill_(0, sel[same], True)
-
-    def at_target(a: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(a).reshape(-1).index_select(0, target)
-
-    occluded = ~(visible | out)
-    same_object = at_target(view1.group) == torch.from_numpy(view0.group).reshape(-1)
+    fu = torch.floor(u1).clamp_(0, W1 - 1)
+    fv = torch.floor(v1).clamp_(0, H1 - 1)
+    neighbours = []
+    boundary = torch.zeros(H * W, dtype=torch.bool)
+    for du, dv in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        t = ((fv + dv).clamp_(max=H1 - 1) * W1 + (fu + du).clamp_(max=W1 - 1)).long()
+        n = prim1.index_select(0, t)
+        boundary |= n != prim0
+        neighbours.append(n)
+    boundary &= ~out
+    sel = torch.nonzero(boundary).squeeze(1)
+    occluded = torch.zeros(H * W, dtype=torch.bool)
+    same_object = torch.zeros(H * W, dtype=torch.bool)
+    if len(sel):
+        Q1 = len(view1.coef)
+        coef = torch.from_numpy(np.vstack([view1.coef, np.zeros((1, 9))])).T.contiguous()  # (9, Q1+1)
+        qgroup = torch.from_numpy(np.append(view1.quad_group, -1))
+        us, vs, p0 = u1.index_select(0, sel), v1.index_select(0, sel), prim0.index_select(0, sel)
+        A_pt = torch.reciprocal(z1.index_select(0, sel)).mul_(1 + tolerance)
+        best = torch.zeros(len(sel), dtype=torch.float64)
+        best_q = torch.full((len(sel),), Q1, dtype=torch.int64)
+        for n in neighbours:
+            c = n.index_select(0, sel).long()
+            c = torch.where((c < 0) | (c == p0), Q1, c)
+            k = [coef[i].index_select(0, c) for i in range(9)]
+            A = k[0] * us + k[1] * vs + k[2]
+            S = k[3] * us + k[4] * vs + k[5]
+            R = k[6] * us + k[7] * vs + k[8]
+            hit = (S >= 0) & (S <= A) & (R >= 0) & (R <= A) & (A > A_pt) & (A > best)
+            best = torch.where(hit, A, best)
+            best_q = torch.where(hit, c, best_q)
+        occ = best > 0
+        occluded.index_copy_(0, sel, occ)
+        same = qgroup.index_select(0, best_q) == torch.from_numpy(view0.group).reshape(-1).index_select(0, sel)
+        same_object.index_copy_(0, sel, occ & same)
+    same_object &= occluded
     mask = torch.zeros(H * W, dtype=torch.uint8)
-    mask.masked_fill_(occluded & same_object, MASK_SELF_OCCLUSION)
+    mask.masked_fill_(same_object, MASK_SELF_OCCLUSION)
     mask.masked_fill_(occluded & ~same_object, MASK_CROSS_OCCLUSION)
     mask.masked_fill_(out, MASK_OUT_OF_VIEW)
     mask[moving] |= MASK_MOVING

@@ -96,7 +96,8 @@ class Lighting:
     def to_json(self) -> dict:
         return {
             "sun_dir": self.sun_dir.tolist(), "sun_colour": self.sun_colour.tolist(), "ambient": self.ambient.tolist(),
-            "point_lights": [{"position": p.tolist(), "colour": c.tolist(), "radius": r} for p, c, r in self.point_lights],
+            "point_lights": [{"position": p.tolist(), "colour": c.tolist(), "radius": r}
+                             for p, c, r in self.point_lights],
             "sky_zenith": self.sky_zenith.tolist(), "sky_horizon": self.sky_horizon.tolist(),
             "cloud_tex": self.cloud_tex, "exposure": self.exposure,
         }
@@ -189,7 +190,8 @@ class SceneBuilder:
     def _detail(self, emissive: bool, fit: bool) -> tuple[float, float]:
         if emissive:
             return (1.0, 0.0)
-        return (float(self.rng.uniform(3.0, 8.0)), float(self.rng.uniform(0.03, 0.08) if fit else self.rng.uniform(0.08, 0.22)))
+        scale = float(self.rng.uniform(3.0, 8.0))
+        return (scale, float(self.rng.uniform(0.03, 0.08) if fit else self.rng.uniform(0.08, 0.22)))
 
     def box(self, centre, half, yaw: float = 0.0, kind: str = "object", tex: int | None = None,
             texels_per_m: float | None = None, inward: bool = False, emissive: bool = False, tint=None,
@@ -297,7 +299,8 @@ def _sun(rng: np.random.Generator, outdoor: bool) -> Lighting:
     sun_dir = np.array([np.cos(elevation) * np.sin(azimuth), -np.sin(elevation), np.cos(elevation) * np.cos(azimuth)])
     warm = rng.uniform(-0.1, 0.15)
     sun_colour = np.array([1 + warm, 1.0, 1 - warm]) * (rng.uniform(0.55, 0.85) if outdoor else rng.uniform(0.15, 0.35))
-    ambient = np.array([1 - warm / 2, 1.0, 1 + warm / 2]) * (rng.uniform(0.4, 0.6) if outdoor else rng.uniform(0.35, 0.55))
+    ambient = np.array([1 - warm / 2, 1.0, 1 + warm / 2]) * (rng.uniform(0.4, 0.6) if outdoor
+                                                               else rng.uniform(0.35, 0.55))
     light = Lighting(sun_dir=sun_dir, sun_colour=sun_colour, ambient=ambient, exposure=float(rng.uniform(0.85, 1.15)))
     light.sky_zenith = np.clip(np.array([70.0, 120.0, 210.0]) + rng.normal(0, 10, 3), 10, 250)
     light.sky_horizon = np.clip(np.array([205.0, 215.0, 230.0]) + rng.normal(0, 12, 3), 10, 250)
@@ -354,7 +357,8 @@ def build_room(rng, pool, positions, yaws) -> Scene:
             # random depths: two overlapping items against a wall must not have coplanar fronts (z-fighting)
             depth = {"cabinet": 0.3, "shelf": 0.2, "poster": 0.01}[kind] * rng.uniform(0.7, 1.3)
             width = rng.uniform(0.4, 1.2) if kind != "shelf" else rng.uniform(0.8, 2.0)
-            tall = {"cabinet": rng.uniform(0.6, 1.1), "shelf": rng.uniform(0.8, 1.2), "poster": rng.uniform(0.25, 0.6)}[kind]
+            tall = {"cabinet": rng.uniform(0.6, 1.1), "shelf": rng.uniform(0.8, 1.2),
+                    "poster": rng.uniform(0.25, 0.6)}[kind]
             y = -tall if kind != "poster" else -rng.uniform(1.1, min(2.0, height - 0.7))
             if wall < 2:  # walls at x0 / x1, width along z
                 cx = x0 + depth if wall == 0 else x1 - depth
@@ -381,7 +385,8 @@ def build_room(rng, pool, positions, yaws) -> Scene:
         lamp_tex = pool.get("ceiling")
         b.box(p, [0.3, 0.03, 0.3], 0.0, tex=lamp_tex, emissive=True, tint=np.full(3, 1.9), texels_per_m=20)
         colour = np.array([1.0, 0.95, 0.85]) * rng.uniform(0.5, 0.9)
-        light.point_lights.append((p + np.array([0, 0.2, 0]), colour, float(max(half[0], half[2]) * rng.uniform(0.7, 1.2))))
+        radius = float(max(half[0], half[2]) * rng.uniform(0.7, 1.2))
+        light.point_lights.append((p + np.array([0, 0.2, 0]), colour, radius))
     info = {"bounds": [[x0, -height, z0], [x1, 0.0, z1]]}
     return Scene("room", b.build(), light, None, outdoor=False, info=info)
 
@@ -480,7 +485,8 @@ def build_street(rng, pool, positions, yaws) -> Scene:
             c = np.array([c2[0], -height / 2, c2[1]])
             h = np.array([depth / 2, height / 2, length / 2])
             if _clear(positions, c, h, yaw, 2.5):
-                b.box(c, h, yaw, tex=facade[int(rng.integers(3))], texels_per_m=rng.uniform(25, 60), faces=(0, 1, 2, 4, 5))
+                b.box(c, h, yaw, tex=facade[int(rng.integers(3))], texels_per_m=rng.uniform(25, 60),
+                      faces=(0, 1, 2, 4, 5))
             s += length + (0 if rng.random() < 0.6 else rng.uniform(2, 10))
         for i in range(0, s_total, 6):  # sidewalk, parked cars, poles and trees
             yaw = _yaw_of(tang[i])

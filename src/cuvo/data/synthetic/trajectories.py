@@ -3,13 +3,14 @@
 World frame as in `scene`: gravity along +y, ground at y = 0; the camera starts at (0, -h, 0) looking along
 +z. Orientation `R_w_c = R_y(yaw) R_x(pitch) R_z(roll)` (OpenCV camera axes). Per-frame statistics:
 
-| style | translation per frame | rotation per frame |
-|---|---|---|
-| `driving` (KITTI-like) | 0.6-1.4 m forward (+-15 % smooth speed changes, slower in turns), height 1.65 m | yaw turns of 20-90 deg over 12-30 frames (peaks ~7 deg/frame), pitch/roll jitter ~0.1 deg |
-| `handheld` (TartanAir-like) | 0.05-0.3 m, mostly along a walking direction that differs from the view direction, vertical bobbing | yaw rate std 1.5-3 deg/frame, pitch (std 8-20 deg) and roll (std 4-12 deg) swings |
-| `rotation` | under 1 cm (hand tremor about a fixed centre) | yaw rate std 2-4 deg/frame, pitch and roll swings |
-| `hover` | slow drift 0.005-0.05 m | under 0.5 deg/frame |
+| style | motion | translation / frame (p5, median, p95) | rotation / frame (median, p95) |
+|---|---|---|---|
+| `driving` (KITTI-like) | forward at 0.6-1.4 m/frame (+-15 % smooth changes, slower in turns), height 1.65 m; yaw turns of 20-90 deg over 12-30 frames every 20-80 frames | 0.62, 0.95, 1.49 m | 0.15, 4.8 deg (max ~12) |
+| `handheld` (TartanAir-like) | walking 0.06-0.2 m/frame in a direction that wanders away from the view direction, back towards the start beyond 4-8 m; height 1.2-1.8 m with bobbing; strong yaw, pitch and roll swings | 0.03, 0.12, 0.27 m | 1.8, 5.1 deg |
+| `rotation` | hand tremor (~1 cm) about a fixed centre; panning yaw rate std 2-4 deg/frame, pitch and roll swings | 0.000, 0.001, 0.002 m | 2.3, 6.8 deg |
+| `hover` | slow drift 0.005-0.03 m/frame in a random direction, height 0.8-3 m | 0.006, 0.020, 0.036 m | 0.26, 0.58 deg |
 
+(Measured over 20 seeds x 300 frames.)
 Smooth random processes are Gaussian-filtered white noise, normalised by the filter's theoretical gain.
 """
 

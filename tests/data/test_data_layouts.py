@@ -66,8 +66,8 @@ def write_tartanair_tree(root: Path, envs=("envA", "envB"), difficulties=("Easy"
 def write_tartanair_test(root: Path, names=("ME000", "MH001"), n=N) -> Path:
     rng = np.random.default_rng(1)
     for name in names:
-        for i in range(n):
-            _write_png(root / "mono" / name / f"{i:06d}.png", _image(rng))
+        for i in range(n):  # TartanAir's 640x480 (smooth content: small files)
+            _write_png(root / "mono" / name / f"{i:06d}.png", cv2.resize(_image(rng), (640, 480)))
         (root / "mono_gt").mkdir(exist_ok=True)
         (root / "mono_gt" / f"{name}.txt").write_text("".join(f"{STEP * i} 0 0 0 0 0 1\n" for i in range(n)))
     return root

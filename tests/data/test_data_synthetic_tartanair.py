@@ -46,6 +46,15 @@ def _static(s):
     return s.valid & ~s.dynamic
 
 
+def _smooth(s):
+    """Static pixels inside smooth surfaces (3x3 depth range < 2 %, 3x3 all static): bilinear resampling of flow
+    and depth agrees there; at depth edges it legitimately mixes surfaces."""
+    d = s.depth0[None, None]
+    spread = (F.max_pool2d(d, 3, 1, 1) + F.max_pool2d(-d, 3, 1, 1))[0, 0] / s.depth0
+    static = -F.max_pool2d(-(_static(s).float()[None, None]), 3, 1, 1)[0, 0] > 0.5
+    return (spread < 0.02) & static
+
+
 def _rigid_error(s, depth, intrinsics, flow):
     re, in_front = rigid_flow(depth[None].double(), s.T_c0_c1[None], intrinsics[None])
     return (flow.double() - re[0]).norm(dim=0), in_front[0]
@@ -67,8 +76,9 @@ def test_rigid_flow_matches_after_preprocessing(synthetic):
     # (a half-pixel error in the principal point would show as ~0.05 px here: the flow expands by ~10 %)
     if mem.images.shape[1:3] == (480, 640):  # a pure crop: exact (measured max 5e-6 px)
         assert float(err[mask].max()) < 1e-4
-    else:  # bilinear upscaling of flow and depth: exact on planes, close at depth edges (measured 8e-4, 0.03)
-        assert float(err[mask].median()) < 5e-3 and float(err[mask].quantile(0.99)) < 0.1
+    else:  # bilinear upscaling of flow and depth: close inside surfaces (measured median 7e-4, 99 % 8e-3 px)
+        smooth = _smooth(out) & front
+        assert float(err[mask].median()) < 5e-3 and float(err[smooth].quantile(0.99)) < 0.03
     # pose network input at 1/4: flow x 0.05 (full-resolution pixels); the rigid flow at 1/4 with the 1/4
     # intrinsics (fx/4, (cx + 0.5)/4 - 0.5) is in 1/4 pixels, so x 4
     x = pose_network_input(out)
@@ -91,7 +101,8 @@ def test_random_resize_crop_keeps_rigid_flow(synthetic):
     out = RandomResizeCrop()(s, torch.Generator().manual_seed(4))
     err, front = _rigid_error(out, out.depth0, out.intrinsics, out.flow)
     mask = _static(out) & front & in_view(out.flow[None])[0]
-    assert float(err[mask].median()) < 5e-3 and float(err[mask].quantile(0.99)) < 0.2  # measured 1e-3, 0.05
+    smooth = _smooth(out) & mask
+    assert float(err[mask].median()) < 5e-3 and float(err[smooth].quantile(0.99)) < 0.03  # measured 8e-4, 1e-2
 
 
 @pytest.mark.parametrize("layout", ["kitti", "tum"])

@@ -12,7 +12,7 @@ from cuvo.data.loading import PinnablePairs, derive_seed, make_loader
 from cuvo.data.preprocess import ToNetwork
 from cuvo.data.sample import PairSample
 from cuvo.data.tartanair import TartanAirPairs
-from test_fixture_trees import write_tartanair_traj
+from test_data_layouts import write_tartanair_traj
 
 
 class Draws(torch.utils.data.Dataset):

@@ -9,7 +9,7 @@ from cuvo.data import euroc, folder, kitti, tartanair, tartanair_test, tum
 from cuvo.data.cameras import read_intrinsics_file
 from cuvo.data.images import decode_image
 from cuvo.errors import DataFormatError, UserError
-from test_fixture_trees import (
+from test_data_layouts import (
     H,
     N,
     W,
@@ -188,3 +188,14 @@ def test_ground_truth_not_extrapolated(tmp_path):
     assert seq.pair_indices() == [(i, i + 1) for i in range(2, N - 1)]
     with pytest.raises(UserError, match="frame 0 .* has no ground truth"):
         seq.motion(0, 1)
+
+
+def test_data_size_must_match_the_camera(tmp_path):
+    write_tartanair_traj(tmp_path / "env" / "Easy" / "P000", size=(H, W))  # no camera file: TartanAir's 640x480
+    pairs = tartanair.TartanAirPairs(tmp_path, load=("flow",))
+    with pytest.raises(DataFormatError, match=rf"000000_000001_flow.npy: is {W}x{H} but the camera .* is 640x480"):
+        pairs[0]
+    from cuvo.data.check import check_dataset
+
+    report = check_dataset("tartanair", tmp_path)
+    assert not report.ok and any(f"is {W}x{H} but the camera is 640x480" in p for p in report.problems)
