@@ -22,7 +22,7 @@ SMOKE1 = CONFIGS / "smoke" / "stage1.yaml"
 
 TINY = [
     "data.train.pairs=12", "data.val.pairs=4", "data.val_sequences=null", "data.num_workers=0",
-    "trainer.batch_size=4", "trainer.epochs=2", "trainer.val_every=0", "trainer.ckpt_every=2",
+    "trainer.batch_size=4", "trainer.epochs=2", "trainer.val_every=0", "trainer.ckpt_every=0",
     "trainer.log_every=1", "trainer.tensorboard=false", "trainer.threads=1", "trainer.progress=off",
     "optim.milestones=[1]", "optim.milestone_unit=epoch", "optim.lr=3e-4",
 ]
@@ -189,3 +189,31 @@ def test_cli_train_and_resume(tmp_path, capsys):
     assert "final checkpoint" in capsys.readouterr().out
     assert main(["train", "--resume", str(run), "trainer.max_steps=3"]) == 0
     assert load_checkpoint(run).step == 3
+
+
+def test_stage2_pose_init_from_stage1_checkpoint_and_tartanvo_file(tmp_path):
+    from cuvo.models.pose.config import PoseNetConfig
+    from cuvo.models.pose.posenet import GLOBAL_PREFIXES, PoseNet
+    from cuvo.train.stage1 import load_pose_init
+
+    first = train(_cfg("trainer.epochs=1", "trainer.max_steps=1"), run_dir=tmp_path / "s1")
+    trained = load_checkpoint(first.final_checkpoint).model
+    full = PoseNet(PoseNetConfig.for_variant("full"))
+    before = {k: v.clone() for k, v in full.state_dict().items()}
+    load_pose_init(full, str(tmp_path / "s1"))  # the run folder: its newest checkpoint
+    after = full.state_dict()
+    for k, v in after.items():
+        if k.startswith(GLOBAL_PREFIXES):
+            assert torch.equal(v, trained[k])
+        else:  # context attention, decoder, uncertainty convs keep their initialisation
+            assert torch.equal(v, before[k])
+    # TartanVO's release layout: the pose network under `module.flowPoseNet.` next to PWC-Net entries
+    official = {f"module.flowPoseNet.{k}": v for k, v in trained.items()}
+    official["module.flowNet.conv1a.0.weight"] = torch.zeros(1)
+    path = tmp_path / "tartanvo_like.pkl"
+    torch.save(official, path)
+    baseline = PoseNet(PoseNetConfig.for_variant("baseline"))
+    load_pose_init(baseline, str(path))
+    assert all(torch.equal(v, trained[k]) for k, v in baseline.state_dict().items())
+    with pytest.raises(UserError, match="not found"):
+        load_pose_init(baseline, str(tmp_path / "missing.pkl"))

@@ -114,7 +114,10 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
 
 
 def build_timed_sequence(dataset, name, folder, times, paths, camera, undistort, association, skipped, cache, reader,
-                       gt_file="groundtruth.txt", max_gap=0.05):
+                       gt_file="groundtruth.txt", max_gap=0.05) -> FrameSequence:
+    """A `FrameSequence` for timestamped frames (TUM, ETH3D): the camera's size from the first frame when the
+    calibration does not give it, undistortion when asked and needed, and the ground truth `folder/gt_file`
+    (read with `reader`) taken at the frame times by `poses_at_times(mode=association)`."""
     if camera.size is None:
         h, w = decode_image(paths[0]).shape[:2]
         camera = camera.with_size(h, w)

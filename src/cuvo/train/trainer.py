@@ -431,11 +431,11 @@ class Trainer:
                     if step >= total_steps:
                         stop_reason = "max_steps" if epoch < cfg.trainer.epochs else "completed"
                         break
-                    if ckpt_now or stop_now:
-                        save("signal" if stop_now else ("epoch" if end_of_epoch else "periodic"))
-                    if stop_now:
+                    if stop_now:  # the checkpoint is written once, after the loop
                         stop_reason = "signal"
                         break
+                    if ckpt_now:
+                        save("epoch" if end_of_epoch else "periodic")
                     if end_of_epoch:
                         break
                 del iterator, loader

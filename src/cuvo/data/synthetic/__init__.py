@@ -11,7 +11,6 @@ masks and poses. See docs/synthetic.md.
     sampler = FlowSampler(size=(448, 640), length=100_000, seed=0, motion="tartanair")
 """
 
-from cuvo.data.synthetic.contact_sheet import make_contact_sheet
 from cuvo.data.synthetic.flow_sampler import MOTIONS, FlowSampler, sample_intrinsics, sample_motion
 from cuvo.data.synthetic.moving_objects import MovingObject
 from cuvo.data.synthetic.render import (
@@ -48,3 +47,12 @@ __all__ = [
     "generate_sequence", "iter_frames", "make_contact_sheet", "make_trajectory", "pair_flow", "render_pair",
     "render_sequence", "render_view", "render_views", "sample_intrinsics", "sample_motion", "tune_allocator",
 ]
+
+
+def __getattr__(name: str):
+    # lazy, so that `python -m cuvo.data.synthetic.contact_sheet` does not import its own module twice
+    if name == "make_contact_sheet":
+        from cuvo.data.synthetic.contact_sheet import make_contact_sheet
+
+        return make_contact_sheet
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
