@@ -8,10 +8,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-world_mod = pytest.importorskip("cuvo.data.synthetic.world")
-
-from cuvo.augment import ReversalParams, RotationParams, apply_reversal, apply_rotation  # noqa: E402
-from cuvo.augment._scene import rolled_pose  # noqa: E402
+import cuvo.data.synthetic.world as world_mod
+from cuvo.augment import ReversalParams, RotationParams, apply_reversal, apply_rotation
+from cuvo.augment._scene import rolled_pose
 
 SIZE = (160, 224)
 

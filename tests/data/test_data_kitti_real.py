@@ -19,7 +19,6 @@ from cuvo.trajectory.io import read_kitti
 SHARED = Path(os.environ.get("CUVO_SHARED", Path(__file__).resolve().parents[2] / ".." / "shared")).resolve()
 CLIP = SHARED / "data" / "kitti_odom_06_clip"
 
-pytestmark = pytest.mark.skipif(not CLIP.is_dir(), reason=f"shared KITTI clip not found at {CLIP}")
 
 
 @pytest.fixture(scope="module")
