@@ -17,3 +17,12 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         raise RuntimeError(f"shared data folder not found at {SHARED}; set CUVO_SHARED")
     return SHARED
+
+
+def pytest_configure(config):
+    # `make test` runs two xdist workers on a 2-core machine: one intra-op thread each avoids OpenMP
+    # oversubscription (2 threads per worker were 3-5x slower here).
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import torch
+
+        torch.set_num_threads(1)

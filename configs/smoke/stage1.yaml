@@ -2,7 +2,9 @@
 # with the analogous loss over the original and its horizontal mirror. The flow is generated directly at the
 # 112x160 pose-network size (declared as a 448x640 camera downscaled by 4: flow vectors and intrinsics are
 # rescaled to network pixels, see docs/training.md), so no 448x640 field is ever built.
-# A higher learning rate than the paper's (1e-3) so that the loss visibly falls in a few dozen steps.
+# The sampler's KITTI-like motion (forward driving with yaw) and a higher learning rate than the paper's (1e-3)
+# make the loss fall visibly within a few dozen steps (the TartanAir-like profile, translations in any
+# direction, needs far more steps: data.train.motion=tartanair).
 description: "smoke: stage 1 on synthetic flow at 112x160, hmirror + analogous loss, ~1 min on CPU"
 schema_version: 1
 name: smoke_stage1
@@ -10,9 +12,9 @@ stage: 1
 seed: 0
 output_dir: runs
 data:
-  train: {source: synthetic_flow, pairs: 512, size: [112, 160], seed: 0, motion: tartanair}
-  val: {source: synthetic_flow, pairs: 64, size: [112, 160], seed: 1000003, motion: tartanair}
-  val_sequences: {source: synthetic_sequences, size: [112, 160], seed: 77, sequence_length: 8, motion: handheld}
+  train: {source: synthetic_flow, pairs: 512, size: [112, 160], seed: 0, motion: kitti}
+  val: {source: synthetic_flow, pairs: 64, size: [112, 160], seed: 1000003, motion: kitti}
+  val_sequences: {source: synthetic_sequences, size: [112, 160], seed: 77, sequence_length: 8, motion: driving}
   val_sequence_count: 1
   num_workers: 1
   prefetch_factor: 4

@@ -11,10 +11,8 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from pathlib import Path
 
 from cuvo.errors import UserError
 

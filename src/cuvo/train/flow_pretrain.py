@@ -1,0 +1,105 @@
+"""Pre-training SEA-RAFT on synthetic rendered pairs (for the bundled CPU model only).
+
+The paper uses SEA-RAFT's released weights, frozen. They cannot be downloaded here, so the bundled demo
+model gets a flow network trained from scratch on our synthetic generator: rendered sequences with exact
+flow (`cuvo.data.synthetic`), SEA-RAFT's own per-iteration MoL loss (`cuvo.models.flow.finetune`). Users
+with the official weights should load those instead (`cuvo run --flow-weights FILE`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cuvo.data.synthetic import SynthConfig, decode_mask, render_sequence
+from cuvo.models.flow.finetune import make_optimizer, train_step
+from cuvo.models.flow.metrics import endpoint_error
+
+STYLES = ("handheld", "driving", "hover", "rotation")
+
+
+@dataclass
+class FlowPretrainConfig:
+    """Synthetic SEA-RAFT pre-training."""
+
+    size: tuple[int, int] = (224, 320)
+    """(H, W) of the rendered pairs = the model's flow-network input size."""
+    train_sequences: int = 24
+    """Number of rendered training sequences (styles cycle through `STYLES`)."""
+    frames_per_sequence: int = 12
+    """Frames per sequence (pairs = frames - 1)."""
+    val_sequences: int = 2
+    """Held-out sequences (other seeds) for the EPE before/after."""
+    steps: int = 600
+    """Optimisation steps."""
+    batch_size: int = 2
+    """Pairs per step."""
+    lr: float = 4e-4
+    """Peak learning rate of the one-cycle schedule (SEA-RAFT's)."""
+    iters: int = 4
+    """Refinement iterations during training."""
+    seed: int = 0
+    """Seed of the scenes (sequence k uses seed + k) and of the pair order."""
+    moving_objects: int = 1
+    """Moving boxes per sequence."""
+    time_budget_s: float | None = None
+    """Stop early after this many seconds (the schedule still assumes `steps`)."""
+
+
+def render_pairs(config: FlowPretrainConfig, first_seed: int, count: int):
+    """Render `count` sequences -> (images (P,2,3,H,W) float32, flows (P,2,H,W), valid (P,H,W))."""
+    H, W = config.size
+    images, flows, valids = [], [], []
+    for k in range(count):
+        synth = SynthConfig(
+            frames=config.frames_per_sequence, seed=first_seed + k, style=STYLES[k % len(STYLES)],
+            width=W, height=H, fx=W / 2, fy=W / 2, cx=W / 2, cy=H / 2, moving_objects=config.moving_objects,
+        )
+        seq = render_sequence(synth)
+        frames = torch.from_numpy(seq.images).permute(0, 3, 1, 2).float()
+        for i in range(len(seq.flows)):
+            valid, _ = decode_mask(seq.masks[i])
+            images.append(torch.stack([frames[i], frames[i + 1]]))
+            flows.append(torch.from_numpy(seq.flows[i]).permute(2, 0, 1).contiguous())
+            valids.append(torch.from_numpy(np.asarray(valid)))
+    return torch.stack(images), torch.stack(flows), torch.stack(valids)
+
+
+@torch.no_grad()
+def evaluate_epe(model, images, flows, valid, iters: int = 4) -> float:
+    """Mean end-point error (px) over valid pixels of the given pairs."""
+    model.eval()
+    errors = []
+    for i in range(len(images)):
+        out = model(images[i : i + 1, 0], images[i : i + 1, 1], iters=iters)
+        errors.append(float(endpoint_error(out.flow, flows[i : i + 1], valid[i : i + 1])))
+    return float(np.mean(errors))
+
+
+def pretrain_flow(model, config: FlowPretrainConfig, log=print) -> dict:
+    """Train `model` (a SEARAFT) in place on rendered pairs; returns {"epe_before", "epe_after", "steps", ...}."""
+    t0 = time.time()
+    train = render_pairs(config, config.seed, config.train_sequences)
+    val = render_pairs(config, config.seed + 10_000, config.val_sequences)
+    log(f"rendered {len(train[0])} training and {len(val[0])} held-out pairs in {time.time() - t0:.0f} s")
+    epe_before = evaluate_epe(model, *val)
+    optimizer, scheduler = make_optimizer(model, lr=config.lr, num_steps=config.steps)
+    generator = torch.Generator().manual_seed(config.seed)
+    start = time.time()
+    done = 0
+    for step in range(config.steps):
+        idx = torch.randint(len(train[0]), (config.batch_size,), generator=generator)
+        images, flow, valid = train[0][idx], train[1][idx], train[2][idx]
+        stats = train_step(model, optimizer, images[:, 0], images[:, 1], flow, valid, iters=config.iters,
+                           scheduler=scheduler)
+        done = step + 1
+        if step % 25 == 0:
+            log(f"step {step}: loss {stats['loss']:.3f} epe {stats['epe']:.2f} ({time.time() - start:.0f} s)")
+        if config.time_budget_s is not None and time.time() - start > config.time_budget_s:
+            break
+    epe_after = evaluate_epe(model, *val)
+    return {"epe_before": epe_before, "epe_after": epe_after, "steps": done, "seconds": time.time() - start,
+            "train_pairs": len(train[0]), "val_pairs": len(val[0])}
