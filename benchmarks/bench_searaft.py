@@ -7,7 +7,7 @@
 Reported:
 - FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (convolutions, matmuls; 2 per MAC);
 - time per pair (best of `--repeats`) and achieved GFLOP/s as a fraction of `measure_matmul_peak_gflops`
-  (measured before and after the model runs, the higher one is used);
+  (measured between the runs; the highest value is used, so the fraction is a lower bound);
 - sequence mode: time per produced flow over `--seq-frames` frames, as a fraction of the pairwise time;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
@@ -121,25 +121,28 @@ def main(argv=None) -> dict:
         results["gflops_per_pair"] = flops / 1e9
         results["gflops_per_module"] = {k: v / 1e9 for k, v in per_module.items()}
         peak_dtype = amp_dtype if amp_dtype is not None else torch.float32
-        peak_before = measure_matmul_peak_gflops(dtype=peak_dtype, device=device)
+
+        def quick_peak() -> float:
+            return measure_matmul_peak_gflops(dtype=peak_dtype, device=device, sizes=(2048,), repeats=3)
 
         with autocast():
             model(image1, image2, iters=args.iters)  # warm-up
-            pair_times, sequence_times = [], []
-            for _ in range(args.repeats):
+            peaks, pair_times, sequence_times = [quick_peak()], [], []
+            for _ in range(args.repeats):  # interleaved, so that load from other processes hits all alike
                 pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device))
                 if args.seq_frames >= 2:
                     sequence_times.append(
                         timed(lambda: sequence_flows(model, frames, iters=args.iters), device)
                         / (args.seq_frames - 1)
                     )
-        peak_after = measure_matmul_peak_gflops(dtype=peak_dtype, device=device)
+                peaks.append(quick_peak())
+        peaks.append(measure_matmul_peak_gflops(dtype=peak_dtype, device=device))
 
-        peak = max(peak_before, peak_after)
+        peak = max(peaks)
         pair_time = min(pair_times)
         results.update(
             peak_gflops=peak,
-            peak_gflops_before_after=[peak_before, peak_after],
+            peak_gflops_all=peaks,
             pair_seconds=pair_time,
             pair_seconds_all=pair_times,
             achieved_gflops=flops / pair_time / 1e9,
@@ -183,8 +186,8 @@ def report(r: dict) -> None:
           f"{r['threads']} threads, torch {r['torch']}, channels_last={r['channels_last']}, amp={r['amp']}")
     print(f"  FLOPs per pair          {r['gflops_per_pair']:8.1f} G  "
           + ", ".join(f"{k} {v:.1f}" for k, v in r["gflops_per_module"].items()))
-    print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (before/after: "
-          f"{r['peak_gflops_before_after'][0]:.1f}/{r['peak_gflops_before_after'][1]:.1f})")
+    print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (best of "
+          + ", ".join(f"{p:.0f}" for p in r["peak_gflops_all"]) + ")")
     print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
           f"{100 * r['fraction_of_peak']:.1f} % of peak")
     if "sequence_seconds_per_flow" in r:

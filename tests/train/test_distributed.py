@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 from cuvo.train.checkpoint import load_checkpoint
 from cuvo.train.sampling import EpochBatchSampler

@@ -43,11 +43,11 @@ def test_stage2_smoke_preset_loss_falls(tmp_path):
 
     run = tmp_path / "s2"
     result = train(CONFIGS / "smoke/stage2.yaml", ["trainer.progress=off"], run_dir=run)
-    assert result.step == 8
+    assert result.step == 6
     first, last = _falls(run, 2)
     assert last < first
     assert math.isfinite(result.val_metrics["ate"]) and math.isfinite(result.val_metrics["loss"])
-    # the checkpoints hold the whole CUVO; SEA-RAFT is frozen (equal at steps 4 and 8), the pose network trains
+    # the checkpoints hold the whole CUVO; SEA-RAFT is frozen (equal at steps 3 and 6), the pose network trains
     from cuvo.train.checkpoint import list_checkpoints
 
     a, b = (load_checkpoint(p).model for p in list_checkpoints(run / "checkpoints")[-2:])

@@ -32,13 +32,37 @@ def _cfg(*extra):
     return load_config(SMOKE1, TINY + list(extra))
 
 
+class _TinyPoseNet(torch.nn.Module):
+    """A small stand-in for the pose network (same inputs and output), so the loop tests run in seconds."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv = torch.nn.Conv2d(4, 8, 5, stride=4)
+        self.head = torch.nn.Linear(8 * 4 * 4, 6)
+
+    def forward(self, flow_input, intrinsics_layer):
+        x = torch.relu(self.conv(torch.cat([flow_input, intrinsics_layer], dim=1)))
+        x = torch.nn.functional.adaptive_avg_pool2d(x, 4).flatten(1)
+        return type("Out", (), {"pose": self.head(x)})()
+
+
+class TinyTask(Stage1Task):
+    def build_model(self):
+        return _TinyPoseNet()
+
+
+def tiny_train(cfg, task_cls=TinyTask, **kw):
+    return Trainer(cfg, task_cls(cfg), **kw).fit()
+
+
 def test_exact_resume_gives_the_same_losses(tmp_path):
-    """Stop after k steps (mid-epoch), resume from the checkpoint: the same losses as one uninterrupted run."""
-    full = train(_cfg(), run_dir=tmp_path / "full")
+    """Stop after k steps (mid-epoch), resume from the checkpoint: the same losses as one uninterrupted run
+    (with the per-sample augmentation draws, the optimizer and a learning-rate milestone in between)."""
+    full = tiny_train(_cfg(), run_dir=tmp_path / "full")
     assert full.step == 6 and full.epoch == 2 and len(full.losses) == 6
-    first = train(_cfg("trainer.max_steps=4"), run_dir=tmp_path / "split")
+    first = tiny_train(_cfg("trainer.max_steps=4"), run_dir=tmp_path / "split")
     assert first.step == 4 and first.stopped == "max_steps"
-    rest = train(_cfg(), run_dir=tmp_path / "split", resume=tmp_path / "split")
+    rest = tiny_train(_cfg(), run_dir=tmp_path / "split", resume=tmp_path / "split")
     assert rest.step == 6
     resumed = first.losses + rest.losses
     assert len(resumed) == 6
@@ -48,16 +72,24 @@ def test_exact_resume_gives_the_same_losses(tmp_path):
     assert max(float((a[k] - b[k]).abs().max()) for k in a) < 1e-5
     # the scheduler decayed at the epoch boundary in both runs
     state = load_checkpoint(tmp_path / "split").state
-    assert state["scheduler"]["last_epoch"] == 2
+    assert state["scheduler"]["last_epoch"] == 2 and state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1.5e-4)  # 3e-4 x gamma 0.5
     # the metrics log of the resumed run has one row per step, like the uninterrupted one
     assert [s for s, _ in metric_series(tmp_path / "split", "train", "loss")] == list(range(1, 7))
     assert (tmp_path / "split" / "config.yaml").is_file() and (tmp_path / "split" / "summary.json").is_file()
 
 
+def test_exact_resume_with_the_pose_network(tmp_path):
+    small = ("trainer.batch_size=2", "data.train.pairs=4", "data.val.pairs=2", "trainer.epochs=1")
+    full = train(_cfg(*small), run_dir=tmp_path / "full")
+    first = train(_cfg(*small, "trainer.max_steps=1"), run_dir=tmp_path / "split")
+    rest = train(_cfg(*small), run_dir=tmp_path / "split", resume=tmp_path / "split")
+    assert full.losses == pytest.approx(first.losses + rest.losses, rel=1e-5)
+
+
 def test_run_folder_with_checkpoints_needs_resume(tmp_path):
-    train(_cfg("trainer.max_steps=1"), run_dir=tmp_path / "r")
+    tiny_train(_cfg("trainer.max_steps=1"), run_dir=tmp_path / "r")
     with pytest.raises(UserError, match="already holds checkpoints.*--resume"):
-        train(_cfg("trainer.max_steps=1"), run_dir=tmp_path / "r")
+        tiny_train(_cfg("trainer.max_steps=1"), run_dir=tmp_path / "r")
 
 
 class _Poisoned(torch.utils.data.Dataset):
@@ -84,7 +116,7 @@ class _Poisoned(torch.utils.data.Dataset):
         return f"/data/pairs/{i:06d}_flow.npy"
 
 
-class _PoisonedTask(Stage1Task):
+class _PoisonedTask(TinyTask):
     def train_dataset(self):
         return _Poisoned(super().train_dataset(), nan_at=(1,), broken_at=(3,))
 
@@ -101,7 +133,7 @@ def test_bad_samples_are_skipped_and_reported(tmp_path):
 
 
 def test_too_many_bad_samples_stop_with_an_error(tmp_path):
-    class AllBroken(Stage1Task):
+    class AllBroken(TinyTask):
         def train_dataset(self):
             base = super().train_dataset()
             return _Poisoned(base, broken_at=range(len(base)))
@@ -112,7 +144,7 @@ def test_too_many_bad_samples_stop_with_an_error(tmp_path):
 
 
 def test_non_finite_steps_are_skipped_counted_and_bounded(tmp_path):
-    class NanPredict(Stage1Task):
+    class NanPredict(TinyTask):
         calls = 0
 
         def predict(self, model, batch):
@@ -126,7 +158,7 @@ def test_non_finite_steps_are_skipped_counted_and_bounded(tmp_path):
     assert all(math.isfinite(x) for i, x in enumerate(result.losses) if i != 1)
     assert metric_series(tmp_path / "a", "train", "bad_steps")[-1][1] == 1
 
-    class AlwaysNan(Stage1Task):
+    class AlwaysNan(TinyTask):
         def predict(self, model, batch):
             return super().predict(model, batch) * float("nan")
 
@@ -140,7 +172,7 @@ def test_non_finite_steps_are_skipped_counted_and_bounded(tmp_path):
 def test_loss_modes_run(tmp_path, mode):
     cfg = _cfg("trainer.epochs=1", "trainer.max_steps=2", f"augment.loss_mode={mode}", "augment.strategy=hmirror",
                "augment.weights={hmirror: 0.5}")
-    result = train(cfg, run_dir=tmp_path)
+    result = tiny_train(cfg, run_dir=tmp_path)
     assert result.step == 2 and all(math.isfinite(x) for x in result.losses)
     records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     logged = set([r for r in records if r["split"] == "train"][-1])
@@ -184,11 +216,12 @@ def test_cli_train_and_resume(tmp_path, capsys):
     from cuvo.cli.main import main
 
     run = tmp_path / "run"
-    args = ["train", "--config", str(SMOKE1), "--run-dir", str(run), *TINY, "trainer.max_steps=2"]
+    args = ["train", "--config", str(SMOKE1), "--run-dir", str(run), *TINY, "trainer.batch_size=2",
+            "data.val.pairs=2", "trainer.max_steps=1"]
     assert main(args) == 0
     assert "final checkpoint" in capsys.readouterr().out
-    assert main(["train", "--resume", str(run), "trainer.max_steps=3"]) == 0
-    assert load_checkpoint(run).step == 3
+    assert main(["train", "--resume", str(run), "trainer.max_steps=2"]) == 0
+    assert load_checkpoint(run).step == 2
 
 
 def test_stage2_pose_init_from_stage1_checkpoint_and_tartanvo_file(tmp_path):

@@ -216,7 +216,9 @@ class TrainerConfig:
     val_every: int = 1000
     """Validate every N steps (and at the end); 0 = only at the end of each epoch."""
     ckpt_every: int = 1000
-    """Write a checkpoint every N steps (and at the end of each epoch and of the run); 0 = only those."""
+    """Write a checkpoint every N steps (0 = none by step count); the run's end always writes one."""
+    ckpt_epochs: int = 1
+    """Also write a checkpoint at the end of every N-th epoch (0 = never at epoch ends)."""
     keep_checkpoints: int = 2
     """Checkpoints kept (the newest and the previous good one by default); 0 keeps all."""
     max_bad_steps: int = 20

@@ -103,3 +103,40 @@ def pretrain_flow(model, config: FlowPretrainConfig, log=print) -> dict:
     epe_after = evaluate_epe(model, *val)
     return {"epe_before": epe_before, "epe_after": epe_after, "steps": done, "seconds": time.time() - start,
             "train_pairs": len(train[0]), "val_pairs": len(val[0])}
+
+
+def main(argv=None) -> int:
+    """`python -m cuvo.train.flow_pretrain --out FILE [--size HxW] [--steps N] [--budget-s S] [--seed S]`."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from safetensors.torch import save_file
+
+    from cuvo.models.flow.searaft import build_searaft
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="output .safetensors (SEA-RAFT-S state dict, official names)")
+    parser.add_argument("--size", default="224x320", help="HxW of the training pairs")
+    parser.add_argument("--steps", type=int, default=FlowPretrainConfig.steps)
+    parser.add_argument("--batch-size", type=int, default=FlowPretrainConfig.batch_size)
+    parser.add_argument("--train-sequences", type=int, default=FlowPretrainConfig.train_sequences)
+    parser.add_argument("--budget-s", type=float, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    height, width = (int(v) for v in args.size.lower().split("x"))
+    config = FlowPretrainConfig(size=(height, width), steps=args.steps, batch_size=args.batch_size,
+                                train_sequences=args.train_sequences, seed=args.seed, time_budget_s=args.budget_s)
+    torch.manual_seed(args.seed)
+    model = build_searaft("S")
+    result = pretrain_flow(model, config, log=lambda m: print(m, flush=True))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().clone().contiguous() for k, v in model.state_dict().items()}  # clone: bn3 aliases downsample.1
+    save_file(state, str(out), metadata={"cuvo_flow_pretrain": json.dumps({**vars(args), **result})})
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import sys
 import time
@@ -37,7 +36,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from cuvo.data.loading import WorkerInit, derive_seed, seed_everything
+from cuvo.data.loading import WorkerInit, seed_everything
 from cuvo.errors import UserError
 from cuvo.losses import analogous_loss, pose_loss
 from cuvo.train import checkpoint as ckpt_io
@@ -427,7 +426,8 @@ class Trainer:
                     if val_now and step < total_steps:
                         validate()
                     stop_now = any_rank(stopper.received is not None, info, self._flag_device())
-                    ckpt_now = (cfg.trainer.ckpt_every > 0 and step % cfg.trainer.ckpt_every == 0) or end_of_epoch
+                    ckpt_now = (cfg.trainer.ckpt_every > 0 and step % cfg.trainer.ckpt_every == 0) or \
+                        (end_of_epoch and cfg.trainer.ckpt_epochs > 0 and epoch % cfg.trainer.ckpt_epochs == 0)
                     if step >= total_steps:
                         stop_reason = "max_steps" if epoch < cfg.trainer.epochs else "completed"
                         break
@@ -607,11 +607,3 @@ def _gather_rng(info: DistInfo) -> dict[str, Any]:
     dist.gather_object(state, gathered, dst=0)
     return {str(r): s for r, s in enumerate(gathered)} if info.is_main else {}
 
-
-def worker_seed(seed: int, epoch: int, rank: int, worker: int) -> int:
-    """The seed of one DataLoader worker (re-exported from `cuvo.data.loading.derive_seed`)."""
-    return derive_seed(seed, epoch, rank, worker)
-
-
-def env_flag(name: str) -> bool:
-    return os.environ.get(name, "").strip().lower() in ("1", "true", "yes", "on")

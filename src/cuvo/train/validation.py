@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
@@ -145,9 +144,10 @@ def evaluate_pose_net(checkpoint, held_out, batch_size: int = 64, device: str = 
         net = checkpoint
         network_size = network_size or (448, 640)
     else:
+        from pathlib import Path
+
         from cuvo.train.checkpoint import load_checkpoint, resolve_checkpoint
         from cuvo.train.config import config_from_yaml_text
-        from pathlib import Path
 
         path = Path(checkpoint)
         if path.is_file():
@@ -174,6 +174,3 @@ def evaluate_pose_net(checkpoint, held_out, batch_size: int = 64, device: str = 
 
     return evaluate_pairs(predict, batched(items, batch_size), **loss_kw)
 
-
-def finite_or_nan(x: float) -> float:
-    return x if math.isfinite(x) else float("nan")

@@ -24,6 +24,8 @@ def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d) -> torch.Ten
         return norm(conv(x))
     scale = norm.weight * torch.rsqrt(norm.running_var + norm.eps)
     weight = conv.weight * scale.view(-1, 1, 1, 1)
+    if x.is_contiguous(memory_format=torch.channels_last):
+        weight = weight.contiguous(memory_format=torch.channels_last)  # same layout as the activations
     bias = (conv.bias - norm.running_mean) * scale + norm.bias
     return F.conv2d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups)
 
