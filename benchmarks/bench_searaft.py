@@ -47,6 +47,9 @@ def parse_args(argv=None):
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 8], help="CUDA FPS/memory batch sizes")
     parser.add_argument("--amp", choices=["none", "bf16", "fp16"], default="none", help="CUDA autocast dtype")
     parser.add_argument("--channels-last", action="store_true", help="channels-last weights and inputs")
+    parser.add_argument("--clock", choices=["wall", "process"], default="wall",
+                        help="process = CPU time of this process (only meaningful with --threads 1): on a shared "
+                             "machine it leaves out the time other processes hold the core")
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     return parser.parse_args(argv)
@@ -57,12 +60,12 @@ def synchronize(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def timed(fn, device) -> float:
+def timed(fn, device, clock=time.perf_counter) -> float:
     synchronize(device)
-    start = time.perf_counter()
+    start = clock()
     fn()
     synchronize(device)
-    return time.perf_counter() - start
+    return clock() - start
 
 
 def frames_for(count: int, batch: int, height: int, width: int, device, memory_format) -> list[torch.Tensor]:
@@ -95,6 +98,9 @@ def main(argv=None) -> dict:
         raise SystemExit("--device cuda: no CUDA device is available on this machine")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
+    if args.clock == "process" and (device.type != "cpu" or torch.get_num_threads() != 1):
+        raise SystemExit("--clock process needs --device cpu --threads 1")
+    clock = time.process_time if args.clock == "process" else time.perf_counter
     memory_format = torch.channels_last if args.channels_last else None
     model = SEARAFT(args.variant).eval().to(device)
     if memory_format is not None:
@@ -112,6 +118,7 @@ def main(argv=None) -> dict:
         "torch": torch.__version__,
         "channels_last": bool(args.channels_last),
         "amp": args.amp,
+        "clock": args.clock,
     }
     frames = frames_for(max(args.seq_frames, 2), 1, args.height, args.width, device, memory_format)
     image1, image2 = frames[0], frames[1]
@@ -123,20 +130,20 @@ def main(argv=None) -> dict:
         peak_dtype = amp_dtype if amp_dtype is not None else torch.float32
 
         def quick_peak() -> float:
-            return measure_matmul_peak_gflops(dtype=peak_dtype, device=device, sizes=(2048,), repeats=3)
+            return measure_matmul_peak_gflops(dtype=peak_dtype, device=device, sizes=(2048,), repeats=3, clock=clock)
 
         with autocast():
             model(image1, image2, iters=args.iters)  # warm-up
             peaks, pair_times, sequence_times = [quick_peak()], [], []
             for _ in range(args.repeats):  # interleaved, so that load from other processes hits all alike
-                pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device))
+                pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device, clock))
                 if args.seq_frames >= 2:
                     sequence_times.append(
-                        timed(lambda: sequence_flows(model, frames, iters=args.iters), device)
+                        timed(lambda: sequence_flows(model, frames, iters=args.iters), device, clock)
                         / (args.seq_frames - 1)
                     )
                 peaks.append(quick_peak())
-        peaks.append(measure_matmul_peak_gflops(dtype=peak_dtype, device=device))
+        peaks.append(measure_matmul_peak_gflops(dtype=peak_dtype, device=device, clock=clock))
 
         peak = max(peaks)
         pair_time = min(pair_times)
@@ -183,7 +190,8 @@ def main(argv=None) -> dict:
 
 def report(r: dict) -> None:
     print(f"SEA-RAFT-{r['variant']} {r['size'][0]}x{r['size'][1]}, {r['iters']} iterations, {r['device']}, "
-          f"{r['threads']} threads, torch {r['torch']}, channels_last={r['channels_last']}, amp={r['amp']}")
+          f"{r['threads']} threads, torch {r['torch']}, channels_last={r['channels_last']}, amp={r['amp']}, "
+          f"clock={r['clock']}")
     print(f"  FLOPs per pair          {r['gflops_per_pair']:8.1f} G  "
           + ", ".join(f"{k} {v:.1f}" for k, v in r["gflops_per_module"].items()))
     print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (best of "

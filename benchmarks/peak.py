@@ -21,6 +21,7 @@ def measure_matmul_peak_gflops(
     repeats: int = 5,
     device: str | torch.device = "cpu",
     min_seconds: float = 0.05,
+    clock=time.perf_counter,
 ) -> float:
     """Best GFLOP/s of square matmuls of the given sizes on `device`.
 
@@ -28,6 +29,8 @@ def measure_matmul_peak_gflops(
         dtype: element type (float32 by default; bfloat16/float16 measure the low-precision peak).
         threads: intra-op threads for the measurement (CPU; restored afterwards); default the current setting.
         sizes: matrix sides tried; repeats: timed runs per size (each runs the matmul until `min_seconds`).
+        clock: `time.perf_counter` (wall time, default) or `time.process_time` (CPU time of this process:
+            with one thread on a shared machine it leaves out the time other processes hold the core).
     """
     device = torch.device(device)
     previous_threads = torch.get_num_threads()
@@ -42,12 +45,12 @@ def measure_matmul_peak_gflops(
             torch.matmul(a, b, out=out)  # warm-up
             _sync(device)
             for _ in range(repeats):
-                calls, start = 0, time.perf_counter()
+                calls, start = 0, clock()
                 while True:
                     torch.matmul(a, b, out=out)
                     calls += 1
                     _sync(device)
-                    elapsed = time.perf_counter() - start
+                    elapsed = clock() - start
                     if elapsed >= min_seconds:
                         break
                 best = max(best, 2.0 * n**3 * calls / elapsed / 1e9)

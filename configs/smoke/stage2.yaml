@@ -1,18 +1,18 @@
 # Smoke run of stage 2 (about a minute on a 2-core CPU): the full CUVO (random SEA-RAFT-S, 1 refinement
-# iteration, frozen) fitting the two pairs of a rendered synthetic sequence for 6 steps, with the analogous
+# iteration, frozen) fitting one pair of a rendered synthetic sequence for 6 steps, with the analogous
 # loss over the original pairs and their horizontal mirrors (image level). Frames are rendered at 144x272 and
 # resized to 288x544, the smallest size whose 1/4 (72x136) the FC heads take and that the +U branch's 8x8
 # patches divide.
 # Without released SEA-RAFT weights the flow is meaningless: this checks the machinery (and that the pose
 # network fits its few training pairs), not accuracy. A real run sets model.flow_weights.
-description: "smoke: stage 2 (full CUVO, random frozen SEA-RAFT, iters 1) fitting 2 synthetic pairs, ~1 min on CPU"
+description: "smoke: stage 2 (full CUVO, random frozen SEA-RAFT, iters 1) fitting 1 synthetic pair, ~1 min on CPU"
 schema_version: 1
 name: smoke_stage2
 stage: 2
 seed: 0
 output_dir: runs
 data:
-  train: {source: synthetic_sequences, size: [144, 272], seed: 5, sequence_length: 3, motion: handheld}
+  train: {source: synthetic_sequences, size: [144, 272], seed: 5, sequence_length: 2, motion: handheld}
   val: {source: synthetic_sequences, size: [144, 272], seed: 900, sequence_length: 2, motion: handheld}
   val_sequences: {source: synthetic_sequences, size: [144, 272], seed: 901, sequence_length: 3, motion: handheld}
   val_sequence_count: 1
@@ -29,16 +29,16 @@ augment:
   loss_mode: analogous
   weights: {}                # λ = 1 for every view
 optim:
-  lr: 3.0e-4
+  lr: 1.0e-4
   milestones: [100]
   grad_clip: 10.0
 trainer:
   epochs: 6
-  batch_size: 2
+  batch_size: 1
   log_every: 1
   val_every: 1000      # validate at the start and the end only
   ckpt_every: 3
   ckpt_epochs: 0
 validation:
-  batch_size: 4
+  batch_size: 2
   ate: true
