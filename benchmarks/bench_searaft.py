@@ -8,7 +8,8 @@ Reported:
 - FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (convolutions, matmuls; 2 per MAC);
 - time per pair (best of `--repeats`) and achieved GFLOP/s as a fraction of `measure_matmul_peak_gflops`
   (measured between the runs; the highest value is used, so the fraction is a lower bound);
-- sequence mode: time per produced flow over `--seq-frames` frames, as a fraction of the pairwise time;
+- sequence mode (`StreamingFlow`): time per new frame in steady state (one feature-encoder pass plus one
+  pair's refinement) and time per produced flow over `--seq-frames` frames, each against the pairwise time;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
 The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
@@ -31,7 +32,7 @@ from torch.utils.flop_counter import FlopCounterMode
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from peak import measure_matmul_peak_gflops  # noqa: E402
 
-from cuvo.models.flow import SEARAFT, sequence_flows  # noqa: E402
+from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -73,6 +74,16 @@ def frames_for(count: int, batch: int, height: int, width: int, device, memory_f
     generator = torch.Generator().manual_seed(0)
     frames = torch.rand(count, batch, 3, height, width, generator=generator) * 255
     return [f.to(device).contiguous(memory_format=memory_format or torch.contiguous_format) for f in frames]
+
+
+def time_sequence(model, frames, iters, device, clock) -> dict:
+    """Sequence mode through `StreamingFlow`: `per_frame` = time of each push after the first (one feature
+    pass + one pair refinement: the steady-state cost of a new frame); `per_flow` = whole run / (N - 1)."""
+    stream = StreamingFlow(model, iters=iters)
+    first = timed(lambda: stream.push(frames[0]), device, clock)
+    rest = sum(timed(lambda frame=frame: stream.push(frame), device, clock) for frame in frames[1:])
+    flows = len(frames) - 1
+    return {"per_frame": rest / flows, "per_flow": (first + rest) / flows}
 
 
 def count_flops(model, image1, image2, iters) -> tuple[int, dict]:
@@ -138,10 +149,7 @@ def main(argv=None) -> dict:
             for _ in range(args.repeats):  # interleaved, so that load from other processes hits all alike
                 pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device, clock))
                 if args.seq_frames >= 2:
-                    sequence_times.append(
-                        timed(lambda: sequence_flows(model, frames, iters=args.iters), device, clock)
-                        / (args.seq_frames - 1)
-                    )
+                    sequence_times.append(time_sequence(model, frames, args.iters, device, clock))
                 peaks.append(quick_peak())
         peaks.append(measure_matmul_peak_gflops(dtype=peak_dtype, device=device, clock=clock))
 
@@ -156,12 +164,15 @@ def main(argv=None) -> dict:
             fraction_of_peak=flops / pair_time / 1e9 / peak,
         )
         if sequence_times:
-            per_flow = min(sequence_times)
+            per_frame = min(t["per_frame"] for t in sequence_times)
+            per_flow = min(t["per_flow"] for t in sequence_times)
             results.update(
                 sequence_frames=args.seq_frames,
+                sequence_seconds_per_frame=per_frame,
                 sequence_seconds_per_flow=per_flow,
                 sequence_seconds_all=sequence_times,
-                sequence_vs_pairwise=per_flow / pair_time,
+                sequence_vs_pairwise=per_frame / pair_time,
+                sequence_per_flow_vs_pairwise=per_flow / pair_time,
             )
 
         if device.type == "cuda":
@@ -198,9 +209,11 @@ def report(r: dict) -> None:
           + ", ".join(f"{p:.0f}" for p in r["peak_gflops_all"]) + ")")
     print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
           f"{100 * r['fraction_of_peak']:.1f} % of peak")
-    if "sequence_seconds_per_flow" in r:
+    if "sequence_seconds_per_frame" in r:
+        print(f"  sequence mode per frame {r['sequence_seconds_per_frame']:8.3f} s   -> "
+              f"{r['sequence_vs_pairwise']:.3f} x pairwise (steady state: one feature pass + one pair)")
         print(f"  sequence mode per flow  {r['sequence_seconds_per_flow']:8.3f} s   -> "
-              f"{r['sequence_vs_pairwise']:.3f} x pairwise ({r['sequence_frames']} frames)")
+              f"{r['sequence_per_flow_vs_pairwise']:.3f} x pairwise ({r['sequence_frames']} frames, first included)")
     for name, c in r.get("cuda", {}).items():
         print(f"  {name:22s}  {c['fps_pairs']:8.1f} pairs/s, peak memory {c['peak_memory_gib']:.2f} GiB")
 

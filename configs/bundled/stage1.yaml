@@ -1,0 +1,47 @@
+# Stage 1 of the bundled CPU model (cuvo_synthetic): the pose network (baseline variant, TartanVO widths x 0.5)
+# on synthetic ground-truth flow at 112x160, the bundled model's flow-network input size (network_size), so
+# the pose input is the flow itself (downscale 1). KITTI-like forward/yaw motion (the demo's `driving` style),
+# full analogy augmentation (reversal + h-mirror + rotation) with the analogous loss.
+# Trained by `cuvo train --config configs/bundled/stage1.yaml` (see src/cuvo/weights/bundled/MODEL_CARD.md).
+description: "bundled model stage 1: half-width baseline pose net on synthetic flow at 112x160"
+schema_version: 1
+name: bundled_stage1
+stage: 1
+seed: 0
+output_dir: runs
+data:
+  train: {source: synthetic_flow, pairs: 20000, size: [112, 160], seed: 0, motion: kitti}
+  val: {source: synthetic_flow, pairs: 256, size: [112, 160], seed: 1000003, motion: kitti}
+  val_sequences: {source: synthetic_sequences, size: [112, 160], seed: 77, sequence_length: 16, motion: driving}
+  val_sequence_count: 2
+  num_workers: 1
+  prefetch_factor: 4
+model:
+  pose:
+    use_context: false
+    use_uncertainty: false
+    firstconv_channels: 16
+    stage_channels: [32, 64, 64, 128, 128]
+    decoder_channels: [128, 128, 64, 32, 16]
+  network_size: [112, 160]
+augment:
+  strategy: full
+  loss_mode: analogous
+  weights: {}
+optim:
+  lr: 1.0e-3
+  milestones: [1500, 2500]
+  milestone_unit: step
+  gamma: 0.2
+  grad_clip: 10.0
+trainer:
+  epochs: 1
+  max_steps: 3000
+  batch_size: 32
+  log_every: 50
+  val_every: 500
+  ckpt_every: 250
+  progress: auto
+validation:
+  batch_size: 64
+  ate: true

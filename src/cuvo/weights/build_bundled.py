@@ -1,0 +1,76 @@
+"""Assemble the bundled CPU model from its two trained parts (the command behind the bundled file).
+
+    python -m cuvo.train.flow_pretrain --out runs/bundled/searaft_s_synth.safetensors --size 112x160 ...
+    cuvo train --config configs/bundled/stage1.yaml
+    python -m cuvo.weights.build_bundled --flow runs/bundled/searaft_s_synth.safetensors \
+        --pose runs/bundled_stage1 --out src/cuvo/weights/bundled/cuvo_synthetic.safetensors
+
+The weights are stored in float16 (the file must stay under 40 MB) and loaded back into float32.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from cuvo.models.cuvo import CUVO, CUVOConfig
+from cuvo.models.pose.config import PoseNetConfig
+from cuvo.weights import load_searaft
+from cuvo.weights.bundled import save_cuvo_checkpoint
+from cuvo.weights.safe_load import load_strict, read_tensor_file, sha256_file, unwrap_state_dict
+
+IMAGE_SIZE = (112, 160)
+"""Flow-network input of the bundled model: 1/4 of the paper's 448x640 in each axis, so SEA-RAFT costs 1/16."""
+WIDTH_MULTIPLIER = 0.5
+"""Pose-network widths relative to TartanVO's (see `PoseNetConfig.for_variant`)."""
+
+
+def bundled_config(variant: str = "baseline") -> CUVOConfig:
+    """The CUVO configuration of the bundled model."""
+    pose = PoseNetConfig.for_variant(variant, width_multiplier=WIDTH_MULTIPLIER)
+    return CUVOConfig(variant=variant, flow_variant="S", flow_iters=4, image_size=IMAGE_SIZE, pose=pose)
+
+
+def _pose_state(source: Path) -> dict:
+    path = source / "model.safetensors" if source.is_dir() else source
+    if source.is_dir() and not path.exists():
+        candidates = sorted(source.glob("**/model.safetensors"), key=lambda p: p.stat().st_mtime)
+        if not candidates:
+            raise FileNotFoundError(f"{source}: no model.safetensors in the run folder")
+        path = candidates[-1]
+    state = unwrap_state_dict(read_tensor_file(path))
+    for prefix in ("pose_net.", "module.", "model."):
+        if all(k.startswith(prefix) for k in state):
+            state = {k[len(prefix):]: v for k, v in state.items()}
+    return state
+
+
+def assemble(flow_path: Path, pose_source: Path, variant: str = "baseline") -> CUVO:
+    """CUVO (bundled configuration) with SEA-RAFT from `flow_path` and the pose network from a stage-1 run."""
+    model = CUVO(bundled_config(variant), flow_net=load_searaft(flow_path, variant="S"))
+    load_strict(model.pose_net, _pose_state(pose_source), what="bundled pose network")
+    return model.eval()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="assemble the bundled CUVO weights (float16 safetensors)")
+    parser.add_argument("--flow", type=Path, required=True, help="SEA-RAFT-S weights (flow_pretrain output)")
+    parser.add_argument("--pose", type=Path, required=True, help="stage-1 run folder or pose-network checkpoint")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--variant", default="baseline")
+    parser.add_argument("--metadata", default="{}", help="JSON of extra metadata (training facts)")
+    args = parser.parse_args(argv)
+    model = assemble(args.flow, args.pose, args.variant)
+    model.half()  # storage only: load_cuvo copies into a float32 model
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    save_cuvo_checkpoint(model, args.out, metadata={"training": args.metadata, "dtype": "float16"})
+    size_mb = args.out.stat().st_size / 1e6
+    print(json.dumps({"path": str(args.out), "size_mb": round(size_mb, 2), "sha256": sha256_file(args.out)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
