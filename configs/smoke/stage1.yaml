@@ -34,6 +34,8 @@ optim:
 trainer:
   epochs: 1
   batch_size: 16
+  threads: 1           # 1 torch thread (+ the loader worker on the other core): 2 threads on a busy
+                       # 2-core CPU spin-wait and run 3-5x slower
   log_every: 4
   val_every: 16
   ckpt_every: 16

@@ -35,6 +35,7 @@ optim:
 trainer:
   epochs: 6
   batch_size: 1
+  threads: 1           # 2 torch threads on a busy 2-core CPU spin-wait and run 3-5x slower
   log_every: 1
   val_every: 1000      # validate at the start and the end only
   ckpt_every: 3

@@ -19,10 +19,10 @@ LEARN = [
     "data.train.pairs=20000", "data.train.motion=kitti", "data.val.motion=kitti", "data.val.pairs=128",
     "data.val_sequences=null", "data.num_workers=1", "augment.strategy=none",
     "trainer.batch_size=16", "trainer.epochs=100", "trainer.max_steps=STEPS", "trainer.val_every=50",
-    "trainer.ckpt_every=0", "trainer.tensorboard=false", "trainer.progress=off", "trainer.log_every=10", "trainer.threads=2",
+    "trainer.ckpt_every=0", "trainer.tensorboard=false", "trainer.progress=off", "trainer.log_every=10", "trainer.threads=1",
     "optim.lr=5e-4", "optim.milestones=[100000]", "optim.milestone_unit=step",
 ]
-STEPS = 320
+STEPS = 300
 
 
 @pytest.mark.slow

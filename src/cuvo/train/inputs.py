@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from cuvo.data.sample import PairSample
 from cuvo.errors import UserError
 from cuvo.models.pose.encoding import motion_to_encoding
-from cuvo.models.pose.inputs import DOWNSCALE, FLOW_SCALE, NETWORK_SIZE, intrinsics_layer
+from cuvo.models.pose.inputs import DOWNSCALE, FLOW_SCALE, NETWORK_SIZE, intrinsics_layer, pose_downscale
 
 
 def scale_intrinsics(intrinsics: torch.Tensor, sx: float, sy: float) -> torch.Tensor:
@@ -33,6 +33,15 @@ def scale_intrinsics(intrinsics: torch.Tensor, sx: float, sy: float) -> torch.Te
     return k
 
 
+def network_downscale(network_size) -> int:
+    """Flow-network size -> pose-input downscale: d when `network_size` is 112x160 times an integer d (448x640 -> 4,
+    the bundled model's 112x160 -> 1), else TartanVO's 4 (other sizes keep the old 1/4 rule)."""
+    try:
+        return pose_downscale(tuple(network_size))
+    except UserError:
+        return DOWNSCALE
+
+
 def pose_inputs_from_flow(flow: torch.Tensor, intrinsics: torch.Tensor, network_size=NETWORK_SIZE,
                           layer: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(B,2,H,W) flow in pixels of its own grid, (B,4) intrinsics of that grid -> (flow input (B,2,h,w) × 0.05,
@@ -42,7 +51,8 @@ def pose_inputs_from_flow(flow: torch.Tensor, intrinsics: torch.Tensor, network_
         raise UserError(f"flow must be (B,2,H,W), got {tuple(flow.shape)}")
     H, W = flow.shape[-2:]
     Hn, Wn = network_size
-    h, w = Hn // DOWNSCALE, Wn // DOWNSCALE
+    downscale = network_downscale(network_size)
+    h, w = Hn // downscale, Wn // downscale
     sx, sy = Wn / W, Hn / H
     if (H, W) != (h, w):
         small = F.interpolate(flow, size=(h, w), mode="bilinear", align_corners=False, antialias=False)
@@ -52,7 +62,7 @@ def pose_inputs_from_flow(flow: torch.Tensor, intrinsics: torch.Tensor, network_
     flow_in = small * scale * FLOW_SCALE
     if layer is None:
         k_net = scale_intrinsics(intrinsics.to(torch.float64), sx, sy)
-        layer = intrinsics_layer(k_net, (Hn, Wn), DOWNSCALE, dtype=flow_in.dtype)
+        layer = intrinsics_layer(k_net, (Hn, Wn), downscale, dtype=flow_in.dtype)
     elif tuple(layer.shape[-2:]) != (h, w):
         raise UserError(f"the sample's intrinsics_layer is {tuple(layer.shape[-2:])}, the pose input is {(h, w)}")
     return flow_in, layer.to(device=flow_in.device, dtype=flow_in.dtype)

@@ -55,10 +55,11 @@ class Stage1Task(Task):
     def views_fn(self):
         resize_to = None
         if self.cfg.augment.resolution == "pose":
-            from cuvo.models.pose.inputs import DOWNSCALE
+            from cuvo.train.inputs import network_downscale
 
             H, W = self.cfg.model.network_size
-            resize_to = (H // DOWNSCALE, W // DOWNSCALE)
+            downscale = network_downscale((H, W))
+            resize_to = (H // downscale, W // downscale)
         return make_views_fn(self.cfg.augment, resize_to)
 
     def train_dataset(self):
