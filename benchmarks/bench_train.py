@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         h, w = (int(v) for v in args.stage2_size.split(","))
         rh, rw = (int(v) for v in args.stage2_render.split(","))
         results.append(_run(2, [f"trainer.batch_size={args.stage2_batch}", f"augment.strategy={args.stage2_strategy}",
-                                f"data.train.size=[{rh},{rw}]", f"model.stage2_size=[{h},{w}]",
+                                f"data.train.size=[{rh},{rw}]", f"model.cuvo.image_size=[{h},{w}]",
                                 f"data.train.sequence_length={args.stage2_batch * args.stage2_steps + 1}",
                                 "data.val.sequence_length=2", f"data.val.size=[{rh},{rw}]",
                                 f"model.cuvo.flow_iters={args.stage2_iters}", f"data.num_workers={args.workers}",

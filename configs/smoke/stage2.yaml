@@ -1,8 +1,7 @@
 # Smoke run of stage 2 (about a minute on a 2-core CPU): the full CUVO (random SEA-RAFT-S, 1 refinement
 # iteration, frozen) fitting one pair of a rendered synthetic sequence for 6 steps, with the analogous
-# loss over the original pairs and their horizontal mirrors (image level). Frames are rendered at 144x272 and
-# resized to 288x544, the smallest size whose 1/4 (72x136) the FC heads take and that the +U branch's 8x8
-# patches divide.
+# loss over the original pair and its horizontal mirror (image level). Frames are rendered at 224x320, the
+# flow-network size of this run (model.cuvo.image_size; d = 2, so the pose input is still 112x160).
 # Without released SEA-RAFT weights the flow is meaningless: this checks the machinery (and that the pose
 # network fits its few training pairs), not accuracy. A real run sets model.flow_weights.
 description: "smoke: stage 2 (full CUVO, random frozen SEA-RAFT, iters 1) fitting 1 synthetic pair, ~1 min on CPU"
@@ -12,16 +11,15 @@ stage: 2
 seed: 0
 output_dir: runs
 data:
-  train: {source: synthetic_sequences, size: [144, 272], seed: 5, sequence_length: 2, motion: handheld}
-  val: {source: synthetic_sequences, size: [144, 272], seed: 900, sequence_length: 2, motion: handheld}
-  val_sequences: {source: synthetic_sequences, size: [144, 272], seed: 901, sequence_length: 3, motion: handheld}
+  train: {source: synthetic_sequences, size: [224, 320], seed: 5, sequence_length: 2, motion: handheld}
+  val: {source: synthetic_sequences, size: [224, 320], seed: 900, sequence_length: 2, motion: handheld}
+  val_sequences: {source: synthetic_sequences, size: [224, 320], seed: 901, sequence_length: 3, motion: handheld}
   val_sequence_count: 1
   num_workers: 0
 model:
-  cuvo: {variant: full, flow_variant: S, flow_iters: 1}
+  cuvo: {variant: full, flow_variant: S, flow_iters: 1, image_size: [224, 320]}
   flow_weights: null
   network_size: [448, 640]
-  stage2_size: [288, 544]
 init:
   checkpoint: null
 augment:

@@ -112,10 +112,20 @@ class ModelConfig:
     """Stage 2: SEA-RAFT weights file (official `.pth` or HF `model.safetensors`); null = random SEA-RAFT
     (only for smoke tests: a real run needs the released weights)."""
     network_size: tuple[int, int] = (448, 640)
-    """(H, W) the flow network sees; the pose input is a quarter of it (112x160)."""
+    """Stage 1: (H, W) of the flow-network input the flow is declared at; the pose input is the 112x160 that
+    divides it (448x640 / 4, the paper; 112x160 / 1 for a 112x160 network). Stage 2 uses `cuvo.image_size`."""
     stage2_size: tuple[int, int] | None = None
-    """Stage 2: (H, W) the images are resized to before CUVO (null = `network_size`). Smoke runs use smaller
-    images (H/4 in 65..128 and W/4 in 129..192 for the FC heads, multiples of 32 for +U)."""
+    """Stage 2: (H, W) of the images CUVO sees = `cuvo.image_size` (null = take it from there; the resolved config
+    holds it). The pose input is 112x160, so the size is 112x160 times an integer d (448x640: d = 4; smoke runs
+    use 224x320, d = 2)."""
+
+    def __post_init__(self):
+        size = tuple(self.cuvo.image_size)
+        if self.stage2_size is None:
+            self.stage2_size = size
+        elif tuple(self.stage2_size) != size:
+            raise ConfigError(f"model.stage2_size {list(self.stage2_size)} differs from model.cuvo.image_size "
+                              f"{list(size)}: CUVO runs at the size it is built for; set model.cuvo.image_size")
 
 
 @dataclass
@@ -449,8 +459,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
 
 def dump_yaml(cfg: TrainConfig) -> str:
     """The resolved config as plain YAML (what every run saves). `model.cuvo.pose` leaves out the +C/+U
-    switches, which `model.cuvo.variant` implies."""
+    switches, which `model.cuvo.variant` implies, and `model.stage2_size`, which `model.cuvo.image_size` gives."""
     data = to_dict(cfg)
+    data["model"].pop("stage2_size", None)  # = model.cuvo.image_size, filled in again on loading
     pose = data["model"]["cuvo"].get("pose")
     if isinstance(pose, dict):
         for name in _SWITCHES:

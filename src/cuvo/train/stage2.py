@@ -13,8 +13,8 @@ analogy augmentation and the analogous loss.
 - Views are image-level: the augmentation transforms the two images (and the motion), SEA-RAFT computes the
   flow of each view (in one batched forward with the original), and the loss compares each view's prediction
   with its transformed motion.
-- `model.stage2_size` lets smoke runs use smaller images than 448x640 (the pose input must still give the FC
-  heads their 2x3 grid: H/4 in 65..128, W/4 in 129..192).
+- Images are resized to `model.cuvo.image_size` (448x640 in the paper; 112x160 times an integer d, so the pose
+  input stays 112x160): smoke runs use 224x320 (d = 2).
 """
 
 from __future__ import annotations
@@ -59,8 +59,7 @@ class Stage2Task(Task):
 
     @property
     def image_size(self) -> tuple[int, int]:
-        size = self.cfg.model.stage2_size or self.cfg.model.network_size
-        return tuple(size)
+        return tuple(self.cfg.model.cuvo.image_size)
 
     def prepare(self, sample) -> dict[str, torch.Tensor]:
         return stage2_inputs(sample, self.image_size)
