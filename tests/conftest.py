@@ -26,3 +26,15 @@ def pytest_configure(config):
         import torch
 
         torch.set_num_threads(1)
+
+
+@pytest.fixture
+def one_thread():
+    """One torch intra-op thread for the test, restored afterwards (OpenMP barriers cost up to 10x when two
+    test processes share 2 cores)."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

@@ -9,17 +9,9 @@ import pytest
 
 from cuvo.cli.main import main
 
+pytestmark = pytest.mark.usefixtures("one_thread")
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
-    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
-    import torch
 
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 FAST = ["--weights", "random", "--size", "288x544", "--flow-iters", "1", "--no-progress"]
 

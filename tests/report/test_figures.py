@@ -18,17 +18,9 @@ from cuvo.report.figures import (
 from cuvo.trajectory.io import read_kitti
 from cuvo.vo.baselines import constant_velocity_trajectory
 
+pytestmark = pytest.mark.usefixtures("one_thread")
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
-    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
-    import torch
 
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 SIZE = (288, 544)
 

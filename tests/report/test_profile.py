@@ -14,17 +14,9 @@ from cuvo.report.profile import (
     time_call,
 )
 
+pytestmark = pytest.mark.usefixtures("one_thread")
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
-    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
-    import torch
 
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def test_peak_extra_memory_sees_a_large_temporary():

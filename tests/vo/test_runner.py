@@ -18,17 +18,9 @@ from cuvo.vo.runner import (
 )
 from cuvo.vo.writer import RunWriter
 
+pytestmark = pytest.mark.usefixtures("one_thread")
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One intra-op thread: on the shared 2-core machine, 2 threads per test process oversubscribe the cores
-    (pytest -n 2) and OpenMP barriers then cost 10x; restored afterwards."""
-    import torch
 
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 SIZE = (288, 544)  # the smallest 4:7-ish input the full pose network takes (pose input 72x136)
 K = (300.0, 300.0, 279.5, 149.5)

@@ -21,7 +21,8 @@ QUICK = {"frames": 6, "size": (288, 544), "flow_iters": 2}
 
 
 def register(subparsers) -> None:
-    from cuvo.cli.run_cmd import _positive_int, add_model_arguments
+    from cuvo.cli.argtypes import positive_int
+    from cuvo.cli.run_cmd import add_model_arguments
 
     p = subparsers.add_parser(
         "demo",
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", default="cuvo-demo", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 288x544, 2 flow iterations")
-    p.add_argument("--frames", type=_positive_int, default=None, help="number of frames (default 24, quick 6)")
+    p.add_argument("--frames", type=positive_int, default=None, help="number of frames (default 24, quick 6)")
     p.add_argument("--seed", type=int, default=1, help="seed of the synthetic world (default 1)")
     p.add_argument("--style", default="handheld", help="camera motion: driving, handheld, rotation, hover")
     p.add_argument("--moving-objects", type=int, default=1, help="independently moving boxes (default 1)")

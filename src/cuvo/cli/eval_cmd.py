@@ -11,27 +11,8 @@ import json
 import math
 from pathlib import Path
 
+from cuvo.cli.argtypes import finite_float, positive_int
 from cuvo.errors import UserError
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -59,11 +40,11 @@ def register(subparsers) -> None:
                    help="alignment/evaluation protocol (default: sim3 = Umeyama with scale, like evo -as)")
     p.add_argument("--gt-scale", choices=GT_SCALES, default="none",
                    help="per-frame: rescale each estimated step to the ground-truth step length first")
-    p.add_argument("--max-diff", type=_finite_float, default=0.01, metavar="SECONDS",
+    p.add_argument("--max-diff", type=finite_float, default=0.01, metavar="SECONDS",
                    help="max. timestamp difference for association (default 0.01, as evo)")
-    p.add_argument("--offset", type=_finite_float, default=0.0, metavar="SECONDS",
+    p.add_argument("--offset", type=finite_float, default=0.0, metavar="SECONDS",
                    help="time offset added to the estimate's timestamps")
-    p.add_argument("--rpe-delta", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--rpe-delta", type=positive_int, default=None, metavar="N",
                    help="RPE frame delta (default 1; under --protocol tartanvo: TartanVO's all-pairs RPE)")
     p.add_argument("--rpe-angle", choices=RPE_ANGLES, default=None,
                    help="RPE rotation angle: log (evo, default) or trace (arccos, kitti-odom-eval/TUM scripts)")

@@ -6,17 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cuvo.cli.argtypes import nonneg_int
 from cuvo.errors import UserError
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -37,9 +28,9 @@ def register(subparsers) -> None:
     p.add_argument("--weights", default=None, metavar="NAME|PATH", help="profile this checkpoint instead of a random model")
     p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW", help="flow-network input (default 448x640)")
     p.add_argument("--batch", type=int, default=1, help="pairs per forward (default 1; latency is per pair)")
-    p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
-    p.add_argument("--warmup", type=_nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
-    p.add_argument("--repeats", type=_nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
+    p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
+    p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
+    p.add_argument("--repeats", type=nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amp", dest="amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
     amp.add_argument("--no-amp", dest="amp", action="store_false", help="float32")

@@ -11,41 +11,12 @@ import math
 import sys
 from pathlib import Path
 
+from cuvo.cli.argtypes import nonneg_int, positive_float, positive_int
 from cuvo.errors import UserError
 
 DEFAULT_OUT = "cuvo-out"
 OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -68,7 +39,7 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
                    help="official SEA-RAFT weights (.pth or HF model.safetensors) replacing the checkpoint's flow network")
     p.add_argument("--weights-sha256", default=None, metavar="HEX", help="refuse a --weights file with another sha256")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
-    p.add_argument("--threads", type=_positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
+    p.add_argument("--threads", type=positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
     p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
 
 
@@ -116,15 +87,15 @@ def register(subparsers) -> None:
     p.add_argument("--gt", default=None, metavar="FILE", help="ground-truth trajectory (for --scale gt and the plot)")
     p.add_argument("--gt-format", default=None, help="format of --gt (default: guessed)")
     p.add_argument("--root", default=None, metavar="DIR", help="dataset root for DATASET:SEQUENCE inputs")
-    p.add_argument("--fps", type=_positive_float, default=None, help="frame rate of an image folder (t = index / fps)")
+    p.add_argument("--fps", type=positive_float, default=None, help="frame rate of an image folder (t = index / fps)")
     p.add_argument("--timestamps", default=None, metavar="FILE", help="timestamps file of an image folder (one per frame)")
-    p.add_argument("--max-frames", type=_positive_int, default=None, metavar="N", help="stop after N frames")
+    p.add_argument("--max-frames", type=positive_int, default=None, metavar="N", help="stop after N frames")
     p.add_argument("--skip-bad", action="store_true", help="leave out frames that do not decode (default: stop with an error)")
     p.add_argument("--size", type=parse_size, default=None, metavar="HxW",
                    help="network input size (default: the size the weights were trained at, else 448x640, the paper's)")
-    p.add_argument("--batch-size", type=_positive_int, default=None,
+    p.add_argument("--batch-size", type=positive_int, default=None,
                    help="pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA)")
-    p.add_argument("--flow-iters", type=_nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
+    p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
     p.add_argument("--fsync", action="store_true", help="fsync the files after every frame (survives power loss)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
