@@ -18,13 +18,7 @@ def shared_dir() -> Path:
     return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
 
 
-@pytest.fixture(scope="module", autouse=True)
-def single_thread():
-    """One intra-op thread: test workers share two cores, and oversubscribed OpenMP threads run ~10x slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

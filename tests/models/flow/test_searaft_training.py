@@ -13,13 +13,7 @@ from cuvo.models.flow import SEARAFT, endpoint_error, mol_nll, mol_uncertainty, 
 from cuvo.models.flow.finetune import make_optimizer
 
 
-@pytest.fixture(scope="module", autouse=True)
-def single_thread():
-    """One intra-op thread: test workers share two cores, and oversubscribed OpenMP threads run ~10x slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def random_info(batch=2, height=3, width=4, seed=0) -> torch.Tensor:
