@@ -210,6 +210,9 @@ def test_cli_reports_config_errors(tmp_path, capsys):
     assert "bad.yaml" in err and "optim.lr: expected a number" in err
     assert main(["train", "--config", str(SMOKE1), "--print-config"]) == 0
     assert "# Global batch size" in capsys.readouterr().out
+    if not torch.cuda.is_available():
+        assert main(["train", "--config", str(SMOKE1), "--run-dir", str(tmp_path / "gpu"), "--device", "cuda"]) == 1
+        assert "CUDA is not available" in capsys.readouterr().err
 
 
 def test_cli_train_and_resume(tmp_path, capsys):

@@ -1,7 +1,8 @@
 """From a (possibly augmented) training pair to what the network and the loss take.
 
 Stage 1 (ground-truth flow): `stage1_inputs(sample, network_size)` -> the pose network's flow input
-(flow × 0.05 at 1/4 of the network size), the intrinsics layer K^c and the target encoding.
+(flow × 0.05 at the 112x160 pose size: 1/4 of a 448x640 network, 1/d of a 112x160·d one), the intrinsics
+layer K^c and the target encoding.
 
 Samples at the network size (448x640) get exactly `cuvo.data.preprocess.pose_network_input` (bilinear 1/4
 flow × 0.05 and TartanVO's K^c; a preprocessed `intrinsics_layer` is used when the sample carries one). A sample of
