@@ -4,17 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.report.figures import top_view_axes
 
-
-def top_view_axes(positions: np.ndarray) -> tuple[int, int]:
-    """The two world axes to draw in a top view: the two with the largest spread of the ground truth
-    (drops the vertical axis of a ground vehicle: y in KITTI/OpenCV worlds, z in TUM/EuRoC)."""
-    spread = np.ptp(np.asarray(positions), axis=0)
-    keep = np.sort(np.argsort(spread)[1:])
-    return int(keep[0]), int(keep[1])
 
 
 def plot_evaluation(result, path, *, title: str | None = None, dpi: int = 120) -> Path:
@@ -29,7 +22,7 @@ def plot_evaluation(result, path, *, title: str | None = None, dpi: int = 120) -
 
     gt = result.gt_matched
     est = result.est_aligned
-    a, b = top_view_axes(gt.positions)
+    a, b = top_view_axes(gt)  # drops the cameras' down axis (KITTI: y)
     names = "xyz"
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 5))
     ax0.plot(gt.positions[:, a], gt.positions[:, b], "-", color="0.3", lw=1.5, label="ground truth")
