@@ -1,7 +1,8 @@
 # Stage 1 of the bundled CPU model (cuvo_synthetic): the pose network (baseline variant, TartanVO widths x 0.5)
 # on synthetic ground-truth flow at 112x160, the bundled model's flow-network input size (network_size), so
 # the pose input is the flow itself (downscale 1). KITTI-like forward/yaw motion (the demo's `driving` style),
-# full analogy augmentation (reversal + h-mirror + rotation) with the analogous loss.
+# horizontal-mirror analogy augmentation with the analogous loss (the cheapest analogy: 2.3x the cost of no
+# augmentation on this CPU, against 5.3x for the full reversal + mirror + rotation set).
 # Trained by `cuvo train --config configs/bundled/stage1.yaml` (see src/cuvo/weights/bundled/MODEL_CARD.md).
 description: "bundled model stage 1: half-width baseline pose net on synthetic flow at 112x160"
 schema_version: 1
@@ -25,18 +26,18 @@ model:
     decoder_channels: [128, 128, 64, 32, 16]
   network_size: [112, 160]
 augment:
-  strategy: full
+  strategy: hmirror
   loss_mode: analogous
   weights: {}
 optim:
   lr: 1.0e-3
-  milestones: [1500, 2500]
+  milestones: [900, 1300]
   milestone_unit: step
   gamma: 0.2
   grad_clip: 10.0
 trainer:
   epochs: 1
-  max_steps: 3000
+  max_steps: 1500
   batch_size: 32
   log_every: 50
   val_every: 500

@@ -174,8 +174,13 @@ def test_run_on_a_video(kitti, tmp_path, capsys):
 
 
 def test_demo_quick(tmp_path, capsys):
+    """The CI form of the demo on a randomly initialised model of the bundled architecture (112x160)."""
+    from cuvo.weights.build_bundled import bundled_config
+    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+
+    weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
     out = tmp_path / "demo"
-    rc = main(["demo", "--quick", "--frames", "3", "--weights", "random", "--out", str(out), "--no-progress"])
+    rc = main(["demo", "--quick", "--frames", "3", "--weights", str(weights), "--out", str(out), "--no-progress"])
     text = capsys.readouterr().out
     assert rc == 0
     for row in ("CUVO", "constant velocity", "classical (ORB + E)"):
@@ -188,6 +193,7 @@ def test_demo_quick(tmp_path, capsys):
     for name in ("trajectory.png", "uncertainty.png", "uncertainty_series.png"):
         assert (out / name).stat().st_size > 10_000
     assert len(list((out / "sequence" / "image_left").glob("*.png"))) == 3
+    assert "network 112x160" in text and "frames 224x320" in text
 
 
 def test_demo_refuses_without_the_bundled_weights(tmp_path, monkeypatch, capsys):

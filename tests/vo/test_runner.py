@@ -13,6 +13,7 @@ from cuvo.vo.runner import (
     check_network_size,
     parse_intrinsics,
     pose_uncertainty,
+    paper_view,
     prepare_frame,
     unpack_frame,
 )
@@ -69,8 +70,8 @@ def test_sequence_mode_equals_streaming_and_pairwise_forward(model, frames):
     np.testing.assert_allclose(seq.trajectory.timestamps, 0.1 * np.arange(4))
     assert len(seq.pairs) == 3 and seq.frames == 4
     # pair 2 through the model's own forward
-    a, k = prepare_frame(frames[2], K, SIZE)
-    b, _ = prepare_frame(frames[3], K, SIZE)
+    a, k = prepare_frame(frames[2], K, SIZE, paper_view(SIZE))
+    b, _ = prepare_frame(frames[3], K, SIZE, paper_view(SIZE))
     with torch.inference_mode():
         out = model(a[None], b[None], k[None].float())
     np.testing.assert_allclose(out.T_c0_c1[0].double().numpy(), seq.pairs[2].T_c0_c1, atol=1e-5)
@@ -195,7 +196,7 @@ def test_unpack_frame_forms():
 
 def test_network_size_is_checked(model):
     check_network_size(model, (448, 640))
-    for bad, why in (((450, 640), "multiple of 4"), ((224, 320), "pose input"), ((448, 656), "multiple of 32")):
+    for bad, why in (((450, 640), "multiple of 4"), ((224, 320), "pose input"), ((448, 656), "multiples of 32")):
         with pytest.raises(UserError, match=why):
             check_network_size(model, bad)
     with pytest.raises(UserError, match="batch size"):
@@ -214,3 +215,36 @@ def test_pose_uncertainty_is_the_weighted_selected_minimum():
     got = pose_uncertainty(out, 8)
     u_min = torch.cat([u, 2 * u], 1).reshape(1, 6, 2, 8, 2, 8).amin(dim=(3, 5))
     torch.testing.assert_close(got, (w * u_min).flatten(2).sum(-1))
+
+
+def test_paper_view_keeps_the_papers_field_of_view():
+    assert paper_view((448, 640)) == (448, 640) and paper_view((480, 752)) == (480, 752)
+    assert paper_view((112, 160)) == (448, 640) and paper_view((224, 320)) == (448, 640)
+
+
+@pytest.mark.parametrize("shape,size", [((376, 1241), (112, 160)), ((480, 640), (112, 160)), ((300, 400), (224, 320))])
+def test_prepare_frame_with_a_view_moves_the_intrinsics_with_the_pixels(shape, size):
+    """A Gaussian blob at the projection of a 3D point lands, after crop + upscale + resize, at that point's
+    projection under the returned intrinsics (centroid within 0.05 px of the output grid)."""
+    h, w = shape
+    fx, fy, cx, cy = 0.58 * w, 0.6 * w, w / 2 + 4.2, h / 2 - 3.1
+    point = np.array([0.07, -0.05, 1.0])  # near the centre: inside every crop
+    u0, v0 = fx * point[0] / point[2] + cx, fy * point[1] / point[2] + cy
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    sigma = 0.02 * w
+    image = 255 * np.exp(-((uu - u0) ** 2 + (vv - v0) ** 2) / (2 * sigma ** 2))
+    tensor, k = prepare_frame(image.astype(np.float32), (fx, fy, cx, cy), size, paper_view(size))
+    out = tensor[0].double().numpy()
+    assert out.shape == size
+    yy, xx = np.mgrid[0:size[0], 0:size[1]]
+    u1, v1 = (out * xx).sum() / out.sum(), (out * yy).sum() / out.sum()
+    fx1, fy1, cx1, cy1 = k.numpy()
+    assert u1 == pytest.approx(fx1 * point[0] + cx1, abs=0.05)
+    assert v1 == pytest.approx(fy1 * point[1] + cy1, abs=0.05)
+    view = paper_view(size)  # the same field of view as the view window, whatever the output size
+    assert fx1 * view[1] / size[1] == pytest.approx(prepare_frame(image.astype(np.float32), (fx, fy, cx, cy), view)[1][0].item(), rel=1e-9)
+
+
+def test_runner_refuses_a_view_smaller_than_the_network(model):
+    with pytest.raises(UserError, match="crop window 200x300 is smaller"):
+        VORunner(model, K, size=SIZE, view=(200, 300))

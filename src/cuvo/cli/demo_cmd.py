@@ -16,8 +16,10 @@ import time
 
 from cuvo.errors import UserError
 
-FULL = {"frames": 24, "size": (448, 640), "flow_iters": None}
-QUICK = {"frames": 6, "size": (288, 544), "flow_iters": 2}
+FULL = {"frames": 24, "render": (448, 640), "flow_iters": None}
+QUICK = {"frames": 6, "render": (224, 320), "flow_iters": 2}
+"""Rendered frame sizes; the network runs at the size the weights were trained at (the runner crops the paper's
+field of view and resizes, see `cuvo.vo.runner.paper_view`)."""
 
 
 def register(subparsers) -> None:
@@ -32,7 +34,7 @@ def register(subparsers) -> None:
                      "write the trajectory, a plot and an uncertainty figure."),
     )
     p.add_argument("--out", default="cuvo-demo", metavar="DIR", help="output folder (default: %(default)s)")
-    p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 288x544, 2 flow iterations")
+    p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 224x320, 2 flow iterations")
     p.add_argument("--frames", type=positive_int, default=None, help="number of frames (default 24, quick 6)")
     p.add_argument("--seed", type=int, default=1, help="seed of the synthetic world (default 1)")
     p.add_argument("--style", default="handheld", help="camera motion: driving, handheld, rotation, hover")
@@ -62,11 +64,12 @@ def run(args) -> int:
         raise UserError(f"--frames {frames}: the demo needs at least 3 frames")
     out = check_output_dir(args.out)
     model = build_model(args)  # refuses clearly when the bundled weights are missing or altered
-    size = mode["size"]
+    size = tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     check_network_size(model, size)
+    render = mode["render"]
 
-    # 1. the synthetic sequence, rendered at the network size (no crop), written next to the results
-    config = SynthConfig(frames=frames, seed=args.seed, style=args.style, width=size[1], height=size[0],
+    # 1. the synthetic sequence (TartanAir-like 90-degree camera), written next to the results
+    config = SynthConfig(frames=frames, seed=args.seed, style=args.style, width=render[1], height=render[0],
                          moving_objects=args.moving_objects).validate()
     world = build_world(config)
     gt = Trajectory(world.timestamps, world.T_w_c)
@@ -85,8 +88,9 @@ def run(args) -> int:
             yield float(world.timestamps[i]), image
 
     # 2. CUVO, sequence mode, written frame by frame
-    print(f"cuvo demo: {frames} synthetic frames {size[0]}x{size[1]} ({config.style}, seed {config.seed}), "
-          f"weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, device {args.device}")
+    print(f"cuvo demo: {frames} synthetic frames {render[0]}x{render[1]} ({config.style}, seed {config.seed}), "
+          f"network {size[0]}x{size[1]}, weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, "
+          f"device {args.device}")
     runner = VORunner(model, intrinsics=world.intrinsics, scale="unit", device=args.device, size=size,
                       flow_iters=mode["flow_iters"])
     metadata = {"command": "cuvo demo", "dataset": "synthetic", "sequence": f"synthetic_seed{config.seed}",

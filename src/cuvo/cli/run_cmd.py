@@ -92,7 +92,8 @@ def register(subparsers) -> None:
     p.add_argument("--max-frames", type=positive_int, default=None, metavar="N", help="stop after N frames")
     p.add_argument("--skip-bad", action="store_true", help="leave out frames that do not decode (default: stop with an error)")
     p.add_argument("--size", type=parse_size, default=None, metavar="HxW",
-                   help="network input size (default: the size the weights were trained at, else 448x640, the paper's)")
+                   help="network input size (default: the size the weights were trained at; frames are cropped to the "
+                        "paper's 448x640 field of view and resized to it)")
     p.add_argument("--batch-size", type=positive_int, default=None,
                    help="pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA)")
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
@@ -204,7 +205,7 @@ def run(args) -> int:
                         if str(scale_spec).strip().lower() in ("gt", "ground-truth", "gt-scale") else None)
 
     model = build_model(args)
-    size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or (448, 640))
+    size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
                       batch_size=args.batch_size, flow_iters=args.flow_iters)
     metadata = {
@@ -215,6 +216,7 @@ def run(args) -> int:
         "intrinsics": [float(v) for v in sequence.intrinsics],
         "image_size": list(sequence.image_size),
         "network_size": list(runner.size),
+        "view": list(runner.view),
         "scale": scale.describe(),
         "weights": getattr(model, "weights_info", {"source": str(args.weights)}),
         "variant": model.config.variant,

@@ -213,22 +213,36 @@ class CUVO(nn.Module):
         if not isinstance(intrinsics, torch.Tensor) or tuple(intrinsics.shape) != (B, 4):
             shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
             raise UserError(f"CUVO: intrinsics must be ({B},4) fx, fy, cx, cy, got {shape}")
+        self.check_image_size(H, W)
+        iters = self.config.flow_iters if flow_iters is None else flow_iters
+        with torch.no_grad():
+            flow_out = self.flow_net(image0, image1, iters=iters)
+        return self.pose_from_flow(flow_out, intrinsics)
+
+    def check_image_size(self, H: int, W: int) -> None:
+        """Raise `UserError` unless (H, W) images fit this model: multiples of d = `config.downscale`, a 1/d
+        size the FC heads take, and multiples of d·patch for the +U variants."""
+        from cuvo.models.pose.heads import check_pose_input_size
+
         d = self.config.downscale
         size = f"{self.config.image_size[0]}x{self.config.image_size[1]}"
         if H % d or W % d:
             raise UserError(f"CUVO: image size {H}x{W} must be a multiple of {d} (the downscale of image_size {size})")
-        from cuvo.models.flow import mol_uncertainty
-        from cuvo.models.pose.heads import check_pose_input_size
-
         check_pose_input_size(H // d, W // d, self.pose_net.stage_widths["layer5"])
         k = self.pose_net.config.patch_size
         if self.pose_net.config.use_uncertainty and ((H // d) % k or (W // d) % k):
             raise UserError(f"CUVO: the {H // d}x{W // d} pose input of {H}x{W} images does not split "
                             f"into {k}x{k} selection patches (H, W must be multiples of {d * k})")
 
-        iters = self.config.flow_iters if flow_iters is None else flow_iters
+    def pose_from_flow(self, flow_out, intrinsics: torch.Tensor) -> CUVOOutput:
+        """The pose half of `forward` on SEA-RAFT outputs computed elsewhere (the runner's sequence mode reuses
+        each frame's features): `flow_out` a `SEARAFTOutput` with flow (B,2,H,W); intrinsics (B,4) of the
+        (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context."""
+        from cuvo.models.flow import mol_uncertainty
+
+        d = self.config.downscale
+        H, W = flow_out.flow.shape[-2:]
         with torch.no_grad():
-            flow_out = self.flow_net(image0, image1, iters=iters)
             U = mol_uncertainty(flow_out.infos[-1], mode=self.config.uncertainty_mode)
         context = flow_out.hidden if self.config.context_source == "hidden" else flow_out.context
 

@@ -169,16 +169,19 @@ class PairVisuals:
 
 
 def pair_visuals(model, image0, image1, intrinsics, size: tuple[int, int] = (448, 640), layer: str = "firstconv",
-                 channels: int = 3, device: str | torch.device = "cpu") -> PairVisuals:
+                 channels: int = 3, device: str | torch.device = "cpu",
+                 view: tuple[int, int] | None = None) -> PairVisuals:
     """Run one pair (original images + their intrinsics) and collect the Fig. 9 maps.
 
     `layer`: the pose-network module whose output is shown (`firstconv` = the first encoder stage, three
-    3x3 convolutions; `firstconv.0` = its first convolution only).
+    3x3 convolutions; `firstconv.0` = its first convolution only). `view`: the crop window (default
+    `paper_view(size)`, as the runner).
     """
-    from cuvo.vo.runner import prepare_frame
+    from cuvo.vo.runner import paper_view, prepare_frame
 
-    a, k = prepare_frame(image0, intrinsics, size)
-    b, _ = prepare_frame(image1, intrinsics, size)
+    view = paper_view(size) if view is None else view
+    a, k = prepare_frame(image0, intrinsics, size, view)
+    b, _ = prepare_frame(image1, intrinsics, size, view)
     modules = dict(model.pose_net.named_modules())
     if layer not in modules:
         raise UserError(f"pose network has no module {layer!r} (e.g. firstconv, firstconv.0)")

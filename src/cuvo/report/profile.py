@@ -201,7 +201,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `amp` (bf16 autocast) on for CUDA.
     """
     from cuvo.models.summary import model_summary
-    from cuvo.vo.runner import pose_from_flow, resolve_device
+    from cuvo.vo.runner import resolve_device
 
     device = resolve_device(device)
     if batch < 1:
@@ -242,7 +242,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
 
     def run_pose():
         with torch.inference_mode(), autocast():
-            pose_from_flow(model, flow_out, intrinsics, (H, W))
+            model.pose_from_flow(flow_out, intrinsics)
 
     def run_total():
         with torch.inference_mode(), autocast():

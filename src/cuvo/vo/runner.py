@@ -11,9 +11,9 @@
     result = runner.run(frames, writer=RunWriter("out/"))   # frames yields (timestamp, image)
     result.trajectory                               # cuvo.trajectory.Trajectory
 
-Per frame the runner centre-crops the image to the network size (448x640 by default; an image smaller than
-that is upscaled first, TartanVO's `CropCenter`), updating the intrinsics the same way, then runs SEA-RAFT and
-the pose network and integrates `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
+Per frame the runner centre-crops the image to the network size (the model's `config.image_size` by default,
+448x640 in the paper; an image smaller than that is upscaled first, TartanVO's `CropCenter`), updating the
+intrinsics the same way, then runs SEA-RAFT and the pose network and integrates `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
 Sequence mode (`run`) computes each frame's SEA-RAFT feature-encoder output once and reuses it as the
 second image of one pair and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go
@@ -90,30 +90,55 @@ def crop_geometry(height: int, width: int, size: tuple[int, int]) -> tuple[int, 
     return center_crop_size(height, width, size)
 
 
-def prepare_frame(image, intrinsics, size: tuple[int, int] = NETWORK_SIZE) -> tuple[torch.Tensor, torch.Tensor]:
+def paper_view(size: tuple[int, int]) -> tuple[int, int]:
+    """The crop window for a network size: `size` itself when its height is at least the paper's 448, else
+    `size` scaled up to height 448 (112x160 -> 448x640). A frame is centre-cropped to this window and then
+    resized to `size`, so a small model sees the field of view TartanVO's 448x640 `CropCenter` gives."""
+    H, W = size
+    if H >= NETWORK_SIZE[0]:
+        return (H, W)
+    factor = NETWORK_SIZE[0] / H
+    return (NETWORK_SIZE[0], int(round(W * factor)))
+
+
+def prepare_frame(image, intrinsics, size: tuple[int, int] = NETWORK_SIZE,
+                  view: tuple[int, int] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """One frame at the network size.
 
     Args:
         image: see `image_to_rgb_array`.
         intrinsics: `fx, fy, cx, cy` of `image` (pixel centres at integer coordinates).
         size: (H, W) of the network input.
+        view: (H, W) crop window (default `size`); when it differs from `size` the crop is then resized to
+            `size` (cv2 `INTER_AREA` when shrinking).
 
     Returns:
-        (3,H,W) float32 RGB in [0,255] and (4,) float64 intrinsics of that crop. An image smaller than `size`
-        in either direction is upscaled (bilinear) by the smallest factor that covers `size`, then the centre
-        is cut; the intrinsics follow (`f' = f·s`, `c' = (c + 0.5)·s − 0.5 − offset`).
+        (3,H,W) float32 RGB in [0,255] and (4,) float64 intrinsics of that crop. An image smaller than `view`
+        in either direction is upscaled (bilinear) by the smallest factor that covers `view`, then the centre
+        is cut (TartanVO's `CropCenter`); every resize moves the intrinsics as `f' = f·s`,
+        `c' = (c + 0.5)·s − 0.5` (and the crop subtracts its offset).
     """
+    view = tuple(size) if view is None else tuple(view)
     array = image_to_rgb_array(image)
     height, width = array.shape[:2]
-    new_h, new_w, top, left = crop_geometry(height, width, size)
+    new_h, new_w, top, left = crop_geometry(height, width, view)
     fx, fy, cx, cy = (float(v) for v in np.asarray(intrinsics, dtype=np.float64).reshape(4))
     if (new_h, new_w) != (height, width):
         array = cv2.resize(array, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
-        sx, sy = new_w / width, new_h / height
-        fx, fy, cx, cy = fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
-    crop = array[top:top + size[0], left:left + size[1]]
+        fx, fy, cx, cy = _scaled_intrinsics((fx, fy, cx, cy), new_w / width, new_h / height)
+    crop = array[top:top + view[0], left:left + view[1]]
+    cx, cy = cx - left, cy - top
+    if view != tuple(size):
+        shrink = size[0] < view[0] and size[1] < view[1]
+        crop = cv2.resize(crop, (size[1], size[0]), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+        fx, fy, cx, cy = _scaled_intrinsics((fx, fy, cx, cy), size[1] / view[1], size[0] / view[0])
     tensor = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))
-    return tensor, torch.tensor([fx, fy, cx - left, cy - top], dtype=torch.float64)
+    return tensor, torch.tensor([fx, fy, cx, cy], dtype=torch.float64)
+
+
+def _scaled_intrinsics(intrinsics, sx: float, sy: float) -> tuple[float, float, float, float]:
+    fx, fy, cx, cy = intrinsics
+    return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
 
 
 def unpack_frame(item, index: int) -> tuple[float, object, object]:
@@ -186,39 +211,7 @@ class RunResult:
         return np.array([p.flow_uncertainty for p in self.pairs], dtype=np.float64)
 
 
-# -- the pose part of CUVO on precomputed flow -----------------------------------------------------------
-
-
-def pose_from_flow(model, flow_out, intrinsics: torch.Tensor, image_size: tuple[int, int]):
-    """CUVO's pose network on SEA-RAFT outputs computed elsewhere (sequence mode) -> `CUVOOutput`.
-
-    The same computation as the second half of `CUVO.forward` (U from the last MoL head, flow and K^c at 1/4,
-    C = hidden or context).
-    """
-    from cuvo.models.cuvo import CUVOOutput
-    from cuvo.models.flow import mol_uncertainty
-    from cuvo.models.pose.encoding import encoding_to_motion
-    from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
-
-    config = model.config
-    U = mol_uncertainty(flow_out.infos[-1], mode=config.uncertainty_mode)
-    context = flow_out.hidden if config.context_source == "hidden" else flow_out.context
-    dtype = next(model.pose_net.parameters()).dtype
-    f_in = flow_input(flow_out.flow.to(dtype))
-    k_in = intrinsics_layer(intrinsics, image_size, dtype=dtype).to(f_in.device)
-    pose_cfg = model.pose_net.config
-    pose_out = model.pose_net(
-        f_in, k_in,
-        context=context.to(dtype) if pose_cfg.use_context else None,
-        uncertainty=uncertainty_input(U.to(dtype)) if pose_cfg.use_uncertainty else None,
-    )
-    return CUVOOutput(
-        pose=pose_out.pose, T_c0_c1=encoding_to_motion(pose_out.pose.double()), pose_global=pose_out.pose_global,
-        pose_local=pose_out.pose_local, pixel_pose=pose_out.pixel_pose, uncertainty_T=pose_out.uncertainty_T,
-        uncertainty_R=pose_out.uncertainty_R, patch_weights=pose_out.patch_weights, flow=flow_out.flow,
-        flows=flow_out.flows, infos=flow_out.infos, uncertainty=U, context=context, flow_input=f_in,
-        intrinsics_layer=k_in, pose_output=pose_out,
-    )
+# -- uncertainty -------------------------------------------------------------------------------------
 
 
 def pose_uncertainty(output, patch_size: int) -> torch.Tensor | None:
@@ -244,17 +237,20 @@ class VORunner:
         scale: a `ScalePolicy` or spec (`unit`, `raw`, `fixed:S`, `gt` with `ground_truth`).
         ground_truth: (N,4,4) poses (or a `Trajectory`) for `scale="gt"`.
         device: "cpu", "cuda", "cuda:1", ... (or a torch.device).
-        size: (H, W) of the network input (448x640 in the paper; the pose network needs 260..512 x 516..768, and
-            multiples of 32 for the +U variants).
+        size: (H, W) of the network input; default the model's `config.image_size`, the size it was trained at
+            (448x640 in the paper; a model runs at other sizes with the same 1/d pose-input rule, but flow values
+            then differ from its training).
         batch_size: pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA; see docs/runner.md).
+        view: (H, W) crop window of each frame before it is resized to `size` (default `paper_view(size)`: the
+            field of view of the paper's 448x640 crop; equal to `size` for sizes of height 448 and more).
         flow_iters: SEA-RAFT iterations (default: the model's config).
         amp: bf16 autocast for the networks (default: on for CUDA, off on CPU); geometry stays float64.
         channels_last: NHWC memory format for the convolutions.
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
-                 device: str | torch.device = "cpu", size: tuple[int, int] = NETWORK_SIZE, batch_size: int | None = None,
-                 flow_iters: int | None = None, amp: bool | None = None, channels_last: bool = False):
+                 device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
+                 flow_iters: int | None = None, view: tuple[int, int] | None = None, amp: bool | None = None, channels_last: bool = False):
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
         if channels_last:
@@ -262,7 +258,12 @@ class VORunner:
         self.channels_last = channels_last
         self.intrinsics = None if intrinsics is None else tuple(float(v) for v in np.asarray(intrinsics).reshape(4))
         self.scale = parse_scale(scale, ground_truth)
+        size = model.config.image_size if size is None else size
         self.size = (int(size[0]), int(size[1]))
+        self.view = paper_view(self.size) if view is None else (int(view[0]), int(view[1]))
+        if self.view[0] < self.size[0] or self.view[1] < self.size[1]:
+            raise UserError(f"crop window {self.view[0]}x{self.view[1]} is smaller than the network size "
+                            f"{self.size[0]}x{self.size[1]}")
         if batch_size is None:  # batching pairs pays on a GPU; a CPU is already busy with one pair
             batch_size = 8 if self.device.type == "cuda" else 1
         if batch_size < 1:
@@ -304,7 +305,7 @@ class VORunner:
         intrinsics = intrinsics if intrinsics is not None else self.intrinsics
         if intrinsics is None:
             raise UserError("no camera intrinsics: pass intrinsics=(fx, fy, cx, cy) or give them with each frame")
-        tensor, k = prepare_frame(image, intrinsics, self.size)
+        tensor, k = prepare_frame(image, intrinsics, self.size, self.view)
         return tensor, k
 
     def _to_device(self, images: torch.Tensor) -> torch.Tensor:
@@ -323,7 +324,7 @@ class VORunner:
     def _pairs(self, first, second, feat_first, feat_second, intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
         flow_out = self.model.flow_net.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters)
-        return pose_from_flow(self.model, flow_out, intrinsics.to(self.device), self.size)
+        return self.model.pose_from_flow(flow_out, intrinsics.to(self.device))
 
     def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
         """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
@@ -470,18 +471,11 @@ class VORunner:
 
 
 def check_network_size(model, size: tuple[int, int]) -> None:
-    """Raise `UserError` unless the model takes a (H, W) flow-network input (multiple of 4, a 1/4 size the
-    global heads take, and a multiple of 4·patch for the +U variants)."""
-    from cuvo.models.pose.heads import check_pose_input_size
-    from cuvo.models.pose.inputs import DOWNSCALE
-
-    H, W = size
-    if H % DOWNSCALE or W % DOWNSCALE:
-        raise UserError(f"network size {H}x{W} must be a multiple of {DOWNSCALE} (paper: 448x640)")
-    check_pose_input_size(H // DOWNSCALE, W // DOWNSCALE)
-    k = model.pose_net.config.patch_size * DOWNSCALE
-    if model.pose_net.config.use_uncertainty and (H % k or W % k):
-        raise UserError(f"network size {H}x{W} must be a multiple of {k} for the {model.variant} model")
+    """Raise `UserError` unless the model takes a (H, W) flow-network input (see `CUVO.check_image_size`)."""
+    try:
+        model.check_image_size(int(size[0]), int(size[1]))
+    except UserError as error:
+        raise UserError(f"network size {size[0]}x{size[1]}: {str(error).removeprefix('CUVO: ')}") from None
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
