@@ -13,7 +13,7 @@ Modes timed (random weights: the cost does not depend on them; random frames):
 Latency is per frame (= per pair) in steady state (the first frame / warm-up excluded). FLOPs per frame come
 from `cuvo.models.summary` (flop_counter; 2 FLOPs per multiply-add): a full pair for `pairwise`, a pair
 minus one feature encoding for the reuse modes. "% of peak" = achieved FLOP/s over the float32 matmul peak
-measured by `benchmarks/peak.py` with the same thread count (bf16 peak on CUDA with --amp).
+measured by `cuvo.report.peak` (`python -m cuvo.report.peak`) with the same thread count (bf16 peak on CUDA with --amp).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def _sync(device):
@@ -140,7 +139,7 @@ def main(argv=None) -> int:
         results["modes"][f"sequence b{batch}"] = _summary([per_frame], reuse_flops, model_seconds=result.model_seconds)
 
     if not args.no_peak:
-        from peak import measure_matmul_peak_gflops
+        from cuvo.report.peak import measure_matmul_peak_gflops
 
         dtype = torch.bfloat16 if amp else torch.float32
         results["peak_gflops"] = measure_matmul_peak_gflops(dtype=dtype, device=device)

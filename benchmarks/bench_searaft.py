@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -29,8 +28,7 @@ from pathlib import Path
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from peak import measure_matmul_peak_gflops  # noqa: E402
+from cuvo.report.peak import measure_matmul_peak_gflops
 
 from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
 

@@ -256,7 +256,7 @@ def test_tartanair_deterministic_nested_subsets(tmp_path):
 
 
 def test_tartanair_gap_without_flow_files(tmp_path):
-    root = write_tartanair_traj(tmp_path / "env" / "Easy" / "P000", size=(H, W))
+    write_tartanair_traj(tmp_path / "env" / "Easy" / "P000", size=(H, W))
     cam = tartanair.make_camera(16.0, 16.0, 15.5, 11.5, W, H)
     with pytest.raises(Exception, match="no flow file"):
         tartanair.TartanAirPairs(tmp_path, gaps=(2,), load=("flow",), camera=cam)

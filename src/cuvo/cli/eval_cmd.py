@@ -6,9 +6,7 @@ reports can reuse it; this module only parses options and writes the outputs.
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 from pathlib import Path
 
 from cuvo.cli.argtypes import finite_float, positive_int

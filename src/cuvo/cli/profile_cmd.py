@@ -3,7 +3,6 @@ the whole CUVO model, in the layout of the paper's Table V (markdown table + JSO
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from cuvo.cli.argtypes import nonneg_int

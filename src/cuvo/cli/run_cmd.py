@@ -7,7 +7,6 @@ run keeps what it did), `uncertainty.txt`, `run.json` and `trajectory.png`. See 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -187,8 +186,6 @@ def _frame_aligned_gt(sequence, gt, n_frames: int):
 
 
 def run(args) -> int:
-    import numpy as np
-
     from cuvo.vo.runner import VORunner
     from cuvo.vo.scale import parse_scale
     from cuvo.vo.writer import RunWriter, check_output_dir

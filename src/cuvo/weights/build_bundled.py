@@ -14,7 +14,6 @@ import argparse
 import json
 from pathlib import Path
 
-import torch
 
 from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig

@@ -1,6 +1,6 @@
 """The machine's measured matrix-multiply peak, the yardstick of every "fraction of peak" figure.
 
-    from peak import measure_matmul_peak_gflops      # (benchmarks/ on sys.path)
+    from cuvo.report.peak import measure_matmul_peak_gflops
     peak = measure_matmul_peak_gflops()              # GFLOP/s, float32, current thread count
 
 It times several large square matmuls (2*n^3 FLOPs each) and returns the best rate: the highest throughput
@@ -64,5 +64,5 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # python -m cuvo.report.peak
     print(f"matmul peak float32: {measure_matmul_peak_gflops():.1f} GFLOP/s ({torch.get_num_threads()} threads)")
