@@ -55,7 +55,7 @@ def test_profile_cli_at_the_paper_size(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--size", "300x600"], "multiple of 32"),
+    (["--size", "300x600"], "multiples of 32"),
     (["--size", "224x320"], "pose input"),
     (["--device", "cuda"], "no CUDA device"),
     (["--batch", "0"], "--batch"),
