@@ -143,3 +143,30 @@ def test_analogous_loss_gradient_matches_sum_of_view_gradients():
         (w * pose_loss(lin(x), t).total).backward()
     assert torch.allclose(joint_grad, lin.weight.grad, atol=1e-6)
     assert math.isfinite(float(joint_grad.abs().sum()))
+
+
+def test_l1_translation_term_has_an_antipodal_local_minimum_and_l2_has_none():
+    """Why `trans_distance="l2"` exists: near T̂ = −T the L1 term of Eq. 20 decreases *towards* the antipode, the
+    Euclidean distance increases away from the target everywhere."""
+    target = torch.tensor([[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    for r in (0.05, 0.1, 0.2):
+        near = torch.tensor([[-math.sqrt(1 - 2 * r * r), r, r, 0.0, 0.0, 0.0]])
+        exact = torch.tensor([[-1.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+        l1_near, _ = pose_loss_per_sample(near, target)
+        l1_exact, _ = pose_loss_per_sample(exact, target)
+        assert float(l1_near) == pytest.approx(1 + math.sqrt(1 - 2 * r * r) + 2 * r, abs=1e-6)
+        assert float(l1_near) > float(l1_exact)  # moving off the antipode costs: a local minimum
+        l2_near, _ = pose_loss_per_sample(near, target, trans_distance="l2")
+        l2_exact, _ = pose_loss_per_sample(exact, target, trans_distance="l2")
+        assert float(l2_near) < float(l2_exact) == pytest.approx(2.0)  # the antipode is the maximum
+        cos = -math.sqrt(1 - 2 * r * r)
+        assert float(l2_near) == pytest.approx(math.sqrt(2 - 2 * cos), abs=1e-6)
+
+
+def test_l2_translation_distance_is_finite_at_zero_and_rejects_unknown_names():
+    p = torch.tensor([[0.3, 0.4, 0.5, 0.1, 0.0, 0.0]], requires_grad=True)
+    trans, _ = pose_loss_per_sample(p, p.detach().clone(), trans_distance="l2")
+    trans.sum().backward()
+    assert float(trans.detach()) == pytest.approx(1e-6, abs=1e-6) and torch.isfinite(p.grad).all()
+    with pytest.raises(ValueError, match="trans_distance"):
+        pose_loss_per_sample(p, p, trans_distance="cos")

@@ -25,6 +25,10 @@ model:
     stage_channels: [32, 64, 64, 128, 128]
     decoder_channels: [128, 128, 64, 32, 16]
   network_size: [112, 160]
+loss:
+  # Euclidean distance of the translation directions instead of Eq. 20's L1: every training motion points
+  # forward, and L1 on the unit sphere traps a randomly initialised network at the antipode (cuvo.losses).
+  trans_distance: l2
 augment:
   strategy: hmirror
   loss_mode: analogous

@@ -8,6 +8,11 @@ metric translation).
 - `pose_loss`: Eq. 20, `w_t·|T̂_norm − T_norm|_1 + w_r·|R̂ − R|_1` (L1 = sum over the three components), averaged
   over the batch. The paper writes the plain sum (`w_t = w_r = 1`, our default); TartanVO's released code
   averages the two terms (`w_t = w_r = 0.5`). Both weights are explicit arguments.
+  `trans_distance="l2"` replaces the translation term by the Euclidean distance `|T̂_norm − T_norm|_2` (a
+  deviation, off by default): on the unit sphere the L1 distance has a local minimum at the antipode
+  (`|x−1| + |y| + |z|` with `x = −√(1−y²−z²)` is `2 − r²/2 + |y| + |z|`), where training on data whose
+  translations share one direction (driving: always forward) gets stuck from a random start; the Euclidean
+  distance `√(2 − 2cos θ)` grows with the angle θ everywhere.
 - `analogous_loss`: Eq. 21–24, `L_total = λ0·L0 + Σ_n λn·L'_n` over the original view (index 0) and the n
   augmented views of the same batch; each view's prediction is compared to that view's own (transformed)
   ground truth.
@@ -24,6 +29,8 @@ import torch
 
 EPS = 1e-6
 """ε of Eq. 19."""
+TRANS_DISTANCES = ("l1", "l2")
+"""Distance of the normalised translations: "l1" (Eq. 20) or "l2" (Euclidean; no antipodal local minimum)."""
 
 
 @dataclass
@@ -68,10 +75,11 @@ def normalize_translation(translation: torch.Tensor, eps: float = EPS) -> torch.
     return translation / norm.clamp_min(eps)
 
 
-def pose_loss_per_sample(pred: torch.Tensor, target: torch.Tensor, eps: float = EPS) -> tuple[torch.Tensor, torch.Tensor]:
+def pose_loss_per_sample(pred: torch.Tensor, target: torch.Tensor, eps: float = EPS,
+                         trans_distance: str = "l1") -> tuple[torch.Tensor, torch.Tensor]:
     """The two terms of Eq. 20 per sample: (B,6), (B,6) -> (trans (B,), rot (B,)).
 
-    `trans = |T̂/max(|T̂|,ε) − T/max(|T|,ε)|_1`, `rot = |R̂ − R|_1`; computed in float32 at least (the loss is
+    `trans = |T̂/max(|T̂|,ε) − T/max(|T|,ε)|_1` (`_2` with `trans_distance="l2"`), `rot = |R̂ − R|_1`; computed in float32 at least (the loss is
     kept out of reduced precision even when the network ran under bf16 autocast).
     """
     _check_pose(pred, "pred")
@@ -81,7 +89,13 @@ def pose_loss_per_sample(pred: torch.Tensor, target: torch.Tensor, eps: float = 
     dtype = torch.promote_types(torch.promote_types(pred.dtype, target.dtype), torch.float32)
     pred = pred.to(dtype)
     target = target.to(device=pred.device, dtype=dtype)
-    trans = (normalize_translation(pred[:, :3], eps) - normalize_translation(target[:, :3], eps)).abs().sum(dim=1)
+    if trans_distance not in TRANS_DISTANCES:
+        raise ValueError(f"trans_distance must be one of {TRANS_DISTANCES}, got {trans_distance!r}")
+    diff = normalize_translation(pred[:, :3], eps) - normalize_translation(target[:, :3], eps)
+    if trans_distance == "l1":
+        trans = diff.abs().sum(dim=1)
+    else:  # the clamp keeps the gradient finite where prediction and target coincide
+        trans = diff.square().sum(dim=1).clamp_min(1e-12).sqrt()
     rot = (pred[:, 3:] - target[:, 3:]).abs().sum(dim=1)
     return trans, rot
 
@@ -95,7 +109,8 @@ def _weighted_mean(values: torch.Tensor, sample_weight: torch.Tensor | None) -> 
 
 
 def pose_loss(pred: torch.Tensor, target: torch.Tensor, eps: float = EPS, trans_weight: float = 1.0,
-              rot_weight: float = 1.0, sample_weight: torch.Tensor | None = None) -> PoseLoss:
+              rot_weight: float = 1.0, sample_weight: torch.Tensor | None = None,
+              trans_distance: str = "l1") -> PoseLoss:
     """Eq. 20 averaged over the batch: `trans_weight·|T̂_norm − T_norm|_1 + rot_weight·|R̂ − R|_1`.
 
     Args:
@@ -104,8 +119,9 @@ def pose_loss(pred: torch.Tensor, target: torch.Tensor, eps: float = EPS, trans_
         trans_weight, rot_weight: weights of the two terms (paper: 1 and 1).
         sample_weight: optional (B,) weights (e.g. 0 for a sample flagged as bad data); the batch mean becomes
             a weighted mean. None = plain mean.
+        trans_distance: "l1" (Eq. 20) or "l2" (see the module docstring).
     """
-    trans, rot = pose_loss_per_sample(pred, target, eps)
+    trans, rot = pose_loss_per_sample(pred, target, eps, trans_distance)
     trans_m = _weighted_mean(trans, sample_weight)
     rot_m = _weighted_mean(rot, sample_weight)
     return PoseLoss(total=trans_weight * trans_m + rot_weight * rot_m, trans=trans_m, rot=rot_m)
@@ -113,7 +129,7 @@ def pose_loss(pred: torch.Tensor, target: torch.Tensor, eps: float = EPS, trans_
 
 def analogous_loss(preds: Sequence[torch.Tensor], targets: Sequence[torch.Tensor], weights: Sequence[float],
                    eps: float = EPS, trans_weight: float = 1.0, rot_weight: float = 1.0,
-                   sample_weight: torch.Tensor | None = None) -> AnalogousLoss:
+                   sample_weight: torch.Tensor | None = None, trans_distance: str = "l1") -> AnalogousLoss:
     """Eq. 21–24: `λ0·L(P̂, P) + Σ_{n≥1} λn·L(P̂ⁿ, Pⁿ)` over 1 + n views of one batch.
 
     Args:
@@ -128,7 +144,8 @@ def analogous_loss(preds: Sequence[torch.Tensor], targets: Sequence[torch.Tensor
                          f"{len(weights)}")
     if not preds:
         raise ValueError("analogous_loss needs at least one view")
-    views = [pose_loss(p, t, eps, trans_weight, rot_weight, sample_weight) for p, t in zip(preds, targets)]
+    views = [pose_loss(p, t, eps, trans_weight, rot_weight, sample_weight, trans_distance)
+             for p, t in zip(preds, targets)]
     total = sum(float(w) * v.total for w, v in zip(weights, views))
     return AnalogousLoss(total=total, views=views, weights=tuple(float(w) for w in weights))
 
@@ -146,6 +163,6 @@ def translation_direction_error_deg(pred: torch.Tensor, target: torch.Tensor, ep
 
 
 __all__ = [
-    "EPS", "PoseLoss", "AnalogousLoss", "normalize_translation", "pose_loss_per_sample", "pose_loss",
+    "EPS", "TRANS_DISTANCES", "PoseLoss", "AnalogousLoss", "normalize_translation", "pose_loss_per_sample", "pose_loss",
     "analogous_loss", "translation_direction_error_deg",
 ]

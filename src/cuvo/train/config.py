@@ -181,6 +181,10 @@ class LossConfig:
     """Weight of |T̂_norm − T_norm|_1 (the paper: 1; TartanVO averages: 0.5)."""
     rot_weight: float = 1.0
     """Weight of |R̂ − R|_1."""
+    trans_distance: Literal["l1", "l2"] = "l1"
+    """Distance of the normalised translations: "l1" (Eq. 20, the paper) or "l2" (Euclidean). L1 on the unit
+    sphere has a local minimum at the antipode, which traps training on single-direction data (driving) from a
+    random start; see `cuvo.losses`."""
 
 
 @dataclass

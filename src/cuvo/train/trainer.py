@@ -485,7 +485,7 @@ class Trainer:
                 optimizer.zero_grad(set_to_none=True)
                 pred = predict(view)
                 loss = pose_loss(pred, view["target"], cfg.loss.eps, cfg.loss.trans_weight, cfg.loss.rot_weight,
-                                 weight)
+                                 weight, cfg.loss.trans_distance)
                 value = self.weights[v] * loss.total
                 ok, gnorm = self._backward_and_step(value, optimizer, params)
                 skipped_any |= not ok
@@ -500,7 +500,7 @@ class Trainer:
         targets = [view["target"] for view in batch.views]
         weights = self.weights if self.loss_mode == "analogous" else (1.0,)
         joint = analogous_loss(preds, targets, weights[:len(preds)], cfg.loss.eps, cfg.loss.trans_weight,
-                               cfg.loss.rot_weight, weight)
+                               cfg.loss.rot_weight, weight, cfg.loss.trans_distance)
         ok, gnorm = self._backward_and_step(joint.total, optimizer, params)
         value = float(joint.total.detach())
         if len(joint.views) > 1:
@@ -589,7 +589,8 @@ class Trainer:
         metrics: dict[str, float] = {}
         if items:
             metrics.update(evaluate_pairs(predict, batched(items, self.cfg.validation.batch_size), self.cfg.loss.eps,
-                                          self.cfg.loss.trans_weight, self.cfg.loss.rot_weight))
+                                          self.cfg.loss.trans_weight, self.cfg.loss.rot_weight,
+                                          self.cfg.loss.trans_distance))
         if seqs:
             metrics.update(evaluate_sequences(predict, seqs, self.cfg.validation.batch_size))
         module.train(was_training)

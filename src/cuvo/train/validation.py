@@ -49,7 +49,8 @@ def _stack(batch: Sequence[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 @torch.no_grad()
 def evaluate_pairs(predict: Callable[[dict], torch.Tensor], batches: Iterable[dict[str, torch.Tensor]],
-                   eps: float = 1e-6, trans_weight: float = 1.0, rot_weight: float = 1.0) -> dict[str, float]:
+                   eps: float = 1e-6, trans_weight: float = 1.0, rot_weight: float = 1.0,
+                   trans_distance: str = "l1") -> dict[str, float]:
     """Metrics over held-out batches (each a dict with a "target" (B,6) and the network inputs).
 
     Returns loss, loss_trans, loss_rot (batch means of Eq. 20 and its terms), trans_dir_err_deg (mean),
@@ -60,7 +61,7 @@ def evaluate_pairs(predict: Callable[[dict], torch.Tensor], batches: Iterable[di
         target = batch["target"]
         pred = predict(batch).float()
         target = target.to(pred.device).float()
-        t, r = pose_loss_per_sample(pred, target, eps)
+        t, r = pose_loss_per_sample(pred, target, eps, trans_distance)
         trans_all.append(t.cpu())
         rot_all.append(r.cpu())
         dir_all.append(translation_direction_error_deg(pred, target, eps).cpu())
@@ -160,7 +161,8 @@ def evaluate_pose_net(checkpoint, held_out, batch_size: int = 64, device: str = 
         if cfg is not None:
             pose_config = pose_config or cfg.model.pose
             network_size = network_size or tuple(cfg.model.network_size)
-            loss_kw = {"eps": cfg.loss.eps, "trans_weight": cfg.loss.trans_weight, "rot_weight": cfg.loss.rot_weight}
+            loss_kw = {"eps": cfg.loss.eps, "trans_weight": cfg.loss.trans_weight, "rot_weight": cfg.loss.rot_weight,
+                       "trans_distance": cfg.loss.trans_distance}
         net = PoseNet(pose_config or PoseNetConfig.for_variant("baseline"))
         from cuvo.weights.safe_load import load_strict
 
