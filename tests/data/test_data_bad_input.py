@@ -199,3 +199,14 @@ def test_data_size_must_match_the_camera(tmp_path):
 
     report = check_dataset("tartanair", tmp_path)
     assert not report.ok and any(f"is {W}x{H} but the camera is 640x480" in p for p in report.problems)
+
+
+def test_read_intrinsics_file_reads_kitti_calib_with_and_without_labels(tmp_path, shared_dir):
+    """The real clip's calib.txt has unlabelled P0/P1 rows; the odometry devkit's has `P0:` labels."""
+    real = read_intrinsics_file(shared_dir / "data" / "kitti_odom_06_clip" / "calib.txt")
+    assert (real.fx, real.fy, real.cx, real.cy) == (707.0912, 707.0912, 601.8873, 183.1104)
+    rows = (shared_dir / "data" / "kitti_odom_06_clip" / "calib.txt").read_text().strip().splitlines()
+    labelled = tmp_path / "calib.txt"
+    labelled.write_text("".join(f"P{k}: {row}\n" for k, row in enumerate(rows)) + "Tr: " + " ".join(["0"] * 12) + "\n")
+    cam = read_intrinsics_file(labelled)
+    assert (cam.fx, cam.cx, cam.cy) == (real.fx, real.cx, real.cy)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -301,7 +302,8 @@ def parse_intrinsics(text: str) -> Camera:
 def read_intrinsics_file(path: str | os.PathLike) -> Camera:
     """A camera from a file: YAML/JSON (`fx fy cx cy` keys or `intrinsics: [fx, fy, cx, cy]`, optional `width`,
     `height` / `resolution`, `distortion_model`, `distortion`/`distortion_coefficients`, `camera_model`),
-    an EuRoC `sensor.yaml`, or text: `fx fy cx cy [dist...]` on one line, or a 3x3 camera matrix."""
+    an EuRoC `sensor.yaml`, or text: `fx fy cx cy [dist...]` on one line, a 3x3 camera matrix, or a KITTI
+    `calib.txt` (labelled `P0: ...` rows or unlabelled 12-number rows; the camera of P0)."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: intrinsics file not found")
@@ -333,6 +335,11 @@ def read_intrinsics_file(path: str | os.PathLike) -> Camera:
             raise DataFormatError(path, "intrinsics must be numbers") from None
         dist = data.get("distortion", data.get("distortion_coefficients")) or ()
         return make_camera(fx, fy, cx, cy, width, height, dist, data.get("distortion_model"), path=path)
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if lines and (any(re.match(r"\s*P\d\s*:", ln) for ln in lines)
+                  or all(len(ln.replace(",", " ").split()) == 12 for ln in lines)):
+        P0 = read_kitti_calib(path)["P0"]
+        return make_camera(P0[0, 0], P0[1, 1], P0[0, 2], P0[1, 2], path=path)
     rows = []
     for number, line in enumerate(text.splitlines(), 1):
         if line.strip() and not line.lstrip().startswith("#"):

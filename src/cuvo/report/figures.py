@@ -25,7 +25,8 @@ from cuvo.errors import UserError
 COLORS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (figures are files here)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -34,8 +35,9 @@ def _plt():
     return plt
 
 
-def _save(fig, path, dpi: int) -> Path:
-    plt = _plt()
+def save_figure(fig, path, dpi: int) -> Path:
+    """Write `fig` to `path` and close it; an unwritable path is a one-line `UserError`."""
+    plt = pyplot()
     out = Path(path)
     try:
         fig.savefig(out, dpi=dpi)
@@ -108,7 +110,7 @@ def plot_trajectories(path, estimates: dict, gt=None, protocol: str = "sim3", gt
     """Top view of `estimates` ({name: Trajectory}) over `gt` (aligned under `protocol`), to a PNG."""
     if not estimates:
         raise UserError("plot_trajectories: nothing to plot")
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 6))
     draw_trajectories(ax, estimates, gt, protocol, gt_scale)
     if title is None:
@@ -117,12 +119,12 @@ def plot_trajectories(path, estimates: dict, gt=None, protocol: str = "sim3", gt
             "top view (monocular: arbitrary scale and world frame)"
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_figure(fig, path, dpi)
 
 
 def plot_uncertainty_series(path, timestamps, values, title: str | None = None, dpi: int = 120) -> Path:
     """Per-frame uncertainties ((N,) timestamps, (N,7) `u_tx..u_rz, flow_u` as in `uncertainty.txt`)."""
-    plt = _plt()
+    plt = pyplot()
     t = np.asarray(timestamps, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64).reshape(len(t), -1)
     fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -142,7 +144,7 @@ def plot_uncertainty_series(path, timestamps, values, title: str | None = None, 
     ax1.grid(True, alpha=0.3)
     fig.suptitle(title or "per-frame uncertainty (pair ending at each frame)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_figure(fig, path, dpi)
 
 
 # -- pair visuals (Fig. 9 columns 2-6) -----------------------------------------------------------------
@@ -219,7 +221,7 @@ def plot_uncertainty_map(path, visuals: PairVisuals, title: str | None = None, d
     """Image | SEA-RAFT's U (log) | pose uncertainty map (overlaid on the image), to a PNG."""
     import cv2
 
-    plt = _plt()
+    plt = pyplot()
     H, W = visuals.image.shape[:2]
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.9))
     axes[0].imshow(visuals.image)
@@ -237,7 +239,7 @@ def plot_uncertainty_map(path, visuals: PairVisuals, title: str | None = None, d
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_figure(fig, path, dpi)
 
 
 @dataclass
@@ -257,7 +259,7 @@ def fig9(path, rows: list[Fig9Row], dpi: int = 100) -> Path:
 
     if not rows:
         raise UserError("fig9: no rows")
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(rows), 6, figsize=(22, 3.3 * len(rows)), squeeze=False,
                              gridspec_kw={"width_ratios": [1.1, 1.4, 1.4, 1.4, 1.4, 1.4]})
     for r, row in enumerate(rows):
@@ -278,4 +280,4 @@ def fig9(path, rows: list[Fig9Row], dpi: int = 100) -> Path:
         for ax in axes[r, 1:]:
             ax.axis("off")
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return save_figure(fig, path, dpi)

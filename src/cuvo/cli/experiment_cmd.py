@@ -1,0 +1,139 @@
+"""`cuvo experiment NAME`: the re-runnable experiments of docs/experiments.md (logic in `cuvo.experiments`).
+
+    cuvo experiment stage1-augmentation --sizes 500,4000 --rows none,hmirror,analogy_loss --seeds 0,1
+    cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
+
+Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
+A stage-1 grid is resumable: finished runs (their `summary.json`) are read back, not trained again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from cuvo.errors import UserError
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values
+
+
+def _named_weights(text: str) -> tuple[str, str]:
+    name, sep, source = text.partition("=")
+    return (name, source) if sep and name and source else (Path(text).stem or text, text)
+
+
+def register(subparsers) -> None:
+    from cuvo.cli.argtypes import positive_int
+    from cuvo.experiments.stage1_augmentation import CONFIG, ROWS
+
+    p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
+                              description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
+    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,kitti-baselines}")
+
+    a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
+                       description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
+                                   "training-set sizes and seeds (a resumable grid of `cuvo train` runs).")
+    a.add_argument("--config", default=CONFIG, help="base stage-1 config (default: %(default)s)")
+    a.add_argument("--sizes", type=_int_list, default=[500, 2000, 8000], help="training pairs (default 500,2000,8000)")
+    a.add_argument("--rows", default="none,reversal,hmirror,vmirror,rotation,analogy,analogy_loss",
+                   help=f"strategies, from: {', '.join(ROWS)}")
+    a.add_argument("--seeds", type=_int_list, default=[0, 1, 2], help="seeds (default 0,1,2)")
+    a.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
+    a.add_argument("--out", default="runs/experiments/stage1_augmentation", help="grid folder (default: %(default)s)")
+    a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
+    a.set_defaults(func=run_stage1_augmentation)
+
+    k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
+                       description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
+                                   "and evaluate all under the same protocols.")
+    k.add_argument("--clip", required=True, help="clip folder: image_0/, calib.txt, poses.txt [, times*.txt]")
+    k.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
+                   help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
+    k.add_argument("--max-frames", type=positive_int, default=None)
+    k.add_argument("--device", default="cpu")
+    k.add_argument("--out", default="runs/experiments/kitti_baselines", help="output folder (default: %(default)s)")
+    k.set_defaults(func=run_kitti_baselines)
+    p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+
+
+def _slug(name: str) -> str:
+    """A file name for a method: `classical (ORB + E)` -> `classical_orb_e`."""
+    return "_".join("".join(c if c.isalnum() else " " for c in name.lower()).split()) or "method"
+
+
+def _writable(out: str) -> Path:
+    from cuvo.vo.writer import check_output_dir
+
+    return check_output_dir(out)
+
+
+def run_stage1_augmentation(args) -> int:
+    from cuvo.experiments.grid import run_grid
+    from cuvo.experiments.stage1_augmentation import PAPER_LABELS, build_runs
+    from cuvo.experiments.summary import aggregate, markdown_table, plot_metric
+
+    if not Path(args.config).is_file():
+        raise UserError(f"--config {args.config}: no such file (run from the repository root or pass --config)")
+    rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    try:
+        runs = build_runs(args.sizes, rows, args.seeds, args.steps, args.config, tuple(args.set))
+    except ValueError as exc:
+        raise UserError(f"--rows: {exc}") from None
+    out = _writable(args.out)
+    records = run_grid(runs, out, log=lambda m: print(m, flush=True))
+    metrics = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direction error [deg]",
+               "rot_err_deg": "rotation error [deg]", "ate": "ATE on held-out sequences [m]"}
+    tables = []
+    for metric, what in metrics.items():
+        stats = aggregate(records, metric)
+        if not stats:
+            continue
+        tables.append(f"### {what}\n\n" + markdown_table(stats, rows, args.sizes, PAPER_LABELS))
+        plot_metric(out / f"{metric}.png", stats, rows, args.sizes, what, PAPER_LABELS,
+                    title=f"stage 1 (reduced): {what} vs training pairs")
+    (out / "table.md").write_text("\n\n".join(tables) + "\n")
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "config": args.config, "sizes": args.sizes, "rows": rows, "seeds": args.seeds, "steps": args.steps,
+        "extra": args.set, "records": records}, indent=2, default=str) + "\n")
+    print("\n\n".join(tables))
+    print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}, plots -> {out}/*.png")
+    return 0
+
+
+def run_kitti_baselines(args) -> int:
+    from cuvo.experiments.kitti_baselines import evaluate_methods, load_clip, markdown_table, run_methods
+    from cuvo.report.figures import plot_trajectories
+    from cuvo.weights.bundled import load_cuvo
+
+    out = _writable(args.out)
+    clip = load_clip(args.clip, args.max_frames)
+    weights = args.weights or [("CUVO", "cuvo_synthetic")]
+    models = {name: load_cuvo(source) for name, source in weights}
+    trajectories = run_methods(clip, models, device=args.device)
+    table = evaluate_methods(trajectories, clip.gt)
+    from cuvo.trajectory.io import write_tum
+
+    for name, (traj, _) in trajectories.items():
+        write_tum(out / f"{_slug(name)}.txt", traj)
+    estimates = {name: traj for name, (traj, _) in trajectories.items()}
+    plot_trajectories(out / "trajectories.png", estimates, clip.gt, protocol="tartanvo", gt_scale="per-frame",
+                      title=f"{clip.name}: {len(clip.frames)} frames, steps scaled to the ground truth (TartanVO)")
+    text = markdown_table(table)
+    (out / "table.md").write_text(text + "\n")
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "clip": str(args.clip), "frames": len(clip.frames), "intrinsics": clip.intrinsics,
+        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "results": table}, indent=2, default=str) + "\n")
+    print(text)
+    print(f"\nresults -> {out / 'results.json'}, plot -> {out / 'trajectories.png'}")
+    return 0

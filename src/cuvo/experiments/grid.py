@@ -1,0 +1,74 @@
+"""A resumable list of training runs: each run is a config + overrides, trained into `<out>/<name>/`; a run
+whose folder already holds a finished `summary.json` is read back instead of trained again, so an
+interrupted grid continues where it stopped."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+FINISHED = ("max_steps", "completed")
+"""`summary.json` "stopped" values of a run that ran to its end."""
+
+
+@dataclass(frozen=True)
+class GridRun:
+    """One training run of a grid."""
+
+    name: str
+    """Folder name under the grid's output folder (unique in the grid)."""
+    config: str
+    """The YAML config (path) the run starts from."""
+    overrides: tuple[str, ...] = ()
+    """`KEY=VALUE` overrides applied to it (as `cuvo train` takes them)."""
+    labels: dict = field(default_factory=dict)
+    """What the run stands for in the tables (e.g. {"row": "hmirror", "pairs": 2000, "seed": 1})."""
+
+
+def read_finished(run_dir: Path) -> dict | None:
+    """The `summary.json` of a finished run in `run_dir`, else None."""
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        return None
+    try:
+        summary = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return summary if summary.get("stopped") in FINISHED else None
+
+
+def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | None = None,
+             log: Callable[[str], None] = print) -> list[dict]:
+    """Train every run not finished yet; returns one record per run: its labels, overrides, the final
+    validation metrics ("val"), the final training metrics ("train") and the wall time of the training
+    ("seconds", None for a run read back)."""
+    if train is None:
+        from cuvo.train.stage1 import train
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise ValueError("grid run names must be unique")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    records = []
+    for k, run in enumerate(runs):
+        run_dir = out_dir / run.name
+        summary = read_finished(run_dir)
+        seconds = None
+        if summary is None:
+            log(f"[{k + 1}/{len(runs)}] {run.name}: training ({' '.join(run.overrides)})")
+            start = time.perf_counter()
+            train(run.config, list(run.overrides), run_dir=run_dir)
+            seconds = time.perf_counter() - start
+            summary = read_finished(run_dir)
+            if summary is None:
+                raise RuntimeError(f"{run_dir}: the run stopped before its end (see its summary.json)")
+            log(f"[{k + 1}/{len(runs)}] {run.name}: done in {seconds:.0f} s, val loss {summary['val'].get('loss', float('nan')):.4f}")
+        else:
+            log(f"[{k + 1}/{len(runs)}] {run.name}: finished before, read back")
+        records.append({"name": run.name, "labels": dict(run.labels), "overrides": list(run.overrides),
+                        "val": summary.get("val", {}), "train": summary.get("train", {}), "seconds": seconds,
+                        "step": summary.get("step")})
+    return records

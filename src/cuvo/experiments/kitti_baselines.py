@@ -1,0 +1,119 @@
+"""CUVO next to the classical and constant-velocity baselines on a real KITTI clip, under the same protocols.
+
+Methods: each given CUVO model (`VORunner`, unit steps), a classical monocular VO (ORB + essential matrix +
+`recoverPose`, `cuvo.vo.baselines.ClassicalVO`) and constant velocity (a fixed forward step). Monocular
+estimates have no scale, so every method is evaluated with each step rescaled to the ground-truth step length
+(`tartanvo` + `per-frame`: TartanVO's protocol) and under `sim3` (Umeyama with scale over the whole clip).
+
+The clip folder holds `image_0/` (or `image_2/`) frames, `calib.txt` (P0 row, labelled or not), `poses.txt`
+(KITTI 3x4 rows) and optionally `times*.txt`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cuvo.errors import UserError
+
+PROTOCOLS = (("tartanvo", "per-frame"), ("sim3", "none"))
+"""(protocol, gt_scale) pairs every method is evaluated under."""
+
+
+@dataclass
+class Clip:
+    """A KITTI clip in memory."""
+
+    frames: list
+    """(H,W) uint8 grayscale or (H,W,3) RGB images, in order."""
+    timestamps: np.ndarray
+    """(N,) seconds."""
+    intrinsics: tuple[float, float, float, float]
+    """fx, fy, cx, cy of the frames."""
+    gt: object
+    """`Trajectory` of the N ground-truth poses (camera-to-world, OpenCV camera frame)."""
+    name: str
+
+
+def load_clip(folder: str | Path, max_frames: int | None = None) -> Clip:
+    """Read a KITTI clip folder (see the module docstring)."""
+    from cuvo.data.cameras import read_intrinsics_file
+    from cuvo.data.images import decode_image
+    from cuvo.trajectory.io import read_kitti
+    from cuvo.trajectory.trajectory import Trajectory
+
+    folder = Path(folder)
+    image_dir = next((folder / d for d in ("image_0", "image_2") if (folder / d).is_dir()), None)
+    if image_dir is None:
+        raise UserError(f"{folder}: no image_0/ or image_2/ folder of frames")
+    paths = sorted(image_dir.glob("*.png"))
+    if max_frames is not None:
+        paths = paths[:max_frames]
+    if len(paths) < 3:
+        raise UserError(f"{image_dir}: need at least 3 frames, found {len(paths)}")
+    camera = read_intrinsics_file(folder / "calib.txt")
+    poses = read_kitti(folder / "poses.txt").T_w_c
+    if len(poses) < len(paths):
+        raise UserError(f"{folder / 'poses.txt'}: {len(poses)} poses for {len(paths)} frames")
+    times_file = next(iter(sorted(folder.glob("times*.txt"))), None)
+    if times_file is not None:
+        timestamps = np.loadtxt(times_file, dtype=np.float64).reshape(-1)[: len(paths)]
+    else:
+        timestamps = np.arange(len(paths)) / 10.0  # KITTI records at 10 Hz
+    frames = [decode_image(p) for p in paths]
+    return Clip(frames, timestamps, (camera.fx, camera.fy, camera.cx, camera.cy),
+                Trajectory(timestamps, poses[: len(paths)]), folder.name)
+
+
+def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None) -> dict:
+    """{method: (Trajectory, seconds)} for the given CUVO models ({name: model}) and the two baselines."""
+    from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
+    from cuvo.vo.runner import VORunner
+
+    out = {}
+    for name, model in models.items():
+        start = time.perf_counter()
+        runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device)
+        result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
+        out[name] = (result.trajectory, time.perf_counter() - start)
+    start = time.perf_counter()
+    classical = ClassicalVO(clip.intrinsics).run(zip(clip.timestamps, clip.frames))
+    out["classical (ORB + E)"] = (classical, time.perf_counter() - start)
+    out["constant velocity"] = (constant_velocity_trajectory(clip.timestamps), 0.0)
+    return out
+
+
+def evaluate_methods(trajectories: dict, gt) -> dict:
+    """{method: {"protocol+gt_scale": {"ate_rmse", "rpe_trans_rmse", "rpe_rot_deg_rmse"}}} (m, m, deg)."""
+    from cuvo.trajectory.protocols import evaluate_pair
+
+    table = {}
+    for name, (traj, seconds) in trajectories.items():
+        row = {"seconds": round(seconds, 2)}
+        for protocol, gt_scale in PROTOCOLS:
+            result = evaluate_pair(traj, gt, protocol=protocol, gt_scale=gt_scale, match="index")
+            row[_key(protocol, gt_scale)] = {"ate_rmse": result.ate.rmse, "rpe_trans_rmse": result.rpe.trans.rmse,
+                                             "rpe_rot_deg_rmse": result.rpe.rot_deg.rmse}
+        table[name] = row
+    return table
+
+
+def _key(protocol: str, gt_scale: str) -> str:
+    return protocol if gt_scale == "none" else f"{protocol}+gt-scale"
+
+
+def markdown_table(table: dict) -> str:
+    """One row per method: ATE and RPE (δ = 1 frame) under each protocol, and the run time."""
+    keys = [_key(p, s) for p, s in PROTOCOLS]
+    head = "| method | " + " | ".join(f"ATE [m] {k} | RPE trans [m] {k} | RPE rot [deg] {k}" for k in keys) + " | time [s] |"
+    lines = [head, "|---|" + "---|---|---|" * len(keys) + "---|"]
+    for name, row in table.items():
+        cells = []
+        for k in keys:
+            r = row[k]
+            cells += [f"{r['ate_rmse']:.3f}", f"{r['rpe_trans_rmse']:.4f}", f"{r['rpe_rot_deg_rmse']:.3f}"]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {row['seconds']:.1f} |")
+    return "\n".join(lines)

@@ -1,0 +1,62 @@
+"""Table VIII / Fig. 10 analogue: stage-1 test loss against training-set size for each augmentation strategy.
+
+Rows (the paper's Table VIII, plus the reversal approximation of DESIGN §4):
+
+| row | augmentation | how the views are used |
+|---|---|---|
+| none | - | - |
+| reversal, hmirror, vmirror, rotation | that one | "separate": one optimizer step per view (the paper's rows without the analogous loss) |
+| analogy | reversal + hmirror + rotation | separate |
+| analogy_loss | reversal + hmirror + rotation | the analogous loss, Eq. 24 (one step on the joint loss) |
+| reversal_paper | the paper's reversal (-I_6 motion, -F flow) instead of the exact one | separate |
+
+Every run trains the same number of optimizer steps (`steps`) from the same config, so a smaller data size
+means more epochs over fewer pairs, as in the paper's subsets. The test loss is the loss on held-out pairs
+(other generator seeds); the ATE is on held-out rendered sequences (exact flow, ground-truth step scale).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cuvo.experiments.grid import GridRun
+
+CONFIG = "configs/experiments/stage1_small.yaml"
+"""The reduced stage-1 setting (relative to the repository root)."""
+
+ROWS: dict[str, tuple[str, ...]] = {
+    "none": ("augment.strategy=none",),
+    "reversal": ("augment.strategy=reversal", "augment.loss_mode=separate"),
+    "hmirror": ("augment.strategy=hmirror", "augment.loss_mode=separate"),
+    "vmirror": ("augment.strategy=vmirror", "augment.loss_mode=separate"),
+    "rotation": ("augment.strategy=rotation", "augment.loss_mode=separate"),
+    "analogy": ("augment.strategy=full", "augment.loss_mode=separate"),
+    "analogy_loss": ("augment.strategy=full", "augment.loss_mode=analogous"),
+    "reversal_paper": ("augment.strategy=reversal", "augment.loss_mode=separate", "augment.reversal_mode=paper"),
+}
+"""Row name -> the config overrides that make it."""
+
+PAPER_LABELS = {
+    "none": "No augmentation", "reversal": "Temporal reversal", "hmirror": "Horizontal mirroring",
+    "vmirror": "Vertical mirroring", "rotation": "Random rotation", "analogy": "Analogy augmentation",
+    "analogy_loss": "Analogy augmentation + analogous loss", "reversal_paper": "Temporal reversal (paper's -I_6)",
+}
+
+
+def build_runs(sizes, rows, seeds, steps: int | None = None, config: str | Path = CONFIG,
+               extra: tuple[str, ...] = ()) -> list[GridRun]:
+    """The grid: one run per (row, training pairs, seed), named `<row>_<pairs>_s<seed>`."""
+    unknown = [r for r in rows if r not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    runs = []
+    for pairs in sizes:
+        for row in rows:
+            for seed in seeds:
+                overrides = (*ROWS[row], f"data.train.pairs={int(pairs)}", f"seed={int(seed)}")
+                if steps is not None:
+                    overrides += (f"trainer.max_steps={int(steps)}",)
+                runs.append(GridRun(name=f"{row}_{int(pairs)}_s{int(seed)}", config=str(config),
+                                    overrides=overrides + tuple(extra),
+                                    labels={"row": row, "pairs": int(pairs), "seed": int(seed)}))
+    return runs

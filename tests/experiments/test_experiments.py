@@ -1,0 +1,105 @@
+"""The experiment machinery: grid naming and resumption, the mean ± std tables, and both commands end to end
+at a tiny scale (a 2-step stage-1 grid; 5 real KITTI frames)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cuvo.cli.main import main
+from cuvo.experiments.grid import GridRun, run_grid
+from cuvo.experiments.stage1_augmentation import ROWS, build_runs
+from cuvo.experiments.summary import aggregate, markdown_table, relative_change
+
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+
+def test_build_runs_names_every_cell_and_rejects_unknown_rows():
+    runs = build_runs([500, 4000], ["none", "analogy_loss"], [0, 1], steps=7)
+    assert len(runs) == 8 and len({r.name for r in runs}) == 8
+    run = next(r for r in runs if r.name == "analogy_loss_4000_s1")
+    assert run.labels == {"row": "analogy_loss", "pairs": 4000, "seed": 1}
+    assert set(ROWS["analogy_loss"]) <= set(run.overrides)
+    assert {"data.train.pairs=4000", "seed=1", "trainer.max_steps=7"} <= set(run.overrides)
+    assert "augment.reversal_mode=paper" in next(r for r in build_runs([1], ["reversal_paper"], [0])).overrides
+    with pytest.raises(ValueError, match="unknown row 'mixup'"):
+        build_runs([1], ["mixup"], [0])
+
+
+def _record(row, pairs, seed, loss):
+    return {"labels": {"row": row, "pairs": pairs, "seed": seed}, "val": {"loss": loss}}
+
+
+def test_aggregate_mean_std_and_table():
+    records = [_record("none", 500, 0, 1.0), _record("none", 500, 1, 3.0), _record("hmirror", 500, 0, 1.5),
+               _record("hmirror", 500, 1, 1.5), _record("none", 4000, 0, float("nan"))]
+    stats = aggregate(records, "loss")
+    assert stats[("none", 500)]["mean"] == 2.0 and stats[("none", 500)]["std"] == pytest.approx(np.sqrt(2.0))
+    assert stats[("hmirror", 500)]["std"] == 0.0 and ("none", 4000) not in stats  # NaN left out
+    assert relative_change(stats, "hmirror") == {500: pytest.approx(-0.25)}
+    table = markdown_table(stats, ["none", "hmirror"], [500, 4000], {"hmirror": "H-mirror"}, digits=2)
+    assert "| H-mirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
+    assert "| none | 2.00 ± 1.41 (2) | not run |" in table
+
+
+def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
+    calls = []
+
+    def fake_train(config, overrides, run_dir):
+        calls.append(run_dir.name)
+        run_dir.mkdir(parents=True)
+        (run_dir / "summary.json").write_text(json.dumps({"stopped": "max_steps", "step": 3, "val": {"loss": 0.5}}))
+
+    runs = [GridRun("a", "cfg.yaml", ("x=1",), {"row": "none"}), GridRun("b", "cfg.yaml", (), {"row": "hmirror"})]
+    first = run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
+    second = run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
+    assert calls == ["a", "b"]
+    assert [r["val"]["loss"] for r in second] == [0.5, 0.5] and first[0]["seconds"] is not None
+    assert second[0]["seconds"] is None and second[0]["overrides"] == ["x=1"]
+    # an interrupted run (no finished summary) is trained again
+    (tmp_path / "b" / "summary.json").write_text(json.dumps({"stopped": "signal"}))
+    with pytest.raises(FileExistsError):  # fake_train's mkdir: proves that b is re-run, a is not
+        run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
+    assert calls == ["a", "b", "b"]
+
+
+def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):
+    out = tmp_path / "grid"
+    rc = main(["experiment", "stage1-augmentation", "--sizes", "32", "--rows", "none,hmirror", "--seeds", "0",
+               "--steps", "2", "--out", str(out), "--set", "data.val.pairs=16", "--set", "validation.ate=false",
+               "--set", "trainer.batch_size=4"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "held-out test loss" in text and "Horizontal mirroring" in text
+    results = json.loads((out / "results.json").read_text())
+    assert [r["name"] for r in results["records"]] == ["none_32_s0", "hmirror_32_s0"]
+    assert all(r["step"] == 2 and np.isfinite(r["val"]["loss"]) for r in results["records"])
+    assert (out / "loss.png").stat().st_size > 10_000 and "±" in (out / "table.md").read_text()
+
+
+def test_stage1_augmentation_command_bad_row(tmp_path, capsys):
+    rc = main(["experiment", "stage1-augmentation", "--rows", "none,mixup", "--out", str(tmp_path / "g")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1 and "unknown row 'mixup'" in err[0]
+
+
+def test_kitti_baselines_command_on_real_frames(tmp_path, capsys, shared_dir):
+    from cuvo.weights.build_bundled import bundled_config
+    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+
+    weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
+    out = tmp_path / "kitti"
+    rc = main(["experiment", "kitti-baselines", "--clip", str(shared_dir / "data" / "kitti_odom_06_clip"),
+               "--weights", f"random={weights}", "--max-frames", "5", "--out", str(out)])
+    assert rc == 0
+    results = json.loads((out / "results.json").read_text())["results"]
+    assert list(results) == ["random", "classical (ORB + E)", "constant velocity"]
+    # KITTI 06 starts on a straight road (4.8 m in 5 frames): with ground-truth step lengths both baselines
+    # stay within 0.2 m (measured: classical 0.05 m, constant velocity < 0.001 m)
+    for name in ("classical (ORB + E)", "constant velocity"):
+        assert results[name]["tartanvo+gt-scale"]["ate_rmse"] < 0.2
+    assert all(np.isfinite(results["random"][k]["ate_rmse"]) for k in ("tartanvo+gt-scale", "sim3"))
+    assert (out / "trajectories.png").stat().st_size > 10_000 and (out / "classical_orb_e.txt").is_file()
+    assert "| classical (ORB + E) |" in capsys.readouterr().out
