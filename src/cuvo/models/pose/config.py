@@ -111,6 +111,10 @@ class PoseNetConfig:
     """Kernel of each of the two U -> U^T / U^R convolutions."""
     uncertainty_init: str = "identity"
     """Init of those convolutions: "identity" (each output channel = U) or "default" (PyTorch init)."""
+    weight_init: str = "he"
+    """Init of the encoder, global heads and decoder when trained from scratch: "he" (Kaiming-normal, zero
+    biases, zero-init residual branches) or "pytorch" (the defaults, which make a fresh network nearly blind
+    to its input; see `cuvo.models.pose.init`). Irrelevant when weights are loaded."""
     alpha_global: float = 0.5
     """α_g of Eq. 6."""
     alpha_local: float = 0.5
@@ -131,6 +135,8 @@ class PoseNetConfig:
             raise UserError(f"weighting must be 'negated' or 'paper', got {self.weighting!r}")
         if self.uncertainty_init not in ("identity", "default"):
             raise UserError(f"uncertainty_init must be 'identity' or 'default', got {self.uncertainty_init!r}")
+        if self.weight_init not in ("he", "pytorch"):
+            raise UserError(f"weight_init must be 'he' or 'pytorch', got {self.weight_init!r}")
         if self.missing_context not in ("skip", "error"):
             raise UserError(f"missing_context must be 'skip' or 'error', got {self.missing_context!r}")
         if self.missing_uncertainty not in ("constant", "error"):

@@ -33,6 +33,7 @@ from cuvo.models.pose.decoder import UNetDecoder
 from cuvo.models.pose.encoder import STAGES, stage_size
 from cuvo.models.pose.fusion import fuse_poses
 from cuvo.models.pose.heads import global_pose
+from cuvo.models.pose.init import init_pose_weights
 from cuvo.models.pose.selection import select_by_uncertainty
 from cuvo.models.pose.tartanvo import TartanVOPoseNet, check_pose_input
 from cuvo.models.pose.uncertainty import UncertaintyMaps
@@ -85,6 +86,9 @@ class PoseNet(TartanVOPoseNet):
         else:
             self.decoder = None
             self.uncertainty_maps = None
+        init_pose_weights([self.firstconv, self.layer1, self.layer2, self.layer3, self.layer4, self.layer5,
+                           self.voflow_trans, self.voflow_rot] + ([self.decoder] if self.decoder is not None else []),
+                          config.weight_init)
 
     @property
     def variant(self) -> str:
