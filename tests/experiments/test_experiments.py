@@ -103,3 +103,22 @@ def test_kitti_baselines_command_on_real_frames(tmp_path, capsys, shared_dir):
     assert all(np.isfinite(results["random"][k]["ate_rmse"]) for k in ("tartanvo+gt-scale", "sim3"))
     assert (out / "trajectories.png").stat().st_size > 10_000 and (out / "classical_orb_e.txt").is_file()
     assert "| classical (ORB + E) |" in capsys.readouterr().out
+
+
+def test_synthetic_baselines_command_and_mean_table(tmp_path, capsys):
+    """Held-out renders: exact ground truth, so the classical VO with ground-truth step lengths is accurate."""
+    from cuvo.experiments.baselines import mean_table
+    from cuvo.weights.build_bundled import bundled_config
+    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+
+    weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
+    out = tmp_path / "synth"
+    rc = main(["experiment", "synthetic-baselines", "--weights", f"net={weights}", "--seeds", "5000,5001",
+               "--frames", "5", "--size", "224x320", "--out", str(out)])
+    assert rc == 0 and "mean over 2 sequences" in capsys.readouterr().out
+    results = json.loads((out / "results.json").read_text())
+    tables = [v["results"] for v in results["sequences"].values()]
+    assert len(tables) == 2 and results["mean"] == json.loads(json.dumps(mean_table(tables)))
+    first, second = (t["classical (ORB + E)"]["sim3"]["ate_rmse"] for t in tables)
+    assert results["mean"]["classical (ORB + E)"]["sim3"]["ate_rmse"] == pytest.approx((first + second) / 2)
+    assert (out / "synthetic_driving_seed5000_trajectories.png").is_file()

@@ -36,8 +36,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="cuvo-demo", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 224x320, 2 flow iterations")
     p.add_argument("--frames", type=positive_int, default=None, help="number of frames (default 24, quick 6)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the synthetic world (default 1)")
-    p.add_argument("--style", default="handheld", help="camera motion: driving, handheld, rotation, hover")
+    p.add_argument("--seed", type=int, default=5000,
+                   help="seed of the synthetic world (default 5000: a world no bundled training used)")
+    p.add_argument("--style", default="driving",
+                   help="camera motion: driving (default: what the bundled model was trained on), handheld, "
+                        "rotation, hover")
     p.add_argument("--moving-objects", type=int, default=1, help="independently moving boxes (default 1)")
     add_model_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -2,6 +2,7 @@
 
     cuvo experiment stage1-augmentation --sizes 500,4000 --rows none,hmirror,analogy_loss --seeds 0,1
     cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
+    cuvo experiment synthetic-baselines --seeds 5000,5001,5002 --style driving
 
 Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
 A stage-1 grid is resumable: finished runs (their `summary.json`) are read back, not trained again.
@@ -38,7 +39,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
-    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,kitti-baselines}")
+    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,kitti-baselines,synthetic-baselines}")
 
     a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
@@ -57,12 +58,23 @@ def register(subparsers) -> None:
                        description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
                                    "and evaluate all under the same protocols.")
     k.add_argument("--clip", required=True, help="clip folder: image_0/, calib.txt, poses.txt [, times*.txt]")
-    k.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
-                   help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
     k.add_argument("--max-frames", type=positive_int, default=None)
-    k.add_argument("--device", default="cpu")
     k.add_argument("--out", default="runs/experiments/kitti_baselines", help="output folder (default: %(default)s)")
     k.set_defaults(func=run_kitti_baselines)
+
+    s = sub.add_parser("synthetic-baselines", help="CUVO vs classical VO vs constant velocity on held-out renders",
+                       description="Render held-out synthetic sequences (seeds no training used) and evaluate CUVO "
+                                   "models and the baselines on each under the same protocols.")
+    s.add_argument("--seeds", type=_int_list, default=[5000, 5001, 5002], help="world seeds (default 5000,5001,5002)")
+    s.add_argument("--style", default="driving", help="camera motion: driving, handheld, rotation, hover")
+    s.add_argument("--frames", type=positive_int, default=24)
+    s.add_argument("--size", default="448x640", help="rendered frame size HxW (default 448x640)")
+    s.add_argument("--out", default="runs/experiments/synthetic_baselines", help="output folder (default: %(default)s)")
+    s.set_defaults(func=run_synthetic_baselines)
+    for q in (k, s):
+        q.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
+                       help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
+        q.add_argument("--device", default="cpu")
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -110,30 +122,68 @@ def run_stage1_augmentation(args) -> int:
     return 0
 
 
-def run_kitti_baselines(args) -> int:
-    from cuvo.experiments.kitti_baselines import evaluate_methods, load_clip, markdown_table, run_methods
-    from cuvo.report.figures import plot_trajectories
+def _models(args) -> tuple[list, dict]:
     from cuvo.weights.bundled import load_cuvo
 
-    out = _writable(args.out)
-    clip = load_clip(args.clip, args.max_frames)
     weights = args.weights or [("CUVO", "cuvo_synthetic")]
-    models = {name: load_cuvo(source) for name, source in weights}
-    trajectories = run_methods(clip, models, device=args.device)
-    table = evaluate_methods(trajectories, clip.gt)
+    return weights, {name: load_cuvo(source) for name, source in weights}
+
+
+def _write_clip_results(out: Path, clip, weights, models, trajectories, table, prefix: str = "") -> None:
+    from cuvo.experiments.baselines import markdown_table
+    from cuvo.report.figures import plot_trajectories
     from cuvo.trajectory.io import write_tum
 
     for name, (traj, _) in trajectories.items():
-        write_tum(out / f"{_slug(name)}.txt", traj)
+        write_tum(out / f"{prefix}{_slug(name)}.txt", traj)
     estimates = {name: traj for name, (traj, _) in trajectories.items()}
-    plot_trajectories(out / "trajectories.png", estimates, clip.gt, protocol="tartanvo", gt_scale="per-frame",
+    plot_trajectories(out / f"{prefix}trajectories.png", estimates, clip.gt, protocol="tartanvo", gt_scale="per-frame",
                       title=f"{clip.name}: {len(clip.frames)} frames, steps scaled to the ground truth (TartanVO)")
-    text = markdown_table(table)
-    (out / "table.md").write_text(text + "\n")
+    (out / f"{prefix}table.md").write_text(markdown_table(table) + "\n")
+
+
+def run_kitti_baselines(args) -> int:
+    from cuvo.experiments.baselines import evaluate_methods, load_clip, markdown_table, run_methods
+
+    out = _writable(args.out)
+    clip = load_clip(args.clip, args.max_frames)
+    weights, models = _models(args)
+    trajectories = run_methods(clip, models, device=args.device)
+    table = evaluate_methods(trajectories, clip.gt)
+    _write_clip_results(out, clip, weights, models, trajectories, table)
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "clip": str(args.clip), "frames": len(clip.frames), "intrinsics": clip.intrinsics,
         "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
         "results": table}, indent=2, default=str) + "\n")
-    print(text)
+    print(markdown_table(table))
     print(f"\nresults -> {out / 'results.json'}, plot -> {out / 'trajectories.png'}")
+    return 0
+
+
+def run_synthetic_baselines(args) -> int:
+    from cuvo.cli.run_cmd import parse_size
+    from cuvo.experiments.baselines import evaluate_methods, markdown_table, mean_table, render_clip, run_methods
+
+    try:
+        size = parse_size(args.size)
+    except argparse.ArgumentTypeError as exc:
+        raise UserError(f"--size: {exc}") from None
+    out = _writable(args.out)
+    weights, models = _models(args)
+    per_sequence = {}
+    for seed in args.seeds:
+        clip = render_clip(seed, args.style, args.frames, size)
+        trajectories = run_methods(clip, models, device=args.device)
+        table = evaluate_methods(trajectories, clip.gt)
+        _write_clip_results(out, clip, weights, models, trajectories, table, prefix=f"{clip.name}_")
+        per_sequence[clip.name] = {"path_length_m": clip.gt.length_m, "results": table}
+        print(f"{clip.name} (ground-truth path {clip.gt.length_m:.2f} m):\n{markdown_table(table)}\n", flush=True)
+    mean = mean_table([v["results"] for v in per_sequence.values()])
+    (out / "table.md").write_text(markdown_table(mean) + "\n")
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "style": args.style, "frames": args.frames, "size": list(size), "seeds": args.seeds,
+        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "sequences": per_sequence, "mean": mean}, indent=2, default=str) + "\n")
+    print(f"mean over {len(per_sequence)} sequences:\n{markdown_table(mean)}")
+    print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
     return 0

@@ -1,4 +1,5 @@
-"""CUVO next to the classical and constant-velocity baselines on a real KITTI clip, under the same protocols.
+"""CUVO next to the classical and constant-velocity baselines on a clip (a real KITTI clip or held-out
+rendered sequences), under the same protocols.
 
 Methods: each given CUVO model (`VORunner`, unit steps), a classical monocular VO (ORB + essential matrix +
 `recoverPose`, `cuvo.vo.baselines.ClassicalVO`) and constant velocity (a fixed forward step). Monocular
@@ -36,6 +37,20 @@ class Clip:
     gt: object
     """`Trajectory` of the N ground-truth poses (camera-to-world, OpenCV camera frame)."""
     name: str
+
+
+def render_clip(seed: int, style: str = "driving", frames: int = 24, size: tuple[int, int] = (448, 640),
+                moving_objects: int = 1) -> Clip:
+    """A rendered synthetic sequence (`cuvo.data.synthetic`) as a clip: exact poses, a TartanAir-like camera."""
+    from cuvo.data.synthetic import SynthConfig, build_world
+    from cuvo.trajectory.trajectory import Trajectory
+
+    config = SynthConfig(frames=frames, seed=seed, style=style, width=size[1], height=size[0],
+                         moving_objects=moving_objects).validate()
+    world = build_world(config)
+    images = [world.render(i).image for i in range(frames)]
+    return Clip(images, np.asarray(world.timestamps, dtype=np.float64), tuple(float(v) for v in world.intrinsics),
+                Trajectory(world.timestamps, world.T_w_c), f"synthetic_{style}_seed{seed}")
 
 
 def load_clip(folder: str | Path, max_frames: int | None = None) -> Clip:
@@ -99,6 +114,19 @@ def evaluate_methods(trajectories: dict, gt) -> dict:
                                              "rpe_rot_deg_rmse": result.rpe.rot_deg.rmse}
         table[name] = row
     return table
+
+
+def mean_table(tables: list[dict]) -> dict:
+    """The element-wise mean of several `evaluate_methods` tables with the same methods (seconds summed)."""
+    if not tables:
+        raise ValueError("mean_table needs at least one table")
+    out = {}
+    for name in tables[0]:
+        row = {"seconds": round(sum(t[name]["seconds"] for t in tables), 2)}
+        for key in (k for k in tables[0][name] if k != "seconds"):
+            row[key] = {m: float(np.mean([t[name][key][m] for t in tables])) for m in tables[0][name][key]}
+        out[name] = row
+    return out
 
 
 def _key(protocol: str, gt_scale: str) -> str:
