@@ -31,13 +31,13 @@ loss:
   trans_distance: l2   # the same for every row; see cuvo.losses for why not Eq. 20's L1
 optim:
   lr: 1.0e-3
-  milestones: [200, 260]
+  milestones: [130, 175]
   milestone_unit: step
   gamma: 0.2
   grad_clip: 10.0
 trainer:
   epochs: 1000
-  max_steps: 300
+  max_steps: 200
   batch_size: 16
   log_every: 50
   val_every: 100000

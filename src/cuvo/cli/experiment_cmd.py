@@ -45,7 +45,7 @@ def register(subparsers) -> None:
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
                                    "training-set sizes and seeds (a resumable grid of `cuvo train` runs).")
     a.add_argument("--config", default=CONFIG, help="base stage-1 config (default: %(default)s)")
-    a.add_argument("--sizes", type=_int_list, default=[500, 2000, 8000], help="training pairs (default 500,2000,8000)")
+    a.add_argument("--sizes", type=_int_list, default=[300, 3000], help="training pairs (default 300,3000)")
     a.add_argument("--rows", default="none,reversal,hmirror,vmirror,rotation,analogy,analogy_loss",
                    help=f"strategies, from: {', '.join(ROWS)}")
     a.add_argument("--seeds", type=_int_list, default=[0, 1, 2], help="seeds (default 0,1,2)")
