@@ -5,8 +5,10 @@ measured peak that this is.
     .venv/bin/python benchmarks/bench_runner.py --threads 1 --frames 8
     .venv/bin/python benchmarks/bench_runner.py --device cuda        # bf16 autocast, batch 1 and 8
     .venv/bin/python benchmarks/bench_runner.py --json out.json
+    .venv/bin/python benchmarks/bench_runner.py --weights cuvo_synthetic   # the bundled model on 448x640 frames
 
-Modes timed (random weights: the cost does not depend on them; random frames):
+Modes timed (random weights: the cost does not depend on them; random frames; `--weights` a bundled model
+or checkpoint, which runs at its own network size):
 - `pairwise`: `CUVO.forward` on each consecutive pair (no reuse: both feature encodings every pair);
 - `streaming`: `VORunner.step` frame by frame (the previous frame's features reused);
 - `sequence bN`: `VORunner.run` with N pairs per batch (features reused, pairs batched).
@@ -55,7 +57,10 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: torch's default)")
     p.add_argument("--frames", type=int, default=None, help="frames per mode (default 6 CPU, 50 CUDA)")
-    p.add_argument("--size", default="448x640")
+    p.add_argument("--size", default="448x640", help="frame size HxW (default 448x640)")
+    p.add_argument("--weights", default="random",
+                   help="random (the paper's model at the frame size, default) or a bundled name / checkpoint, "
+                        "which runs at the size it was trained at (frames cropped and resized to it)")
     p.add_argument("--batches", default=None, help="sequence-mode batch sizes, e.g. 1,4 (default 4 CPU, 1,8 CUDA)")
     p.add_argument("--amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
     p.add_argument("--no-peak", action="store_true", help="skip the matmul peak measurement")
@@ -63,7 +68,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     from cuvo.models.summary import model_summary
-    from cuvo.vo.runner import VORunner, prepare_frame, resolve_device
+    from cuvo.vo.runner import VORunner, paper_view, prepare_frame, resolve_device
     from cuvo.weights.bundled import load_cuvo
 
     device = resolve_device(args.device)
@@ -75,15 +80,18 @@ def main(argv=None) -> int:
     batches = [int(b) for b in (args.batches or ("1,8" if cuda else "4")).split(",")]
     amp = cuda if args.amp is None else args.amp
     H, W = (int(v) for v in args.size.lower().split("x"))
-    model = load_cuvo("random")
-    summary = model_summary(model.config.variant, image_size=(H, W), flow_iters=model.config.flow_iters)
+    model = load_cuvo(args.weights)
+    net = (H, W) if args.weights == "random" else tuple(model.config.image_size)
+    summary = model_summary(model.config.variant, flow_variant=model.config.flow_variant, image_size=net,
+                            flow_iters=model.config.flow_iters, pose_config=model.pose_net.config)
     pair_flops = summary["total_flops"]
-    reuse_flops = pair_flops - feature_encoder_flops(model, (H, W))
+    reuse_flops = pair_flops - feature_encoder_flops(model, net)
     K = (0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2)
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (H, W, 3), dtype=np.uint8) for _ in range(frames_n + 1)]
 
-    results = {"device": str(device), "threads": threads, "size": [H, W], "amp": amp, "frames": frames_n,
+    results = {"device": str(device), "threads": threads, "size": [H, W], "network_size": list(net),
+               "weights": args.weights, "amp": amp, "frames": frames_n,
                "variant": model.config.variant, "flow_iters": model.config.flow_iters,
                "pair_gflops": pair_flops / 1e9, "reuse_gflops": reuse_flops / 1e9, "modes": {},
                "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
@@ -99,7 +107,7 @@ def main(argv=None) -> int:
     autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if amp else None
 
     # pairwise: CUVO.forward per pair
-    prepared = [prepare_frame(f, K, (H, W)) for f in frames]
+    prepared = [prepare_frame(f, K, net, paper_view(net)) for f in frames]
     times = []
     with torch.inference_mode():
         for i in range(frames_n):
@@ -118,7 +126,7 @@ def main(argv=None) -> int:
     results["modes"]["pairwise"] = _summary(times[1:] or times, pair_flops)
 
     # streaming
-    runner = VORunner(model, K, size=(H, W), device=device, amp=amp)
+    runner = VORunner(model, K, size=net, device=device, amp=amp)
     times = []
     for i, f in enumerate(frames):
         _sync(device)
@@ -130,7 +138,7 @@ def main(argv=None) -> int:
 
     # sequence mode
     for batch in batches:
-        runner = VORunner(model, K, size=(H, W), device=device, amp=amp, batch_size=batch)
+        runner = VORunner(model, K, size=net, device=device, amp=amp, batch_size=batch)
         runner.run(frames[: batch + 1])  # warm-up at this batch size
         start = time.perf_counter()
         result = runner.run(frames)
@@ -147,7 +155,8 @@ def main(argv=None) -> int:
         for mode in results["modes"].values():
             mode["fraction_of_peak"] = mode["gflops_per_s"] / results["peak_gflops"]
 
-    print(f"bench_runner: CUVO ({results['variant']}, SEA-RAFT-S {results['flow_iters']} iters) at {H}x{W} on "
+    print(f"bench_runner: CUVO ({args.weights}, {results['variant']}, SEA-RAFT-{model.config.flow_variant} "
+          f"{results['flow_iters']} iters) on {H}x{W} frames, network {net[0]}x{net[1]}, on "
           f"{results['device_name']}, {threads} threads, {'bf16' if amp else 'fp32'}; load average "
           f"{results['load_average']}")
     print(f"FLOPs per frame: {pair_flops / 1e9:.1f} G pairwise, {reuse_flops / 1e9:.1f} G with feature reuse")
