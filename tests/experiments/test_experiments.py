@@ -122,3 +122,36 @@ def test_synthetic_baselines_command_and_mean_table(tmp_path, capsys):
     first, second = (t["classical (ORB + E)"]["sim3"]["ate_rmse"] for t in tables)
     assert results["mean"]["classical (ORB + E)"]["sim3"]["ate_rmse"] == pytest.approx((first + second) / 2)
     assert (out / "synthetic_driving_seed5000_trajectories.png").is_file()
+
+
+def test_stage2_modules_command_tiny_grid(tmp_path, capsys, monkeypatch):
+    """Two variants for 2 steps from a 2-step stage-1 run, with a bundled-architecture flow network standing in
+    for the bundled weights (`model.flow_weights` takes a bundled name)."""
+    from cuvo.weights import bundled
+    from cuvo.weights.build_bundled import bundled_config
+    from cuvo.weights.bundled import BundledWeights, load_cuvo, save_cuvo_checkpoint
+
+    folder = tmp_path / "bundled"
+    folder.mkdir()
+    weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), folder / "w.safetensors")
+    import hashlib
+
+    monkeypatch.setenv("CUVO_BUNDLED_DIR", str(folder))
+    monkeypatch.setitem(bundled.REGISTRY, "cuvo_synthetic", BundledWeights(
+        "cuvo_synthetic", "w.safetensors", hashlib.sha256(weights.read_bytes()).hexdigest()))
+    stage1 = tmp_path / "s1"
+    assert main(["experiment", "stage1-augmentation", "--sizes", "16", "--rows", "none", "--seeds", "0", "--steps",
+                 "2", "--out", str(stage1), "--set", "data.val.pairs=8", "--set", "validation.ate=false",
+                 "--set", "trainer.batch_size=4"]) == 0
+    out = tmp_path / "s2"
+    small = ["--set", "data.train.pairs=4", "--set", "data.train.sequence_length=3", "--set", "data.val.pairs=2",
+             "--set", "data.val.sequence_length=3", "--set", "validation.ate=false", "--set", "trainer.batch_size=2",
+             "--set", "model.cuvo.flow_iters=1"]
+    rc = main(["experiment", "stage2-modules", "--init", str(stage1 / "none_16_s0"), "--rows", "baseline,full",
+               "--steps", "2", "--out", str(out), *small])
+    assert rc == 0
+    capsys.readouterr()
+    records = json.loads((out / "results.json").read_text())["records"]
+    assert [r["name"] for r in records] == ["baseline_s0", "full_s0"]
+    assert all(r["step"] == 2 and np.isfinite(r["val"]["loss"]) for r in records)
+    assert "| +C +U (full) |" in (out / "table.md").read_text()

@@ -3,6 +3,7 @@
     cuvo experiment stage1-augmentation --sizes 500,4000 --rows none,hmirror,analogy_loss --seeds 0,1
     cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
     cuvo experiment synthetic-baselines --seeds 5000,5001,5002 --style driving
+    cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
 
 Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
 A stage-1 grid is resumable: finished runs (their `summary.json`) are read back, not trained again.
@@ -39,7 +40,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
-    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,kitti-baselines,synthetic-baselines}")
+    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,stage2-modules,kitti-baselines,synthetic-baselines}")
 
     a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
@@ -53,6 +54,20 @@ def register(subparsers) -> None:
     a.add_argument("--out", default="runs/experiments/stage1_augmentation", help="grid folder (default: %(default)s)")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
     a.set_defaults(func=run_stage1_augmentation)
+
+    from cuvo.experiments import stage2_modules
+
+    m = sub.add_parser("stage2-modules", help="Table VI analogue: baseline, +C, +U, full in stage 2",
+                       description="Stage 2 of each module variant from the same stage-1 initialisation (a "
+                                   "resumable grid of `cuvo train` runs): held-out test loss and ATE.")
+    m.add_argument("--init", required=True, help="stage-1 run folder (of configs/experiments/stage1_small.yaml)")
+    m.add_argument("--config", default=stage2_modules.CONFIG, help="base stage-2 config (default: %(default)s)")
+    m.add_argument("--rows", default=",".join(stage2_modules.ROWS), help="variants (default: all four)")
+    m.add_argument("--seeds", type=_int_list, default=[0], help="seeds (default 0)")
+    m.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
+    m.add_argument("--out", default="runs/experiments/stage2_modules", help="grid folder (default: %(default)s)")
+    m.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
+    m.set_defaults(func=run_stage2_modules)
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
                        description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
@@ -89,36 +104,71 @@ def _writable(out: str) -> Path:
     return check_output_dir(out)
 
 
+METRICS = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direction error [deg]",
+           "rot_err_deg": "rotation error [deg]", "ate": "ATE on held-out sequences [m]"}
+"""Validation metrics tabulated by the training grids (keys of `summary.json` "val")."""
+
+
+def _rows(text: str) -> list[str]:
+    return [r.strip() for r in text.split(",") if r.strip()]
+
+
+def _report_grid(args, out: Path, records, rows, sizes, labels, title: str, plots: bool,
+                 columns: dict | None = None) -> None:
+    from cuvo.experiments.summary import aggregate, markdown_table, plot_metric
+
+    tables = []
+    for metric, what in METRICS.items():
+        stats = aggregate(records, metric)
+        if not stats:
+            continue
+        tables.append(f"### {what}\n\n" + markdown_table(stats, rows, sizes, labels,
+                                                          reference=rows[0] if rows else None, columns=columns))
+        if plots:
+            plot_metric(out / f"{metric}.png", stats, rows, sizes, what, labels, title=f"{title}: {what}")
+    (out / "table.md").write_text("\n\n".join(tables) + "\n")
+    options = {k: v for k, v in vars(args).items() if k != "func"}
+    (out / "results.json").write_text(json.dumps({"argv": sys.argv[1:], "options": options, "rows": rows,
+                                                  "records": records}, indent=2, default=str) + "\n")
+    print("\n\n".join(tables))
+    print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}" + (f", plots -> {out}/*.png" if plots else ""))
+
+
 def run_stage1_augmentation(args) -> int:
     from cuvo.experiments.grid import run_grid
     from cuvo.experiments.stage1_augmentation import PAPER_LABELS, build_runs
-    from cuvo.experiments.summary import aggregate, markdown_table, plot_metric
 
     if not Path(args.config).is_file():
         raise UserError(f"--config {args.config}: no such file (run from the repository root or pass --config)")
-    rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    rows = _rows(args.rows)
     try:
         runs = build_runs(args.sizes, rows, args.seeds, args.steps, args.config, tuple(args.set))
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
     records = run_grid(runs, out, log=lambda m: print(m, flush=True))
-    metrics = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direction error [deg]",
-               "rot_err_deg": "rotation error [deg]", "ate": "ATE on held-out sequences [m]"}
-    tables = []
-    for metric, what in metrics.items():
-        stats = aggregate(records, metric)
-        if not stats:
-            continue
-        tables.append(f"### {what}\n\n" + markdown_table(stats, rows, args.sizes, PAPER_LABELS))
-        plot_metric(out / f"{metric}.png", stats, rows, args.sizes, what, PAPER_LABELS,
-                    title=f"stage 1 (reduced): {what} vs training pairs")
-    (out / "table.md").write_text("\n\n".join(tables) + "\n")
-    (out / "results.json").write_text(json.dumps({
-        "argv": sys.argv[1:], "config": args.config, "sizes": args.sizes, "rows": rows, "seeds": args.seeds, "steps": args.steps,
-        "extra": args.set, "records": records}, indent=2, default=str) + "\n")
-    print("\n\n".join(tables))
-    print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}, plots -> {out}/*.png")
+    _report_grid(args, out, records, rows, args.sizes, PAPER_LABELS, "stage 1 (reduced) vs training pairs", True)
+    return 0
+
+
+def run_stage2_modules(args) -> int:
+    from cuvo.experiments.grid import run_grid
+    from cuvo.experiments.stage2_modules import PAPER_LABELS, build_runs
+    from cuvo.train.stage2 import train
+
+    if not Path(args.config).is_file():
+        raise UserError(f"--config {args.config}: no such file (run from the repository root or pass --config)")
+    if not Path(args.init).exists():
+        raise UserError(f"--init {args.init}: no such stage-1 run")
+    rows = _rows(args.rows)
+    try:
+        runs = build_runs(rows, args.seeds, args.init, args.steps, args.config, tuple(args.set))
+    except ValueError as exc:
+        raise UserError(f"--rows: {exc}") from None
+    out = _writable(args.out)
+    records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True))
+    _report_grid(args, out, records, rows, [0], PAPER_LABELS, "stage 2 (reduced)", False,
+                 columns={0: "mean ± std over seeds (n), change against the first row"})
     return 0
 
 

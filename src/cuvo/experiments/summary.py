@@ -38,11 +38,12 @@ def relative_change(stats: dict, row: str, reference: str = "none") -> dict:
 
 
 def markdown_table(stats: dict, rows: Sequence[str], sizes: Sequence[int], labels: dict | None = None,
-                   digits: int = 4, reference: str | None = "none") -> str:
-    """Rows = strategies, columns = training pairs, cells `mean ± std (n)` and, with `reference`, the change
-    of the mean against that row in the same column."""
+                   digits: int = 4, reference: str | None = "none", columns: dict | None = None) -> str:
+    """Rows = strategies, columns = training pairs (headers `columns[size]`, default "N pairs"), cells
+    `mean ± std (n)` and, with `reference`, the change of the mean against that row in the same column."""
     labels = labels or {}
-    head = "| strategy | " + " | ".join(f"{int(s):,} pairs" for s in sizes) + " |"
+    columns = columns or {}
+    head = "| strategy | " + " | ".join(columns.get(s, f"{int(s):,} pairs") for s in sizes) + " |"
     lines = [head, "|---|" + "---|" * len(sizes)]
     for row in rows:
         cells = []

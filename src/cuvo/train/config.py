@@ -109,8 +109,9 @@ class ModelConfig:
     cuvo: CUVOConfig = field(default_factory=CUVOConfig)
     """Stage 2: the full model (frozen SEA-RAFT + pose network); its `variant` picks the Table VI row."""
     flow_weights: str | None = None
-    """Stage 2: SEA-RAFT weights file (official `.pth` or HF `model.safetensors`); null = random SEA-RAFT
-    (only for smoke tests: a real run needs the released weights)."""
+    """Stage 2: SEA-RAFT weights file (official `.pth` or HF `model.safetensors`), or a bundled model's name
+    (`cuvo_synthetic`: its flow network); null = random SEA-RAFT (only for smoke tests: a real run needs
+    trained weights)."""
     network_size: tuple[int, int] = (448, 640)
     """Stage 1: (H, W) of the flow-network input the flow is declared at; the pose input is the 112x160 that
     divides it (448x640 / 4, the paper; 112x160 / 1 for a 112x160 network). Stage 2 uses `cuvo.image_size`."""

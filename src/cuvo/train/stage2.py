@@ -41,7 +41,16 @@ class Stage2Task(Task):
         from cuvo.models.cuvo import CUVO
 
         flow_net = None
-        if self.cfg.model.flow_weights:
+        from cuvo.weights.bundled import REGISTRY
+
+        if self.cfg.model.flow_weights in REGISTRY:  # the flow network of a bundled CUVO model
+            from cuvo.weights.bundled import load_cuvo
+
+            flow_net = load_cuvo(self.cfg.model.flow_weights).flow_net
+            if flow_net.config.name != self.cfg.model.cuvo.flow_variant:
+                raise UserError(f"model.flow_weights {self.cfg.model.flow_weights}: SEA-RAFT-{flow_net.config.name}, "
+                                f"but model.cuvo.flow_variant is {self.cfg.model.cuvo.flow_variant}")
+        elif self.cfg.model.flow_weights:
             from cuvo.weights import load_searaft
 
             path = Path(self.cfg.model.flow_weights)
