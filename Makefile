@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.cuvo-installed
 
-.PHONY: setup test test-slow demo bench clean
+.PHONY: setup test test-slow demo demo-quick bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ test-slow: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/cuvo demo
+
+# The reduced demo CI runs (6 small frames, 2 flow iterations), into a temporary folder.
+demo-quick: $(STAMP)
+	out=$$(mktemp -d) && $(VENV)/bin/cuvo demo --quick --no-progress --out $$out/demo && rm -rf $$out
 
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done

@@ -123,12 +123,20 @@ def main(argv=None) -> int:
     parser.add_argument("--train-sequences", type=int, default=FlowPretrainConfig.train_sequences)
     parser.add_argument("--budget-s", type=float, default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--lr", type=float, default=FlowPretrainConfig.lr, help="peak learning rate")
+    parser.add_argument("--init", default=None, help="start from these SEA-RAFT-S weights (a previous run's output)")
     args = parser.parse_args(argv)
     height, width = (int(v) for v in args.size.lower().split("x"))
     config = FlowPretrainConfig(size=(height, width), steps=args.steps, batch_size=args.batch_size,
-                                train_sequences=args.train_sequences, seed=args.seed, time_budget_s=args.budget_s)
+                                train_sequences=args.train_sequences, seed=args.seed, time_budget_s=args.budget_s,
+                                lr=args.lr)
     torch.manual_seed(args.seed)
-    model = build_searaft("S")
+    if args.init:
+        from cuvo.weights import load_searaft
+
+        model = load_searaft(args.init, variant="S").train()
+    else:
+        model = build_searaft("S")
     result = pretrain_flow(model, config, log=lambda m: print(m, flush=True))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
