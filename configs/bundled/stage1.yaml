@@ -40,7 +40,7 @@ optim:
   gamma: 0.2
   grad_clip: 10.0
 trainer:
-  epochs: 1
+  epochs: 3
   max_steps: 1500
   batch_size: 32
   log_every: 50

@@ -2,7 +2,7 @@
 
     cuvo experiment stage1-augmentation --sizes 500,4000 --rows none,hmirror,analogy_loss --seeds 0,1
     cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
-    cuvo experiment synthetic-baselines --seeds 5000,5001,5002 --style driving
+    cuvo experiment synthetic-baselines --seeds 5004,5005,5006,5007,5008 --style driving
     cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
 
 Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
@@ -80,7 +80,8 @@ def register(subparsers) -> None:
     s = sub.add_parser("synthetic-baselines", help="CUVO vs classical VO vs constant velocity on held-out renders",
                        description="Render held-out synthetic sequences (seeds no training used) and evaluate CUVO "
                                    "models and the baselines on each under the same protocols.")
-    s.add_argument("--seeds", type=_int_list, default=[5000, 5001, 5002], help="world seeds (default 5000,5001,5002)")
+    s.add_argument("--seeds", type=_int_list, default=[5004, 5005, 5006, 5007, 5008],
+                   help="world seeds (default 5004-5008: driving worlds with 15-82 degree turns)")
     s.add_argument("--style", default="driving", help="camera motion: driving, handheld, rotation, hover")
     s.add_argument("--frames", type=positive_int, default=24)
     s.add_argument("--size", default="448x640", help="rendered frame size HxW (default 448x640)")
