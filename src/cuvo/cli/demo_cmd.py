@@ -37,7 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 224x320, 2 flow iterations")
     p.add_argument("--frames", type=positive_int, default=None, help="number of frames (default 24, quick 6)")
     p.add_argument("--seed", type=int, default=5006,
-                   help="seed of the synthetic world (default 5006: a 64-degree turn in a world no bundled training used)")
+                   help="seed of the synthetic world (default 5006: a 64-degree turn in a world that no bundled "
+                        "training used)")
     p.add_argument("--style", default="driving",
                    help="camera motion: driving (default: what the bundled model was trained on), handheld, "
                         "rotation, hover")
