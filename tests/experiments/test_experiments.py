@@ -63,6 +63,10 @@ def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
     with pytest.raises(FileExistsError):  # fake_train's mkdir: proves that b is re-run, a is not
         run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
     assert calls == ["a", "b", "b"]
+    # report only: the unfinished run is left out, nothing is trained
+    (tmp_path / "b" / "summary.json").write_text(json.dumps({"stopped": "signal"}))
+    only = run_grid(runs, tmp_path, train=fake_train, log=lambda m: None, train_missing=False)
+    assert [r["name"] for r in only] == ["a"] and calls == ["a", "b", "b"]
 
 
 def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):

@@ -53,6 +53,8 @@ def register(subparsers) -> None:
     a.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
     a.add_argument("--out", default="runs/experiments/stage1_augmentation", help="grid folder (default: %(default)s)")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
+    a.add_argument("--report-only", action="store_true",
+                   help="train nothing: tabulate the finished runs, cells not run are marked so")
     a.set_defaults(func=run_stage1_augmentation)
 
     from cuvo.experiments import stage2_modules
@@ -67,6 +69,8 @@ def register(subparsers) -> None:
     m.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
     m.add_argument("--out", default="runs/experiments/stage2_modules", help="grid folder (default: %(default)s)")
     m.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
+    m.add_argument("--report-only", action="store_true",
+                   help="train nothing: tabulate the finished runs, cells not run are marked so")
     m.set_defaults(func=run_stage2_modules)
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
@@ -147,7 +151,7 @@ def run_stage1_augmentation(args) -> int:
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
-    records = run_grid(runs, out, log=lambda m: print(m, flush=True))
+    records = run_grid(runs, out, log=lambda m: print(m, flush=True), train_missing=not args.report_only)
     _report_grid(args, out, records, rows, args.sizes, PAPER_LABELS, "stage 1 (reduced) vs training pairs", True)
     return 0
 
@@ -167,7 +171,8 @@ def run_stage2_modules(args) -> int:
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
-    records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True))
+    records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
+                       train_missing=not args.report_only)
     _report_grid(args, out, records, rows, [0], PAPER_LABELS, "stage 2 (reduced)", False,
                  columns={0: "mean ± std over seeds (n), change against the first row"})
     return 0

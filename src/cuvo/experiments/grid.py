@@ -41,10 +41,10 @@ def read_finished(run_dir: Path) -> dict | None:
 
 
 def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | None = None,
-             log: Callable[[str], None] = print) -> list[dict]:
-    """Train every run not finished yet; returns one record per run: its labels, overrides, the final
-    validation metrics ("val"), the final training metrics ("train") and the wall time of the training
-    ("seconds", None for a run read back)."""
+             log: Callable[[str], None] = print, train_missing: bool = True) -> list[dict]:
+    """Train every run not finished yet (`train_missing=False`: leave them out); returns one record per
+    finished run: its labels, overrides, the final validation metrics ("val"), the final training metrics
+    ("train") and the wall time of the training ("seconds", None for a run read back)."""
     if train is None:
         from cuvo.train.stage1 import train
     names = [r.name for r in runs]
@@ -57,6 +57,9 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
         run_dir = out_dir / run.name
         summary = read_finished(run_dir)
         seconds = None
+        if summary is None and not train_missing:
+            log(f"[{k + 1}/{len(runs)}] {run.name}: not run (left out)")
+            continue
         if summary is None:
             log(f"[{k + 1}/{len(runs)}] {run.name}: training ({' '.join(run.overrides)})")
             start = time.perf_counter()
