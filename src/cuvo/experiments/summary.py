@@ -68,7 +68,7 @@ def plot_metric(path, stats: dict, rows: Sequence[str], sizes: Sequence[int], yl
 
     plt = pyplot()
     labels = labels or {}
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     for row in rows:
         xs = [p for p in sizes if (row, p) in stats]
         if not xs:
@@ -77,12 +77,14 @@ def plot_metric(path, stats: dict, rows: Sequence[str], sizes: Sequence[int], yl
         es = [stats[(row, p)]["std"] for p in xs]
         ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=labels.get(row, row))
     ax.set_xscale("log")
+    ax.minorticks_off()  # only the data sizes are labelled
     ax.set_xticks(list(sizes))
     ax.set_xticklabels([f"{int(s):,}" for s in sizes])
     ax.set_xlabel("training pairs")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if title:
         ax.set_title(title)
+    fig.tight_layout()
     return save_figure(fig, path, dpi=120)
