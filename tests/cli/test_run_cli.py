@@ -49,25 +49,24 @@ def test_run_on_kitti_frames_then_eval(kitti, tmp_path, capsys):
     assert rc == 0 and "ATE" in capsys.readouterr().out
 
 
-@pytest.mark.slow
-def test_run_all_51_kitti_frames_at_448x640(kitti, tmp_path, capsys):
-    """The done-when check: 51 real frames through the full-size model from a checkpoint path, KITTI output,
-    `cuvo eval` ATE, a plot with both trajectories."""
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
-
+def test_run_all_51_kitti_frames_with_the_bundled_model(kitti, tmp_path, capsys):
+    """The done-when check: the 51 real frames of the clip through the bundled model, intrinsics read from the
+    clip's calib.txt, KITTI output, `cuvo eval` ATE, a plot with both trajectories."""
     clip, intrinsics = kitti
-    weights = save_cuvo_checkpoint(load_cuvo("random"), tmp_path / "cuvo.safetensors")
     out = tmp_path / "run"
-    rc = main(["run", "--input", str(clip / "image_0"), "--intrinsics", intrinsics, "--weights", str(weights),
-               "--out", str(out), "--format", "kitti", "--gt", str(clip / "poses.txt"), "--no-progress"])
+    rc = main(["run", "--input", str(clip / "image_0"), "--camera", str(clip / "calib.txt"), "--out", str(out),
+               "--format", "kitti", "--gt", str(clip / "poses.txt"), "--no-progress"])
     assert rc == 0 and "51 poses" in capsys.readouterr().out
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["intrinsics"] == pytest.approx([float(v) for v in intrinsics.split(",")])
+    assert meta["network_size"] == [112, 160] and meta["view"] == [448, 640]
     assert len((out / "trajectory.txt").read_text().strip().splitlines()) == 51
     assert len((out / "times.txt").read_text().strip().splitlines()) == 51
     rc = main(["eval", "--est", str(out / "trajectory.txt"), "--gt", str(clip / "poses.txt"),
                "--plot", str(tmp_path / "eval.png")])
     text = capsys.readouterr().out
     assert rc == 0 and "matched 51 of 51" in text and "ATE [m]" in text
-    assert (out / "trajectory.png").stat().st_size > 10_000 and (tmp_path / "eval.png").is_file()
+    assert (out / "trajectory.png").stat().st_size > 10_000 and (tmp_path / "eval.png").stat().st_size > 10_000
 
 
 def test_unreadable_frame_stops_with_one_line_and_keeps_the_poses_so_far(kitti, tmp_path, capsys):
