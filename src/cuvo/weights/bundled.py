@@ -54,8 +54,9 @@ REGISTRY: dict[str, BundledWeights] = {
     "cuvo_synthetic": BundledWeights(
         name="cuvo_synthetic",
         filename="cuvo_synthetic.safetensors",
-        sha256=None,  # set when the file is added (sha256sum src/cuvo/weights/bundled/cuvo_synthetic.safetensors)
-        description="CUVO (full, SEA-RAFT-S) trained on the synthetic generator; for the demo, not for benchmarks",
+        sha256="4fab4e4ab91bacf383e2ee5cb61a9c0c593e68c4a498f3ba3de4b5f34fe99457",  # sha256sum of the shipped file
+        description="CUVO (baseline variant, SEA-RAFT-S, 112x160) trained on the synthetic generator on a CPU; "
+                    "for the demo and for trying the pipeline, not for benchmarks",
     ),
 }
 DEFAULT_BUNDLED = "cuvo_synthetic"

@@ -1,0 +1,46 @@
+"""The bundled model that ships in the package: present, registered, hash-checked, of the documented
+architecture, with a model card that names the file's sha256."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+
+import pytest
+
+from cuvo.weights.bundled import REGISTRY, bundled_path, is_bundled_available, load_cuvo, model_card_path
+from cuvo.weights.safe_load import WeightsError
+
+
+def test_the_bundled_file_is_installed_and_matches_its_registered_hash():
+    entry = REGISTRY["cuvo_synthetic"]
+    path = bundled_path("cuvo_synthetic")
+    assert is_bundled_available("cuvo_synthetic") and entry.sha256 is not None
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == entry.sha256
+    assert path.stat().st_size <= 40e6  # the issue's limit
+
+
+def test_the_bundled_model_loads_as_documented():
+    model = load_cuvo("cuvo_synthetic")
+    assert model.config.image_size == (112, 160) and model.config.variant == "baseline"
+    assert model.config.flow_variant == "S"
+    assert next(model.parameters()).dtype.is_floating_point and str(next(model.parameters()).dtype) == "torch.float32"
+    assert model.weights_info["sha256"] == REGISTRY["cuvo_synthetic"].sha256
+
+
+def test_the_model_card_names_the_file_and_its_hash():
+    card = model_card_path("cuvo_synthetic").read_text()
+    assert REGISTRY["cuvo_synthetic"].sha256 in card
+    for fact in ("configs/bundled/stage1.yaml", "flow_pretrain", "kitti_odom_06_clip", "ATE", "Limits"):
+        assert fact in card
+
+
+def test_a_corrupted_copy_of_the_bundled_file_is_refused(tmp_path, monkeypatch):
+    copy = tmp_path / REGISTRY["cuvo_synthetic"].filename
+    shutil.copy(bundled_path("cuvo_synthetic"), copy)
+    data = bytearray(copy.read_bytes())
+    data[-1] ^= 0xFF
+    copy.write_bytes(bytes(data))
+    monkeypatch.setenv("CUVO_BUNDLED_DIR", str(tmp_path))
+    with pytest.raises(WeightsError, match="sha256 mismatch"):
+        load_cuvo("cuvo_synthetic")
