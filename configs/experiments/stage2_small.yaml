@@ -36,13 +36,13 @@ loss:
   trans_distance: l2
 optim:
   lr: 3.0e-4
-  milestones: [100, 130]
+  milestones: [70, 90]
   milestone_unit: step
   gamma: 0.2
   grad_clip: 10.0
 trainer:
   epochs: 1000
-  max_steps: 150
+  max_steps: 100
   batch_size: 8
   threads: 1
   log_every: 25
