@@ -49,12 +49,7 @@ def register(subparsers) -> None:
     a.add_argument("--sizes", type=_int_list, default=[300, 3000], help="training pairs (default 300,3000)")
     a.add_argument("--rows", default="none,reversal,hmirror,vmirror,rotation,analogy,analogy_loss",
                    help=f"strategies, from: {', '.join(ROWS)}")
-    a.add_argument("--seeds", type=_int_list, default=[0, 1, 2], help="seeds (default 0,1,2)")
-    a.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
-    a.add_argument("--out", default="runs/experiments/stage1_augmentation", help="grid folder (default: %(default)s)")
-    a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
-    a.add_argument("--report-only", action="store_true",
-                   help="train nothing: tabulate the finished runs, cells not run are marked so")
+    _add_grid_arguments(a, [0, 1, 2], "runs/experiments/stage1_augmentation")
     a.set_defaults(func=run_stage1_augmentation)
 
     from cuvo.experiments import stage2_modules
@@ -65,12 +60,7 @@ def register(subparsers) -> None:
     m.add_argument("--init", required=True, help="stage-1 run folder (of configs/experiments/stage1_small.yaml)")
     m.add_argument("--config", default=stage2_modules.CONFIG, help="base stage-2 config (default: %(default)s)")
     m.add_argument("--rows", default=",".join(stage2_modules.ROWS), help="variants (default: all four)")
-    m.add_argument("--seeds", type=_int_list, default=[0], help="seeds (default 0)")
-    m.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
-    m.add_argument("--out", default="runs/experiments/stage2_modules", help="grid folder (default: %(default)s)")
-    m.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
-    m.add_argument("--report-only", action="store_true",
-                   help="train nothing: tabulate the finished runs, cells not run are marked so")
+    _add_grid_arguments(m, [0], "runs/experiments/stage2_modules")
     m.set_defaults(func=run_stage2_modules)
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
@@ -101,6 +91,18 @@ def register(subparsers) -> None:
 def _slug(name: str) -> str:
     """A file name for a method: `classical (ORB + E)` -> `classical_orb_e`."""
     return "_".join("".join(c if c.isalnum() else " " for c in name.lower()).split()) or "method"
+
+
+def _add_grid_arguments(p, seeds: list[int], out: str) -> None:
+    """The options every training grid takes."""
+    from cuvo.cli.argtypes import positive_int
+
+    p.add_argument("--seeds", type=_int_list, default=seeds, help=f"seeds (default {','.join(map(str, seeds))})")
+    p.add_argument("--steps", type=positive_int, default=None, help="optimizer steps per run (default: the config's)")
+    p.add_argument("--out", default=out, help="grid folder (default: %(default)s)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: tabulate the finished runs, cells not run are marked so")
 
 
 def _writable(out: str) -> Path:

@@ -28,6 +28,13 @@ class GridRun:
     """What the run stands for in the tables (e.g. {"row": "hmirror", "pairs": 2000, "seed": 1})."""
 
 
+def check_rows(rows, known) -> None:
+    """Raise ValueError naming the first row that is not in `known`."""
+    unknown = [r for r in rows if r not in known]
+    if unknown:
+        raise ValueError(f"unknown row {unknown[0]!r}; rows: {', '.join(known)}")
+
+
 def read_finished(run_dir: Path) -> dict | None:
     """The `summary.json` of a finished run in `run_dir`, else None."""
     path = Path(run_dir) / "summary.json"

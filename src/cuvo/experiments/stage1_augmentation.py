@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cuvo.experiments.grid import GridRun
+from cuvo.experiments.grid import GridRun, check_rows
 
 CONFIG = "configs/experiments/stage1_small.yaml"
 """The reduced stage-1 setting (relative to the repository root)."""
@@ -46,9 +46,7 @@ PAPER_LABELS = {
 def build_runs(sizes, rows, seeds, steps: int | None = None, config: str | Path = CONFIG,
                extra: tuple[str, ...] = ()) -> list[GridRun]:
     """The grid: one run per (row, training pairs, seed), named `<row>_<pairs>_s<seed>`."""
-    unknown = [r for r in rows if r not in ROWS]
-    if unknown:
-        raise ValueError(f"unknown row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    check_rows(rows, ROWS)
     runs = []
     for pairs in sizes:
         for row in rows:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cuvo.experiments.grid import GridRun
+from cuvo.experiments.grid import GridRun, check_rows
 
 CONFIG = "configs/experiments/stage2_small.yaml"
 ROWS = {"baseline": "baseline", "context": "context", "uncertainty": "uncertainty", "full": "full"}
@@ -17,9 +17,7 @@ PAPER_LABELS = {"baseline": "Baseline", "context": "+C", "uncertainty": "+U", "f
 def build_runs(rows, seeds, init: str | Path, steps: int | None = None, config: str | Path = CONFIG,
                extra: tuple[str, ...] = ()) -> list[GridRun]:
     """One run per (row, seed), named `<row>_s<seed>`; all start from the stage-1 run `init`."""
-    unknown = [r for r in rows if r not in ROWS]
-    if unknown:
-        raise ValueError(f"unknown row {unknown[0]!r}; rows: {', '.join(ROWS)}")
+    check_rows(rows, ROWS)
     runs = []
     for row in rows:
         for seed in seeds:
