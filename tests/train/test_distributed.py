@@ -3,6 +3,7 @@ with the same global batch."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -20,7 +21,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # each weight by lr·m/(sqrt(v)+1) ≈ lr·m: a well-conditioned comparison of the gradients DDP computes.
 ARGS = [
     "data.train.pairs=8", "data.val.pairs=2", "data.val_sequences=null", "data.num_workers=0",
-    "trainer.batch_size=4", "trainer.epochs=1", "trainer.max_steps=2", "trainer.val_every=0",
+    "trainer.batch_size=4", "trainer.epochs=1", "trainer.val_every=0",
     "trainer.ckpt_every=0", "trainer.tensorboard=false", "trainer.threads=1", "trainer.progress=off",
     "trainer.log_every=1", "optim.lr=0.05", "optim.eps=1.0", "optim.grad_clip=null",
     "augment.strategy=hmirror", "distributed.backend=gloo", "trainer.device=cpu",
@@ -40,19 +41,25 @@ def test_sampler_shards_cover_the_global_batch():
 
 
 @pytest.mark.slow
-def test_two_gloo_processes_match_one_process(tmp_path):
+@pytest.mark.parametrize("weight_init,steps", [("pytorch", 2), ("he", 1)])
+def test_two_gloo_processes_match_one_process(tmp_path, weight_init, steps):
+    """With the "he" init (zero biases) the ReLUs that see exactly-zero inputs (zeroed invalid flow) sit on
+    their kink after init, and after one update float noise between an all-reduced and a single-process
+    gradient decides their side (measured: 6e-8 after step 1, 1e-3 after step 2). So "he" is compared after
+    one step and PyTorch's init (random biases, no ties) after two."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    args = [*ARGS, f"model.pose.weight_init={weight_init}", f"trainer.max_steps={steps}"]
     single = tmp_path / "single"
     ddp = tmp_path / "ddp"
     base = ["train", "--config", str(CONFIGS / "smoke/stage1.yaml")]
-    subprocess.run([sys.executable, "-m", "cuvo", *base, "--run-dir", str(single), *ARGS], check=True, env=env,
+    subprocess.run([sys.executable, "-m", "cuvo", *base, "--run-dir", str(single), *args], check=True, env=env,
                    timeout=600, capture_output=True)
     proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-                           "-m", "cuvo", *base, "--run-dir", str(ddp), *ARGS], env=env, timeout=600,
+                           "-m", "cuvo", *base, "--run-dir", str(ddp), *args], env=env, timeout=600,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]
     a, b = load_checkpoint(single), load_checkpoint(ddp)
-    assert a.step == b.step == 2 and b.state["world_size"] == 2
+    assert a.step == b.step == steps and b.state["world_size"] == 2
     assert set(b.state["rng_per_rank"]) == {"0", "1"}
     diff = max(float((a.model[k] - b.model[k]).abs().max()) for k in a.model)
     assert diff < 1e-5
@@ -63,7 +70,7 @@ def test_two_gloo_processes_match_one_process(tmp_path):
     from cuvo.train.distributed import rank_seed
 
     seed_everything(rank_seed(0, 0))
-    init = PoseNet(PoseNetConfig.for_variant("baseline")).state_dict()
+    init = PoseNet(dataclasses.replace(PoseNetConfig.for_variant("baseline"), weight_init=weight_init)).state_dict()
     moved = max(float((a.model[k] - init[k]).abs().max()) for k in init)
     assert moved > 1e-3
     # only rank 0 logged and checkpointed
