@@ -11,9 +11,11 @@
     result = runner.run(frames, writer=RunWriter("out/"))   # frames yields (timestamp, image)
     result.trajectory                               # cuvo.trajectory.Trajectory
 
-Per frame the runner centre-crops the image to the network size (the model's `config.image_size` by default,
-448x640 in the paper; an image smaller than that is upscaled first, TartanVO's `CropCenter`), updating the
-intrinsics the same way, then runs SEA-RAFT and the pose network and integrates `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
+Per frame the runner centre-crops the image to the paper's field of view (`paper_view`: the network size
+itself from height 448 up, else a 448-high window of its aspect; an image smaller than the window is upscaled
+first, TartanVO's `CropCenter`), resizes the crop to the network size (the model's `config.image_size` by
+default), moves the intrinsics the same way, runs SEA-RAFT and the pose network and integrates
+`T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
 Sequence mode (`run`) computes each frame's SEA-RAFT feature-encoder output once and reuses it as the
 second image of one pair and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go
@@ -137,6 +139,7 @@ def prepare_frame(image, intrinsics, size: tuple[int, int] = NETWORK_SIZE,
 
 
 def _scaled_intrinsics(intrinsics, sx: float, sy: float) -> tuple[float, float, float, float]:
+    # the float form of cuvo.train.inputs.scale_intrinsics (pixel centres at integer coordinates)
     fx, fy, cx, cy = intrinsics
     return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
 
