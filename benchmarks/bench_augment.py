@@ -1,8 +1,9 @@
 """Speed of the analogy transforms on one CPU core (torch.set_num_threads(1)).
 
-Image pairs (stage 2; float32 as `PairSample` documents them, and uint8 as decoded, which the transforms
-keep uint8 and resample with OpenCV) and flow-level samples (stage 1: flow, valid mask, depth of both frames)
-at the network size 448x640. The target: the `full` strategy on image pairs at 200 pairs/s or more per core, so
+Image pairs (stage 2; float32, and uint8 as decoded — what the stage-2 training loader carries, which the
+transforms keep uint8 and resample with OpenCV) and flow-level samples (stage 1: flow, valid mask, depth of both frames)
+at the network size 448x640, and the whole per-sample stage-2 loader path (views + `stage2_inputs`). The
+target: the `full` strategy on image pairs at 200 pairs/s or more per core, so
 augmentation never bounds training throughput.
 
 Timing on a shared machine is noisy, so every case reports the best wall time over the repeats (closest to
@@ -34,6 +35,7 @@ from cuvo.augment import (
 )
 from cuvo.data.sample import PairSample
 from cuvo.geometry import pose6_to_transform, rigid_flow
+from cuvo.train.inputs import stage2_inputs
 
 SIZE = (448, 640)
 TARGET = 200.0
@@ -101,6 +103,8 @@ def main(argv=None) -> int:
         "uint8 images: rotation (random theta)": lambda: apply_rotation(pair8, RotationParams(theta())),
         "uint8 images: full, views (3 augmented pairs)": lambda: full.views(pair8, g),
         "uint8 images: full, chain (1 pair, all 3 applied)": lambda: full.chain(pair8, g),
+        "uint8 training loader: full views + stage2_inputs": lambda: [stage2_inputs(v) for v in full.views(pair8, g)],
+        "float32 training loader: full views + stage2_inputs": lambda: [stage2_inputs(v) for v in full.views(pair, g)],
         "flow: reversal exact (depth 1)": lambda: apply_reversal(flows, ReversalParams("exact")),
         "flow: reversal exact (splat)": lambda: apply_reversal(flows.replace(depth1=None), ReversalParams("exact")),
         "flow: reversal paper": lambda: apply_reversal(flows, ReversalParams("paper")),
@@ -119,7 +123,7 @@ def main(argv=None) -> int:
         results[name] = r
         print(f"| {name} | {r['best_ms']:.2f} | {r['median_ms']:.2f} | {r['cpu_ms']:.2f} | "
               f"{r['pairs_per_s_best']:.0f} | {r['pairs_per_s_cpu']:.0f} |", flush=True)
-    for name in [n for n in results if ": full, " in n and n.split(":")[0].endswith("images")]:
+    for name in [n for n in results if "full" in n and not n.startswith("flow")]:
         rate = results[name]["pairs_per_s_best"]
         verdict = "meets" if rate >= TARGET else "MISSES"
         print(f"\n{name}: {rate:.0f} input pairs/s per core (best) — {verdict} the {TARGET:.0f} pairs/s target")

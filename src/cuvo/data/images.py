@@ -2,7 +2,7 @@
 
 Every image comes back as an (H,W,3) uint8 RGB array: grayscale sources (KITTI `image_0`, EuRoC) are
 repeated to 3 channels, an alpha channel is dropped, and 16-bit images are mapped to 8 bits (÷257, rounded).
-`image_to_tensor` turns one into the (3,H,W) float32 tensor in [0,255] that `PairSample` holds.
+`image_to_tensor` turns one into the (3,H,W) float32 (or uint8) tensor in [0,255] that `PairSample` holds.
 
 A missing file raises `UserError`, a file that does not decode (truncated, corrupt, not an image) raises
 `DataFormatError`; nothing is replaced by a blank image. `DecodedCache` optionally keeps decoded images as
@@ -131,12 +131,16 @@ def read_image(path: str | os.PathLike, cache: DecodedCache | None = None) -> np
     return decode_image(path)
 
 
-def image_to_tensor(image: np.ndarray) -> torch.Tensor:
-    """(H,W,3) uint8 RGB -> (3,H,W) float32 tensor with values in [0,255]."""
+def image_to_tensor(image: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """(H,W,3) uint8 RGB -> (3,H,W) tensor with values in [0,255]: float32 (the default) or, with
+    `dtype=torch.uint8`, the decoded bytes (the stage-2 training loader keeps them until after augmentation)."""
     if image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"image must be (H,W,3), got shape {image.shape}")
+    if dtype not in (torch.float32, torch.uint8):
+        raise ValueError(f"image dtype must be float32 or uint8, got {dtype}")
     # a C-contiguous (3,H,W) copy: later crops are row slices and batching them is a fast memcpy
-    return torch.from_numpy(image.transpose(2, 0, 1).astype(np.float32, order="C"))
+    np_dtype = np.float32 if dtype == torch.float32 else np.uint8
+    return torch.from_numpy(image.transpose(2, 0, 1).astype(np_dtype, order="C"))
 
 
 def read_npy(path: str | os.PathLike, what: str, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:

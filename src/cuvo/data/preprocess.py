@@ -5,7 +5,8 @@ Geometry. A bilinear resize with scale factors (sx, sy) (cv2 `INTER_LINEAR` / to
 maps a pixel centre u to `u' = (u + 0.5)·sx − 0.5`, so `fx' = sx·fx`, `cx' = (cx + 0.5)·sx − 0.5`; a crop at
 (top, left) shifts `cx' = cx − left`, `cy' = cy − top`. The flow is resized like an image and its vectors
 multiplied by (sx, sy) (flow = x1 − x0 scales exactly); `valid` stays True only where every bilinear
-neighbour was valid; depth is resized bilinearly (z does not change). Images are float32 in [0,255].
+neighbour was valid; depth is resized bilinearly (z does not change). Images are float32 in [0,255], or uint8 (resized in float,
+rounded back to the nearest byte).
 
 `to_network` is TartanVO's `CropCenter`: upscale (sizes rounded) only when the image is smaller than the
 crop in a direction, then cut the centre; `RandomResizeCrop` is TartanVO's training-time random
@@ -69,6 +70,8 @@ def _interp(x: torch.Tensor, size=None, scale=None) -> torch.Tensor:
     else:
         out = F.interpolate(planes, size=size, mode="bilinear", align_corners=False, antialias=False)
     out = out.reshape(N, C, *out.shape[-2:])
+    if dtype == torch.uint8:  # images kept as bytes: round to nearest (a plain cast would truncate)
+        return out.round_().clamp_(0, 255).to(dtype)
     return out if dtype.is_floating_point else out.to(dtype)
 
 

@@ -23,9 +23,11 @@ class PairSample:
     """
 
     image0: torch.Tensor | None
-    """(3,H,W) float32 RGB in [0,255], frame 0 (None for flow-only stage-1 samples)."""
+    """(3,H,W) float32 RGB in [0,255], frame 0 (None for flow-only stage-1 samples). uint8 is allowed as well:
+    the stage-2 training loader carries the decoded bytes through resizing and augmentation (about twice as
+    fast there, see docs/augmentation.md) and `cuvo.train.inputs.stage2_inputs` keeps them to the device."""
     image1: torch.Tensor | None
-    """(3,H,W) float32 RGB in [0,255], frame 1."""
+    """(3,H,W) float32 (or uint8) RGB in [0,255], frame 1."""
     intrinsics: torch.Tensor
     """(4,) float64 `fx, fy, cx, cy` of both frames, in pixels of the images/flow held here."""
     T_c0_c1: torch.Tensor

@@ -249,6 +249,8 @@ class TartanAirPairs(torch.utils.data.Dataset):
             scene) instead of raising.
         skip_missing_flow: leave out pairs without flow files (the count is in `self.skipped_pairs`).
         cache: a `DecodedCache` for the PNG images.
+        image_dtype: torch.float32 (the default) or torch.uint8: images as the decoded bytes (the stage-2
+            training loader keeps them until after augmentation; `stage2_inputs` passes them on).
     """
 
     def __init__(self, root: str | os.PathLike, environments: Sequence[str] | None = None,
@@ -256,11 +258,14 @@ class TartanAirPairs(torch.utils.data.Dataset):
                  gaps: Sequence[int] = (1,), load: Sequence[str] = ("image", "flow"), size: int | None = None,
                  subset_seed: int = 0, transform: Callable[[PairSample], PairSample] | None = None,
                  flow_from_depth: bool = False, skip_missing_flow: bool = False, camera: Camera | None = None,
-                 cache: DecodedCache | None = None):
+                 cache: DecodedCache | None = None, image_dtype: torch.dtype = torch.float32):
         bad = [x for x in load if x not in LOADABLE]
         if bad or not load:
             raise UserError(f"load must be a non-empty subset of {LOADABLE}, got {tuple(load)}")
         self.load = tuple(load)
+        if image_dtype not in (torch.float32, torch.uint8):
+            raise UserError(f"image_dtype must be torch.float32 or torch.uint8, got {image_dtype}")
+        self.image_dtype = image_dtype
         self.transform = transform
         self.flow_from_depth = flow_from_depth
         self.cache = cache
@@ -309,8 +314,8 @@ class TartanAirPairs(torch.utils.data.Dataset):
         T = relative_pose(traj.poses[i], traj.poses[j])
         fields: dict = {}
         if "image" in self.load:
-            fields["image0"] = image_to_tensor(read_image(traj.image_path(i), self.cache))
-            fields["image1"] = image_to_tensor(read_image(traj.image_path(j), self.cache))
+            fields["image0"] = image_to_tensor(read_image(traj.image_path(i), self.cache), self.image_dtype)
+            fields["image1"] = image_to_tensor(read_image(traj.image_path(j), self.cache), self.image_dtype)
         else:
             fields["image0"] = fields["image1"] = None
         depth0 = depth1 = None

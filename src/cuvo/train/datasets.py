@@ -26,18 +26,26 @@ from cuvo.train.data import Subset
 from cuvo.train.validation import HeldOutSequence
 
 
+TRAIN_IMAGE_DTYPE = torch.uint8
+"""Training pairs carry their images as decoded bytes through resizing and augmentation (OpenCV's uint8
+warps are about twice as fast as float ones, docs/augmentation.md; the batches are 4x smaller) and become
+float32 on the training device (`Stage2Task.predict`)."""
+
+
 class SyntheticSequencePairs(Dataset):
     """Consecutive pairs (i, i+gap) of `count` rendered synthetic sequences (seeds `seed + k`), rendered on
-    first use and kept in memory (rendering is deterministic, so every worker renders the same data)."""
+    first use and kept in memory (rendering is deterministic, so every worker renders the same data).
+    Images are float32, or uint8 with `image_dtype=torch.uint8` (what the stage-2 training loader uses)."""
 
     def __init__(self, count: int, frames: int, size: tuple[int, int], seed: int = 0, motion: str = "default",
-                 gap: int = 1, load_images: bool = True, **options):
+                 gap: int = 1, load_images: bool = True, image_dtype: torch.dtype = torch.float32, **options):
         if count < 1 or frames < gap + 1:
             raise UserError(f"synthetic_sequences needs at least one sequence of more than {gap} frames")
         self.count, self.frames, self.size, self.seed, self.gap = int(count), int(frames), tuple(size), int(seed), gap
         self.motion = "handheld" if motion == "default" else motion
         self.options = options
         self.load_images = load_images
+        self.image_dtype = image_dtype
         self._cache: dict[int, object] = {}
         self.pairs_per_sequence = self.frames - gap
 
@@ -64,14 +72,13 @@ class SyntheticSequencePairs(Dataset):
         k, i = divmod(int(index), self.pairs_per_sequence)
         seq = self.sequence(k)
         if self.gap == 1:
-            sample = seq.pair(i)
+            sample = seq.pair(i, self.image_dtype)
         else:  # gap > 1: motion from the poses, flow not available
             from cuvo.data.sample import PairSample
 
             T = np.linalg.inv(seq.T_w_c[i]) @ seq.T_w_c[i + self.gap]
             sample = PairSample(
-                image0=torch.from_numpy(seq.images[i]).permute(2, 0, 1).float(),
-                image1=torch.from_numpy(seq.images[i + self.gap]).permute(2, 0, 1).float(),
+                image0=seq.image_tensor(i, self.image_dtype), image1=seq.image_tensor(i + self.gap, self.image_dtype),
                 intrinsics=torch.from_numpy(seq.intrinsics.copy()), T_c0_c1=torch.from_numpy(T),
                 meta={"dataset": "synthetic", "sequence": f"seed{self.seed + k}", "indices": (i, i + self.gap)})
         if not self.load_images:
@@ -150,7 +157,8 @@ def build_pairs(split: DataSplitConfig, stage: int, what: str = "data.train") ->
         count = int(options.pop("sequences", 0)) or (
             -(-int(split.pairs) // per) if split.pairs else 1)
         ds = SyntheticSequencePairs(count, split.sequence_length, tuple(split.size), split.seed, split.motion,
-                                    split.frame_gap, load_images=stage == 2, **options).prerender()
+                                    split.frame_gap, load_images=stage == 2, image_dtype=TRAIN_IMAGE_DTYPE,
+                                    **options).prerender()
         if split.pairs is not None and split.pairs < len(ds):
             return Subset(ds, int(split.pairs), seed=split.seed)
         return ds
@@ -165,7 +173,8 @@ def build_pairs(split: DataSplitConfig, stage: int, what: str = "data.train") ->
         root = _root(split, what)
         ds = TartanAirPairs(root, trajectories=select_sequences(root, split, what), gaps=(split.frame_gap,),
                             load=load, size=split.pairs, subset_seed=split.seed,
-                            transform=None if random_crop else ToNetwork(tuple(split.size)), **options)
+                            transform=None if random_crop else ToNetwork(tuple(split.size)),
+                            image_dtype=TRAIN_IMAGE_DTYPE, **options)
         if random_crop:  # drawn per sample from its seeded generator (see KeyedViews), so resume stays exact
             return RandomTransformed(ds, RandomResizeCrop(tuple(split.size)))
         return ds

@@ -24,6 +24,12 @@ from cuvo.models.pose.encoding import motion_to_encoding
 from cuvo.models.pose.inputs import DOWNSCALE, FLOW_SCALE, NETWORK_SIZE, intrinsics_layer, pose_downscale
 
 
+def all_finite(x: torch.Tensor) -> bool:
+    """True when every value of `x` is finite. A finite sum proves it (NaN and ±inf propagate) and is ~20x
+    faster than `isfinite(x).all()` on a 448x640 image; only a non-finite sum pays for the exact check."""
+    return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
+
+
 def scale_intrinsics(intrinsics: torch.Tensor, sx: float, sy: float) -> torch.Tensor:
     """(...,4) `fx, fy, cx, cy` of an image resized by (sx, sy) (pixel centres at integer coordinates)."""
     k = intrinsics.clone()
@@ -81,13 +87,13 @@ def stage1_inputs(sample: PairSample, network_size=NETWORK_SIZE, zero_invalid: b
     valid = sample.valid
     if valid is not None:
         valid = valid.to(torch.bool)
-        if not bool(torch.isfinite(flow[:, valid]).all()):
+        if not all_finite(flow[:, valid]):
             raise ValueError("non-finite flow values in the valid region")
         if zero_invalid:
             flow = torch.where(valid.unsqueeze(0), flow, torch.zeros_like(flow))
         else:
             flow = torch.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)
-    elif not bool(torch.isfinite(flow).all()):
+    elif not all_finite(flow):
         raise ValueError("non-finite flow values")
     if not bool(torch.isfinite(sample.T_c0_c1).all()) or not bool(torch.isfinite(sample.intrinsics).all()):
         raise ValueError("non-finite motion or intrinsics")
@@ -99,21 +105,32 @@ def stage1_inputs(sample: PairSample, network_size=NETWORK_SIZE, zero_invalid: b
 
 
 def stage2_inputs(sample: PairSample, image_size: tuple[int, int] | None = None) -> dict[str, torch.Tensor]:
-    """An unbatched stage-2 sample -> {"image0", "image1" (3,H,W) float32 in [0,255], "intrinsics" (4,) float64,
-    "target" (6,) float32}; images are resized bilinearly to `image_size` when given (intrinsics follow)."""
+    """An unbatched stage-2 sample -> {"image0", "image1" (3,H,W) in [0,255], "intrinsics" (4,) float64,
+    "target" (6,) float32}; images are resized bilinearly to `image_size` when given (intrinsics follow).
+
+    uint8 images stay uint8 (rounded to the nearest byte after a resize), so batches cross to the training
+    device at a quarter of the float32 size; the consumer converts (`Stage2Task.predict`). Other images come
+    back float32."""
     if sample.image0 is None or sample.image1 is None:
         raise UserError("stage 2 needs images (the sample has none)")
-    img0, img1 = sample.image0.to(torch.float32), sample.image1.to(torch.float32)
+    as_bytes = sample.image0.dtype == torch.uint8 and sample.image1.dtype == torch.uint8
+    img0, img1 = sample.image0, sample.image1
+    if not as_bytes:
+        img0, img1 = img0.to(torch.float32), img1.to(torch.float32)
     K = sample.intrinsics.to(torch.float64)
     if image_size is not None and tuple(img0.shape[-2:]) != tuple(image_size):
         H, W = img0.shape[-2:]
-        pair = torch.stack([img0, img1])
+        pair = torch.stack([img0, img1]).to(torch.float32)
         pair = F.interpolate(pair, size=tuple(image_size), mode="bilinear", align_corners=False, antialias=True)
-        img0, img1 = pair[0].clamp(0, 255), pair[1].clamp(0, 255)
+        pair = pair.clamp(0, 255)
+        if as_bytes:
+            pair = pair.round().to(torch.uint8)
+        img0, img1 = pair[0], pair[1]
         K = scale_intrinsics(K, image_size[1] / W, image_size[0] / H)
-    for name, img in (("image0", img0), ("image1", img1)):
-        if not bool(torch.isfinite(img).all()):
-            raise ValueError(f"non-finite values in {name}")
+    if not as_bytes:
+        for name, img in (("image0", img0), ("image1", img1)):
+            if not all_finite(img):
+                raise ValueError(f"non-finite values in {name}")
     if not bool(torch.isfinite(sample.T_c0_c1).all()) or not bool(torch.isfinite(K).all()):
         raise ValueError("non-finite motion or intrinsics")
     target = motion_to_encoding(sample.T_c0_c1.to(torch.float64).reshape(1, 4, 4))[0].to(torch.float32)

@@ -74,7 +74,9 @@ class Stage2Task(Task):
         return stage2_inputs(sample, self.image_size)
 
     def predict(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        return model(batch["image0"], batch["image1"], batch["intrinsics"]).pose
+        # images may arrive as bytes (TRAIN_IMAGE_DTYPE): converted here, on the training device
+        image0, image1 = batch["image0"].to(torch.float32), batch["image1"].to(torch.float32)
+        return model(image0, image1, batch["intrinsics"]).pose
 
     def views_fn(self):
         return make_views_fn(self.cfg.augment)

@@ -234,15 +234,21 @@ class SyntheticSequence:
         """(N-1,4,4) pair motions T_ci_ci+1 = inv(T_w_ci) @ T_w_ci+1."""
         return np.linalg.inv(self.T_w_c[:-1]) @ self.T_w_c[1:]
 
-    def pair(self, i: int):
-        """`PairSample` (torch) of frames i -> i+1, with images, flow, valid (mask == 0 ignoring the moving
-        flag), dynamic, depths and the motion."""
+    def image_tensor(self, i: int, image_dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """(3,H,W) RGB of frame i in [0,255], float32 or uint8 (a contiguous copy either way)."""
+        if image_dtype not in (torch.float32, torch.uint8):
+            raise ValueError(f"image dtype must be float32 or uint8, got {image_dtype}")
+        return torch.from_numpy(self.images[i]).permute(2, 0, 1).to(image_dtype, memory_format=torch.contiguous_format)
+
+    def pair(self, i: int, image_dtype: torch.dtype = torch.float32):
+        """`PairSample` (torch) of frames i -> i+1, with images (float32, or uint8 with `image_dtype`), flow,
+        valid (mask == 0 ignoring the moving flag), dynamic, depths and the motion."""
         from cuvo.data.sample import PairSample
 
         valid, dynamic = decode_mask(self.masks[i])
         return PairSample(
-            image0=torch.from_numpy(self.images[i]).permute(2, 0, 1).float(),
-            image1=torch.from_numpy(self.images[i + 1]).permute(2, 0, 1).float(),
+            image0=self.image_tensor(i, image_dtype),
+            image1=self.image_tensor(i + 1, image_dtype),
             intrinsics=torch.from_numpy(self.intrinsics.copy()),
             T_c0_c1=torch.from_numpy(self.motions[i].copy()),
             flow=torch.from_numpy(self.flows[i]).permute(2, 0, 1).contiguous(),
