@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from cuvo.allocator import keep_freed_memory
 from cuvo.report.peak import measure_matmul_peak_gflops
 
 from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
@@ -49,6 +50,12 @@ def parse_args(argv=None):
     parser.add_argument("--clock", choices=["wall", "process"], default="wall",
                         help="process = CPU time of this process (only meaningful with --threads 1): on a shared "
                              "machine it leaves out the time other processes hold the core")
+    parser.add_argument("--allocator", choices=["keep", "default"], default="keep",
+                        help="keep: cuvo.allocator.keep_freed_memory(), as the cuvo command runs (default); "
+                             "default: glibc's own thresholds (fresh pages for every large tensor)")
+    parser.add_argument("--outputs", choices=["all", "final"], default="all",
+                        help="all: every iteration upsampled (the official outputs); final: only the last "
+                             "(`intermediate=False`, what CUVO and the runner use)")
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     return parser.parse_args(argv)
@@ -74,20 +81,20 @@ def frames_for(count: int, batch: int, height: int, width: int, device, memory_f
     return [f.to(device).contiguous(memory_format=memory_format or torch.contiguous_format) for f in frames]
 
 
-def time_sequence(model, frames, iters, device, clock) -> dict:
+def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dict:
     """Sequence mode through `StreamingFlow`: `per_frame` = time of each push after the first (one feature
     pass + one pair refinement: the steady-state cost of a new frame); `per_flow` = whole run / (N - 1)."""
-    stream = StreamingFlow(model, iters=iters)
+    stream = StreamingFlow(model, iters=iters, intermediate=intermediate)
     first = timed(lambda: stream.push(frames[0]), device, clock)
     rest = sum(timed(lambda frame=frame: stream.push(frame), device, clock) for frame in frames[1:])
     flows = len(frames) - 1
     return {"per_frame": rest / flows, "per_flow": (first + rest) / flows}
 
 
-def count_flops(model, image1, image2, iters) -> tuple[int, dict]:
+def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, dict]:
     counter = FlopCounterMode(display=False)
     with counter:
-        model(image1, image2, iters=iters)
+        model(image1, image2, iters=iters, intermediate=intermediate)
     per_module = {
         name.split(".", 1)[1]: sum(ops.values())
         for name, ops in counter.get_flop_counts().items()
@@ -100,6 +107,8 @@ def count_flops(model, image1, image2, iters) -> tuple[int, dict]:
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
+    if args.allocator == "keep":
+        keep_freed_memory()
     if args.quick:
         args.height, args.width, args.repeats, args.seq_frames = 128, 160, 1, 3
     device = torch.device(args.device)
@@ -128,12 +137,15 @@ def main(argv=None) -> dict:
         "channels_last": bool(args.channels_last),
         "amp": args.amp,
         "clock": args.clock,
+        "allocator": args.allocator,
+        "outputs": args.outputs,
     }
+    intermediate = args.outputs == "all"
     frames = frames_for(max(args.seq_frames, 2), 1, args.height, args.width, device, memory_format)
     image1, image2 = frames[0], frames[1]
 
     with torch.inference_mode():
-        flops, per_module = count_flops(model, image1, image2, args.iters)
+        flops, per_module = count_flops(model, image1, image2, args.iters, intermediate)
         results["gflops_per_pair"] = flops / 1e9
         results["gflops_per_module"] = {k: v / 1e9 for k, v in per_module.items()}
         peak_dtype = amp_dtype if amp_dtype is not None else torch.float32
@@ -142,12 +154,13 @@ def main(argv=None) -> dict:
             return measure_matmul_peak_gflops(dtype=peak_dtype, device=device, sizes=(2048,), repeats=3, clock=clock)
 
         with autocast():
-            model(image1, image2, iters=args.iters)  # warm-up
+            model(image1, image2, iters=args.iters, intermediate=intermediate)  # warm-up
             peaks, pair_times, sequence_times = [quick_peak()], [], []
             for _ in range(args.repeats):  # interleaved, so that load from other processes hits all alike
-                pair_times.append(timed(lambda: model(image1, image2, iters=args.iters), device, clock))
+                pair_times.append(timed(lambda: model(image1, image2, iters=args.iters, intermediate=intermediate),
+                                        device, clock))
                 if args.seq_frames >= 2:
-                    sequence_times.append(time_sequence(model, frames, args.iters, device, clock))
+                    sequence_times.append(time_sequence(model, frames, args.iters, device, clock, intermediate))
                 peaks.append(quick_peak())
         peaks.append(measure_matmul_peak_gflops(dtype=peak_dtype, device=device, clock=clock))
 
@@ -180,9 +193,9 @@ def main(argv=None) -> dict:
                 torch.cuda.empty_cache()
                 torch.cuda.reset_peak_memory_stats(device)
                 with autocast():
-                    model(batch_frames[0], batch_frames[1], iters=args.iters)
+                    model(batch_frames[0], batch_frames[1], iters=args.iters, intermediate=intermediate)
                     best = min(
-                        timed(lambda: model(batch_frames[0], batch_frames[1], iters=args.iters), device)
+                        timed(lambda: model(batch_frames[0], batch_frames[1], iters=args.iters, intermediate=intermediate), device)
                         for _ in range(max(args.repeats, 5))
                     )
                 results["cuda"][f"batch{batch}"] = {
@@ -200,7 +213,7 @@ def main(argv=None) -> dict:
 def report(r: dict) -> None:
     print(f"SEA-RAFT-{r['variant']} {r['size'][0]}x{r['size'][1]}, {r['iters']} iterations, {r['device']}, "
           f"{r['threads']} threads, torch {r['torch']}, channels_last={r['channels_last']}, amp={r['amp']}, "
-          f"clock={r['clock']}")
+          f"clock={r['clock']}, allocator={r.get('allocator', 'default')}, outputs={r.get('outputs', 'all')}")
     print(f"  FLOPs per pair          {r['gflops_per_pair']:8.1f} G  "
           + ", ".join(f"{k} {v:.1f}" for k, v in r["gflops_per_module"].items()))
     print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (best of "

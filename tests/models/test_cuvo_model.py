@@ -52,7 +52,7 @@ def test_variants_forward_backward_at_paper_size(variant, iters, flow_net):
     assert out.pose.shape == out.pose_global.shape == (1, 6)
     assert out.T_c0_c1.shape == (1, 4, 4)
     assert torch.allclose(out.T_c0_c1, encoding_to_motion(out.pose))
-    assert out.flow.shape == (1, 2, 448, 640) and len(out.flows) == len(out.infos) == iters + 1
+    assert out.flow.shape == (1, 2, 448, 640) and len(out.flows) == len(out.infos) == 1
     assert out.flow_input.shape == out.intrinsics_layer.shape == (1, 2, 112, 160)
     assert out.uncertainty.shape == (1, 1, 448, 640) and out.context.shape == (1, 128, 56, 80)
     local = variant in ("uncertainty", "full")
@@ -162,7 +162,7 @@ def test_small_config_forward_backward_at_224x320(flow_net):
     image0, image1 = image_pair(224, 320, seed=3)
     K = intrinsics_for(224, 320)
     out = model(image0, image1, K)
-    assert out.pose.shape == (1, 6) and out.flow.shape == (1, 2, 224, 320) and len(out.flows) == 2
+    assert out.pose.shape == (1, 6) and out.flow.shape == (1, 2, 224, 320) and len(out.flows) == 1
     assert out.flow_input.shape == out.intrinsics_layer.shape == (1, 2, 112, 160)
     assert out.context.shape == (1, 128, 28, 40)  # = layer1's 28x40 grid: the context conv runs at stride 1
     assert out.pixel_pose.shape == (1, 6, 112, 160) and out.patch_weights.shape == (1, 6, 14, 20)

@@ -49,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    from cuvo.allocator import keep_freed_memory
+
+    keep_freed_memory()  # reuse freed tensor memory: CPU inference without per-tensor page faults
     try:
         return int(args.func(args) or 0)
     except UserError as exc:

@@ -142,9 +142,10 @@ class CUVOOutput:
     flow: torch.Tensor
     """(B,2,H,W) SEA-RAFT's final flow (pixels)."""
     flows: list[torch.Tensor]
-    """SEA-RAFT's per-iteration flows (index 0 = initial regressed flow)."""
+    """SEA-RAFT's flows: every iteration's (index 0 = initial regressed flow) with `all_flows=True`, else
+    only the final one."""
     infos: list[torch.Tensor]
-    """SEA-RAFT's per-iteration MoL heads (B,4,H,W)."""
+    """SEA-RAFT's MoL heads (B,4,H,W), one per entry of `flows`."""
     uncertainty: torch.Tensor
     """(B,1,H,W) U at full resolution."""
     context: torch.Tensor
@@ -199,10 +200,13 @@ class CUVO(nn.Module):
         self.pose_net.load_global_from(source)
 
     def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,
-                flow_iters: int | None = None) -> CUVOOutput:
+                flow_iters: int | None = None, all_flows: bool = False) -> CUVOOutput:
         """image0, image1 (B,3,H,W) RGB in [0,255] at the network size `config.image_size` (paper: 448x640; H, W
         multiples of d = `config.downscale`, of 8d for the +U variants, and a 1/d size the FC heads take);
-        intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`."""
+        intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`.
+
+        `all_flows=True` also upsamples SEA-RAFT's intermediate iterations into `flows`/`infos` (for
+        inspection); by default only the final flow is, the only one the pose network reads."""
         for name, image in (("image0", image0), ("image1", image1)):
             if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
                 shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
@@ -216,7 +220,7 @@ class CUVO(nn.Module):
         self.check_image_size(H, W)
         iters = self.config.flow_iters if flow_iters is None else flow_iters
         with torch.no_grad():
-            flow_out = self.flow_net(image0, image1, iters=iters)
+            flow_out = self.flow_net(image0, image1, iters=iters, intermediate=all_flows)
         return self.pose_from_flow(flow_out, intrinsics)
 
     def check_image_size(self, H: int, W: int) -> None:

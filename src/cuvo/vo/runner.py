@@ -326,7 +326,9 @@ class VORunner:
 
     def _pairs(self, first, second, feat_first, feat_second, intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
-        flow_out = self.model.flow_net.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters)
+        # only the last iteration is upsampled: the pose network reads the final flow, info and hidden state
+        flow_out = self.model.flow_net.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters,
+                                                intermediate=False)
         return self.model.pose_from_flow(flow_out, intrinsics.to(self.device))
 
     def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:

@@ -166,6 +166,26 @@ def test_padded_case_matches_official(ref, perturbed):
     assert_close_to_ref(mol_uncertainty(out.infos[-1], "heatmap"), expected["heatmap_official_get_heatmap"], "heatmap")
 
 
+@pytest.mark.parametrize("iters", [0, 1, 4])
+def test_final_only_upsampling_equals_the_full_outputs(ref, iters):
+    """`intermediate=False` (what CUVO and the runner use) upsamples only the last iteration: the final flow,
+    info, hidden and context are bit-identical to the full call's and match the official final flow, and
+    the upsampling head runs once instead of iters + 1 times."""
+    model = model_from(ref, perturbed=True)
+    calls = []
+    handle = model.upsample_weight.register_forward_hook(lambda *_: calls.append(1))
+    with torch.no_grad():
+        full = model(ref["image1"], ref["image2"], iters=iters)
+        calls.clear()
+        final = model(ref["image1"], ref["image2"], iters=iters, intermediate=False)
+    handle.remove()
+    assert len(calls) == 1 and len(final.flows) == len(final.infos) == 1
+    assert torch.equal(final.flow, full.flow) and torch.equal(final.flows[0], full.flows[-1])
+    assert torch.equal(final.infos[0], full.infos[-1])
+    assert torch.equal(final.hidden, full.hidden) and torch.equal(final.context, full.context)
+    assert_close_to_ref(final.flow, ref["perturbed"]["outputs"]["flow"][iters], f"final flow after {iters} iterations")
+
+
 def test_default_iters_is_four_and_zero_iters_gives_initial_flow(ref):
     model = model_from(ref, perturbed=True)
     with torch.no_grad():

@@ -65,6 +65,11 @@ def test_sequence_mode_reuses_features_and_equals_pairwise(model):
         assert torch.equal(ours.hidden, theirs.hidden) and torch.equal(ours.context, theirs.context)
     # non-trivial outputs (the perturbed weights give flows of several px), so equality means something
     assert pairwise[0].flow.abs().max() > 1.0
+    with torch.no_grad():  # final-only upsampling (the runner's mode): the same final outputs
+        final_only = sequence_flows(model, frames, intermediate=False)
+    for ours, theirs in zip(final_only, pairwise, strict=True):
+        assert len(ours.flows) == 1 and torch.equal(ours.flow, theirs.flow)
+        assert torch.equal(ours.infos[-1], theirs.infos[-1]) and torch.equal(ours.hidden, theirs.hidden)
 
 
 def test_streaming_batch_of_sequences_and_reset(model):

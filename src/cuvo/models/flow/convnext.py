@@ -1,6 +1,6 @@
 """The ConvNeXt block that replaces RAFT's ConvGRU in SEA-RAFT's update block.
 
-    y = final( x + gamma * pwconv2(GELU(pwconv1(LayerNorm(dwconv7x7(x))))) )
+    y = final( x + gamma * pwconv2(GELU(pwconv1(LayerNorm(dwconv7x7(x))))) )     (exact, erf GELU)
 
 `dwconv` is a depthwise 7x7 convolution, `pwconv1`/`pwconv2` are per-pixel linear layers (dim -> 4*output_dim
 -> dim) applied channels-last, `gamma` a per-channel layer scale (initialised to 1e-6), and `final` a 1x1
@@ -10,7 +10,30 @@ convolution from dim to output_dim channels (the residual sum is taken before it
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
+
+
+def _has_fused_linear_gelu() -> bool:
+    try:
+        return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+    except (AttributeError, RuntimeError):
+        return False
+
+
+FUSED_LINEAR_GELU = _has_fused_linear_gelu()
+"""oneDNN's linear with the bias and the exact (erf) GELU applied as the GEMM writes its output (the kernel
+PyTorch's inductor uses on CPU), available in this build."""
+
+
+def linear_gelu(x: torch.Tensor, linear: nn.Linear) -> torch.Tensor:
+    """`GELU(linear(x))`, (..., in) -> (..., out). CPU float32 inference runs it as one fused oneDNN kernel
+    (no separate passes for the bias and the GELU over the 4·dim-wide activations; same values up to float
+    rounding, tested); with autograd, autocast or another device it is the two modules."""
+    if (FUSED_LINEAR_GELU and not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype == torch.float32
+            and linear.weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")):
+        return torch.ops.mkldnn._linear_pointwise(x, linear.weight, linear.bias, "gelu", [], "none")
+    return F.gelu(linear(x))
 
 
 class ConvNextBlock(nn.Module):
@@ -21,14 +44,17 @@ class ConvNextBlock(nn.Module):
         self.dwconv = nn.Conv2d(dim, dim, kernel_size=7, padding=3, groups=dim)
         self.norm = nn.LayerNorm(dim, eps=1e-6)
         self.pwconv1 = nn.Linear(dim, 4 * output_dim)
-        self.act = nn.GELU()
         self.pwconv2 = nn.Linear(4 * output_dim, dim)
         self.gamma = nn.Parameter(torch.full((dim,), float(layer_scale_init)))
         self.final = nn.Conv2d(dim, output_dim, kernel_size=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, dim, H, W) -> (B, output_dim, H, W)."""
-        y = self.dwconv(x).permute(0, 2, 3, 1)  # channels last for LayerNorm and the linear layers
-        y = self.pwconv2(self.act(self.pwconv1(self.norm(y))))
-        y = (self.gamma * y).permute(0, 3, 1, 2)
-        return self.final(x + y)
+        """(B, dim, H, W) -> (B, output_dim, H, W) (channels-last memory, like the input should be)."""
+        # Everything runs in channels-last memory: the NHWC view LayerNorm and the linear layers need is then
+        # free, and the residual sum adds two tensors of one layout (a mixed-layout add was 5x slower).
+        x = x.contiguous(memory_format=torch.channels_last)
+        y = self.dwconv(x).permute(0, 2, 3, 1)
+        y = self.pwconv2(linear_gelu(self.norm(y), self.pwconv1))
+        y = torch.addcmul(x.permute(0, 2, 3, 1), self.gamma, y)
+        # the 1x1 `final` convolution is a per-pixel linear map: applied to the NHWC sum as one GEMM
+        return F.linear(y, self.final.weight.flatten(1), self.final.bias).permute(0, 3, 1, 2)

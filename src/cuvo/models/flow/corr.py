@@ -33,16 +33,17 @@ def all_pairs_correlation(features1: torch.Tensor, features2: torch.Tensor) -> t
     """(B, C, H1, W1), (B, C, H2, W2) -> (B*H1*W1, 1, H2, W2): dot products over C, divided by sqrt(C).
 
     When sqrt(C) is a power of two (C = 256 in SEA-RAFT) the division is exact, so it is applied to the
-    (small) features of image 1 instead of the (large) product: the same numbers, one pass less."""
+    (small) features of image 1 instead of the (large) product: the same numbers, one pass less. Either
+    memory layout of the features is read without a copy (`flatten` is a view of NCHW and of channels-last)."""
     batch, channels, height1, width1 = features1.shape
     height2, width2 = features2.shape[-2:]
     norm = math.sqrt(channels)
     exact_scale = norm == 2.0 ** round(math.log2(norm))
     if exact_scale:
         features1 = features1 / norm
-    queries = features1.reshape(batch, 1, channels, height1 * width1).transpose(2, 3)
-    keys = features2.reshape(batch, 1, channels, height2 * width2)
-    corr = (queries @ keys).reshape(batch * height1 * width1, 1, height2, width2)
+    queries = features1.flatten(2).transpose(1, 2)  # (B, H1*W1, C)
+    keys = features2.flatten(2)  # (B, C, H2*W2)
+    corr = torch.bmm(queries, keys).reshape(batch * height1 * width1, 1, height2, width2)
     return corr if exact_scale else corr / norm
 
 
@@ -98,8 +99,9 @@ class CorrelationPyramid:
     def lookup(self, coords: torch.Tensor) -> torch.Tensor:
         """Correlation windows around `coords` (B, 2, h, w) (x, y in 1/8-grid pixels of image 2).
 
-        Returns (B, levels * (2r+1)^2, h, w) (324 channels for r = 4, 4 levels), float32 also under
-        half-precision autocast (float64 in a float64 model).
+        Returns (B, levels * (2r+1)^2, h, w) (324 channels for r = 4, 4 levels) in channels-last memory
+        (the order the windows are sampled in; no transposing copy), float32 also under half-precision
+        autocast (float64 in a float64 model).
         """
         if coords.shape != (self.batch, 2, self.height, self.width):
             raise UserError(
@@ -111,7 +113,14 @@ class CorrelationPyramid:
         offsets = self.window_offsets(coords.device, coords.dtype).view(1, window, window, 2)
         per_level = []
         for level, corr in enumerate(self.pyramid):
-            sampled = bilinear_sample(corr, centres / 2**level + offsets)
+            if min(corr.shape[-2:]) > 1:
+                # the sampling grid in grid_sample's [-1, 1] units in one pass: centre * a + (offset * a' - 1)
+                # (the same map as `bilinear_sample`'s normalisation of centre / 2^l + offset, regrouped)
+                size = torch.tensor([corr.shape[-1] - 1, corr.shape[-2] - 1], device=coords.device, dtype=coords.dtype)
+                grid = torch.addcmul(offsets * (2 / size) - 1, centres, 2 / (size * 2**level))
+                sampled = F.grid_sample(corr, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+            else:
+                sampled = bilinear_sample(corr, centres / 2**level + offsets)
             per_level.append(sampled.view(self.batch, self.height, self.width, window * window))
-        out = torch.cat(per_level, dim=-1).permute(0, 3, 1, 2).contiguous()
+        out = torch.cat(per_level, dim=-1).permute(0, 3, 1, 2)
         return out.float() if out.dtype in (torch.float16, torch.bfloat16) else out

@@ -55,7 +55,9 @@ class ResidualBlock(nn.Module):
         y = self.relu(conv_bn(x, self.conv1, self.bn1))
         y = self.relu(conv_bn(y, self.conv2, self.bn2))
         shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
-        return self.relu(shortcut + y)
+        if torch.is_grad_enabled():  # autograd needs y (ReLU's output) unchanged
+            return self.relu(shortcut + y)
+        return self.relu(y.add_(shortcut))  # inference: no new 1/2-resolution buffer (page faults cost more than the add)
 
 
 class ResNetEncoder(nn.Module):
@@ -104,10 +106,11 @@ class ResNetEncoder(nn.Module):
                 nn.init.zeros_(module.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8) (contiguous NCHW)."""
+        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8), in channels-last
+        memory (what the correlation and the refinement read fastest; `.contiguous()` gives NCHW)."""
         x = x.contiguous(memory_format=torch.channels_last)  # NHWC: the faster layout for these convolutions
         x = self.relu(conv_bn(x, self.conv1, self.bn1))
         x = self.layer1(x)
         x = self.layer2(x)
         x = self.layer3(x)
-        return self.final_conv(x.contiguous())
+        return self.final_conv(x)

@@ -100,23 +100,29 @@ class SEARAFT(nn.Module):
 
     # -- entry points -------------------------------------------------------------------------------
 
-    def forward(self, image1: torch.Tensor, image2: torch.Tensor, iters: int | None = None) -> FlowOutput:
+    def forward(self, image1: torch.Tensor, image2: torch.Tensor, iters: int | None = None,
+                intermediate: bool = True) -> FlowOutput:
         """Flow from image1 to image2.
 
         Args:
             image1, image2: (B, 3, H, W) RGB, float (or uint8) values in [0, 255].
             iters: refinement iterations (default `config.iters`, 4); 0 gives the initial flow only.
+            intermediate: upsample every iteration's flow and MoL head (True, the official outputs, what the
+                fine-tuning loss needs) or only the last one (False: `flows`/`infos` hold one entry each; the
+                final flow, info, hidden and context are identical, and the upsampling head is skipped for
+                the other iterations — about 6 % of the time at 448x640, what CUVO and the runner use).
 
         Returns:
-            `FlowOutput` with `flow` (B,2,H,W), `flows`/`infos` (iters+1 each, full resolution, unpadded),
-            `hidden` and `context` (B,128,h,w) on the padded 1/8 grid.
+            `FlowOutput` with `flow` (B,2,H,W), `flows`/`infos` (iters+1 each, or 1 with
+            `intermediate=False`; full resolution, unpadded), `hidden` and `context` (B,128,h,w) on the
+            padded 1/8 grid.
         """
         iters = self._check_iters(iters)
         padder = self._check_pair(image1, image2)
         image1, image2 = self.prepare_image(image1, padder), self.prepare_image(image2, padder)
         features1 = self.fnet(image1) if iters > 0 else None
         features2 = self.fnet(image2) if iters > 0 else None
-        return self.estimate(image1, image2, features1, features2, padder, iters)
+        return self.estimate(image1, image2, features1, features2, padder, iters, intermediate)
 
     def prepare_image(self, image: torch.Tensor, padder: InputPadder) -> torch.Tensor:
         """(B, 3, H, W) in [0,255] -> normalised, padded (B, 3, H', W') in the model's dtype."""
@@ -135,6 +141,7 @@ class SEARAFT(nn.Module):
         features2: torch.Tensor | None,
         padder: InputPadder,
         iters: int,
+        intermediate: bool = True,
     ) -> FlowOutput:
         """The network after the feature encoder (used by `forward` and by sequence mode).
 
@@ -143,37 +150,47 @@ class SEARAFT(nn.Module):
             features1, features2: their feature-encoder outputs (B, 256, H'/8, W'/8) (None when iters == 0).
             padder: the `InputPadder` of the original size.
             iters: refinement iterations.
+            intermediate: upsample every iteration (True) or only the last (see `forward`).
         """
         dim = self.config.dim
         context_features = self.init_conv(self.cnet(torch.cat([image1, image2], dim=1)))
-        hidden, context = torch.split(context_features, [dim, dim], dim=1)
+        # the refinement runs in channels-last memory (its convolutions, concatenations and the ConvNeXt
+        # blocks' NHWC layers read it without transposing copies); the outputs are NCHW again
+        hidden, context = (x.contiguous(memory_format=torch.channels_last)
+                           for x in torch.split(context_features, [dim, dim], dim=1))
 
-        flow_8x, info_8x, upsample_mask = self.predict(hidden)
         flows, infos = [], []
-        self._append_upsampled(flows, infos, flow_8x, info_8x, upsample_mask, padder)
+        flow_8x, info_8x, upsample_mask = self.predict(hidden, upsample=intermediate or iters == 0)
+        if upsample_mask is not None:
+            self._append_upsampled(flows, infos, flow_8x, info_8x, upsample_mask, padder)
 
         if iters > 0:
             pyramid = CorrelationPyramid(features1, features2, self.config.corr_levels, self.config.radius)
             batch, _, height, width = flow_8x.shape
             coords0 = coords_grid(batch, height, width, device=flow_8x.device, dtype=flow_8x.dtype)
-        for _ in range(iters):
+        for iteration in range(iters):
             flow_8x = flow_8x.detach()
             corr = pyramid.lookup(coords0 + flow_8x)
             hidden = self.update_block(hidden, context, corr, flow_8x)
-            delta_flow, info_8x, upsample_mask = self.predict(hidden)
+            delta_flow, info_8x, upsample_mask = self.predict(hidden, upsample=intermediate or iteration == iters - 1)
             flow_8x = flow_8x + delta_flow
-            self._append_upsampled(flows, infos, flow_8x, info_8x, upsample_mask, padder)
+            if upsample_mask is not None:
+                self._append_upsampled(flows, infos, flow_8x, info_8x, upsample_mask, padder)
 
-        return FlowOutput(flow=flows[-1], flows=flows, infos=infos, hidden=hidden, context=context, pads=padder.pads)
+        return FlowOutput(flow=flows[-1], flows=flows, infos=infos, hidden=hidden.contiguous(),
+                          context=context.contiguous(), pads=padder.pads)
 
-    def predict(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """hidden (B, dim, h, w) -> flow (update) (B,2,h,w), info (B,4,h,w), upsampling mask (B,576,h,w),
-        all in float32 (float64 in a float64 model) also under half-precision autocast."""
+    def predict(self, hidden: torch.Tensor, upsample: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """hidden (B, dim, h, w) -> flow (update) (B,2,h,w), info (B,4,h,w), upsampling mask (B,576,h,w)
+        (None with `upsample=False`), all in float32 (float64 in a float64 model) also under half-precision
+        autocast."""
         head = self.flow_head(hidden)
-        upsample_mask = 0.25 * self.upsample_weight(hidden)
         # geometry stays in (at least) float32 under half-precision autocast
         dtype = torch.promote_types(head.dtype, torch.float32)
-        return head[:, :2].to(dtype), head[:, 2:].to(dtype), upsample_mask.to(dtype)
+        upsample_mask = None
+        if upsample:  # mul_ in place: the convolution's backward needs no output
+            upsample_mask = self.upsample_weight(hidden).mul_(0.25).to(dtype)
+        return head[:, :2].to(dtype), head[:, 2:].to(dtype), upsample_mask
 
     # -- helpers --------------------------------------------------------------------------------------
 

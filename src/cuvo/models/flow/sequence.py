@@ -26,11 +26,13 @@ class StreamingFlow:
     Args:
         model: a `SEARAFT` (call `.eval()` for inference; the caller chooses grad/inference mode).
         iters: refinement iterations (default the model's).
+        intermediate: upsample every iteration (True) or only the last (see `SEARAFT.forward`).
     """
 
-    def __init__(self, model: SEARAFT, iters: int | None = None):
+    def __init__(self, model: SEARAFT, iters: int | None = None, intermediate: bool = True):
         self.model = model
         self.iters = model._check_iters(iters)
+        self.intermediate = bool(intermediate)
         self.reset()
 
     def reset(self) -> None:
@@ -54,16 +56,19 @@ class StreamingFlow:
         previous, self._previous = self._previous, (prepared, features)
         if previous is None:
             return None
-        return self.model.estimate(previous[0], prepared, previous[1], features, self._padder, self.iters)
+        return self.model.estimate(previous[0], prepared, previous[1], features, self._padder, self.iters,
+                                   self.intermediate)
 
 
-def sequence_flows(model: SEARAFT, frames: torch.Tensor | Iterable[torch.Tensor], iters: int | None = None) -> list[FlowOutput]:
+def sequence_flows(model: SEARAFT, frames: torch.Tensor | Iterable[torch.Tensor], iters: int | None = None,
+                   intermediate: bool = True) -> list[FlowOutput]:
     """Flows of all consecutive pairs of a sequence.
 
     Args:
         model: a `SEARAFT`.
         frames: (N, 3, H, W) tensor (one sequence) or an iterable of (B, 3, H, W) frames (B sequences).
         iters: refinement iterations (default the model's).
+        intermediate: upsample every iteration (True) or only the last (see `SEARAFT.forward`).
 
     Returns:
         N - 1 `FlowOutput`s, entry i for (frame i, frame i+1).
@@ -72,7 +77,7 @@ def sequence_flows(model: SEARAFT, frames: torch.Tensor | Iterable[torch.Tensor]
         if frames.dim() != 4 or frames.shape[1] != 3:
             raise UserError(f"sequence mode: frames must be (N,3,H,W), got {tuple(frames.shape)}")
         frames = [frame[None] for frame in frames]
-    stream = StreamingFlow(model, iters=iters)
+    stream = StreamingFlow(model, iters=iters, intermediate=intermediate)
     outputs = []
     for frame in frames:
         out = stream.push(frame)

@@ -34,6 +34,9 @@ class MotionEncoder(nn.Module):
 
     def forward(self, flow: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
         """flow (B, 2, h, w), corr (B, corr_channels, h, w) -> (B, dim, h, w)."""
+        # channels-last like the correlation windows, so the concatenations keep one layout
+        flow = flow.contiguous(memory_format=torch.channels_last)
+        corr = corr.contiguous(memory_format=torch.channels_last)
         corr_features = F.relu(self.convc2(F.relu(self.convc1(corr))))
         flow_features = F.relu(self.convf2(F.relu(self.convf1(flow))))
         motion = F.relu(self.conv(torch.cat([corr_features, flow_features], dim=1)))

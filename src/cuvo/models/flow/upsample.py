@@ -31,17 +31,22 @@ def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Te
 
     The mask channel index is `k * 64 + sy * 8 + sx` (k = 3x3 neighbour, (sy, sx) the sub-pixel).
     Returns flow (B, 2, 8h, 8w) in full-resolution pixels and info (B, C, 8h, 8w).
+
+    Computed pixel-major — (B, pixel, neighbour, sub-pixel) — which is how a channels-last mask (the
+    refinement's layout) lies in memory: the softmax reads it in place (an NCHW mask costs one copy).
     """
     batch, _, height, width = flow_8x.shape
     pixels = height * width
-    weights = torch.softmax(mask.reshape(batch, 9, 64, pixels), dim=1)  # (B, neighbour, sub-pixel, pixel)
+    logits = mask.permute(0, 2, 3, 1).reshape(batch, pixels, 9, 64)
+    weights = torch.softmax(logits, dim=2)  # (B, pixel, neighbour, sub-pixel)
     values = torch.cat([8 * flow_8x, info_8x], dim=1)
     channels = values.shape[1]
-    neighbours = F.unfold(values, [3, 3], padding=1).view(batch, channels, 9, 1, pixels)
-    # sum over the 9 neighbours, accumulated in place (no (B, C, 9, 64, h*w) temporary)
-    upsampled = neighbours[:, :, 0] * weights[:, None, 0]
+    neighbours = F.unfold(values, [3, 3], padding=1).view(batch, channels, 9, pixels)
+    neighbours = neighbours.permute(0, 3, 1, 2).contiguous()  # (B, pixel, C, neighbour): small
+    # sum over the 9 neighbours, accumulated in place (no (B, pixel, C, 9, 64) temporary)
+    upsampled = neighbours[..., 0, None] * weights[:, :, None, 0]  # (B, pixel, C, sub-pixel)
     for k in range(1, 9):
-        upsampled.addcmul_(neighbours[:, :, k], weights[:, None, k])
-    upsampled = upsampled.view(batch, channels, 8, 8, height, width).permute(0, 1, 4, 2, 5, 3)
+        upsampled.addcmul_(neighbours[..., k, None], weights[:, :, None, k])
+    upsampled = upsampled.view(batch, height, width, channels, 8, 8).permute(0, 3, 1, 4, 2, 5)
     upsampled = upsampled.reshape(batch, channels, 8 * height, 8 * width)
     return upsampled[:, :2], upsampled[:, 2:]
