@@ -39,14 +39,14 @@ def _sync(device):
 
 
 def feature_encoder_flops(model, size) -> int:
-    from torch.utils.flop_counter import FlopCounterMode
+    from cuvo.models.flop_count import flop_counter
 
     with torch.device("meta"):
         from cuvo.models.flow import SEARAFT
 
         net = SEARAFT(model.config.flow_variant).eval()
         image = torch.zeros(1, 3, *size)
-    counter = FlopCounterMode(display=False)
+    counter = flop_counter(display=False)
     with counter, torch.no_grad():
         net.encode_features(net.prepare_image(image, net.padder_for(size)))
     return int(counter.get_total_flops())

@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/bench_searaft.py --quick               # small size, 1 repeat (smoke test)
 
 Reported:
-- FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (convolutions, matmuls; 2 per MAC);
+- FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (`cuvo.models.flop_count`, fused kernels included) (convolutions, matmuls; 2 per MAC);
 - time per pair (best of `--repeats`) and achieved GFLOP/s as a fraction of `measure_matmul_peak_gflops`
   (measured between the runs; the highest value is used, so the fraction is a lower bound);
 - sequence mode (`StreamingFlow`): time per new frame in steady state (one feature-encoder pass plus one
@@ -26,9 +26,9 @@ from contextlib import nullcontext
 from pathlib import Path
 
 import torch
-from torch.utils.flop_counter import FlopCounterMode
 
 from cuvo.allocator import keep_freed_memory
+from cuvo.models.flop_count import flop_counter
 from cuvo.report.peak import measure_matmul_peak_gflops
 
 from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
@@ -92,7 +92,7 @@ def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dic
 
 
 def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, dict]:
-    counter = FlopCounterMode(display=False)
+    counter = flop_counter(display=False)
     with counter:
         model(image1, image2, iters=iters, intermediate=intermediate)
     per_module = {

@@ -16,7 +16,7 @@ from __future__ import annotations
 import functools
 
 import torch
-from torch.utils.flop_counter import FlopCounterMode
+from cuvo.models.flop_count import flop_counter
 
 from cuvo.errors import UserError
 from cuvo.models.pose.config import VARIANTS, PoseNetConfig
@@ -32,7 +32,7 @@ def _count(module: torch.nn.Module) -> int:
 
 
 def _flops(fn) -> int:
-    counter = FlopCounterMode(display=False)
+    counter = flop_counter(display=False)
     with counter, torch.no_grad():
         fn()
     return int(counter.get_total_flops())

@@ -251,9 +251,9 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     flow_params, pose_params = _count(flow_net), _count(pose_net)
     fnet_flops = None
     if iters > 0:
-        from torch.utils.flop_counter import FlopCounterMode
+        from cuvo.models.flop_count import flop_counter
 
-        counter = FlopCounterMode(display=False)
+        counter = flop_counter(display=False)
         with counter, torch.inference_mode():
             flow_net.encode_features(prepared1)
         fnet_flops = int(counter.get_total_flops())
