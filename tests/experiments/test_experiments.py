@@ -4,6 +4,7 @@ at a tiny scale (a 2-step stage-1 grid; 5 real KITTI frames)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,9 +129,9 @@ def test_synthetic_baselines_command_and_mean_table(tmp_path, capsys):
     assert (out / "synthetic_driving_seed5000_trajectories.png").is_file()
 
 
-def test_stage2_modules_command_tiny_grid(tmp_path, capsys, monkeypatch):
-    """Two variants for 2 steps from a 2-step stage-1 run, with a bundled-architecture flow network standing in
-    for the bundled weights (`model.flow_weights` takes a bundled name)."""
+def _tiny_stage2_setup(tmp_path, monkeypatch) -> tuple[Path, list[str]]:
+    """A 2-step stage-1 run and a bundled-architecture flow network standing in for the bundled weights
+    (`model.flow_weights` takes a bundled name); returns the stage-1 run and the tiny stage-2 overrides."""
     from cuvo.weights import bundled
     from cuvo.weights.build_bundled import bundled_config
     from cuvo.weights.bundled import BundledWeights, load_cuvo, save_cuvo_checkpoint
@@ -147,11 +148,38 @@ def test_stage2_modules_command_tiny_grid(tmp_path, capsys, monkeypatch):
     assert main(["experiment", "stage1-augmentation", "--sizes", "16", "--rows", "none", "--seeds", "0", "--steps",
                  "2", "--out", str(stage1), "--set", "data.val.pairs=8", "--set", "validation.ate=false",
                  "--set", "trainer.batch_size=4"]) == 0
-    out = tmp_path / "s2"
     small = ["--set", "data.train.pairs=4", "--set", "data.train.sequence_length=3", "--set", "data.val.pairs=2",
              "--set", "data.val.sequence_length=3", "--set", "validation.ate=false", "--set", "trainer.batch_size=2",
              "--set", "model.cuvo.flow_iters=1"]
-    rc = main(["experiment", "stage2-modules", "--init", str(stage1 / "none_16_s0"), "--rows", "baseline,full",
+    return stage1 / "none_16_s0", small
+
+
+def test_training_stages_command_tiny_grid(tmp_path, capsys, monkeypatch):
+    """Table VII analogue: the two-stage row starts from the stage-1 run, the single-stage rows do not, and the
+    long single-stage row trains LONG_FACTOR times the steps."""
+    from cuvo.experiments.training_stages import LONG_FACTOR, build_runs
+
+    init, small = _tiny_stage2_setup(tmp_path, monkeypatch)
+    runs = {r.name: r.overrides for r in build_runs(["single_stage", "single_stage_long", "two_stage"], [0], init)}
+    assert f"init.checkpoint={init}" in runs["two_stage_s0"]
+    assert not any(o.startswith("init.") for o in runs["single_stage_s0"] + runs["single_stage_long_s0"])
+    assert "trainer.max_steps=300" in runs["single_stage_long_s0"] and "optim.milestones=[210,270]" in runs["single_stage_long_s0"]
+    out = tmp_path / "stages"
+    rc = main(["experiment", "training-stages", "--init", str(init), "--steps", "2", "--out", str(out), *small])
+    assert rc == 0
+    capsys.readouterr()
+    records = {r["name"]: r for r in json.loads((out / "results.json").read_text())["records"]}
+    assert {n: r["step"] for n, r in records.items()} == {"single_stage_s0": 2, "single_stage_long_s0": 2 * LONG_FACTOR,
+                                                          "two_stage_s0": 2}
+    assert all(np.isfinite(r["val"]["loss"]) for r in records.values())
+    assert "| Two-stage (ours) |" in (out / "table.md").read_text()
+
+
+def test_stage2_modules_command_tiny_grid(tmp_path, capsys, monkeypatch):
+    """Two variants for 2 steps from a 2-step stage-1 run."""
+    init, small = _tiny_stage2_setup(tmp_path, monkeypatch)
+    out = tmp_path / "s2"
+    rc = main(["experiment", "stage2-modules", "--init", str(init), "--rows", "baseline,full",
                "--steps", "2", "--out", str(out), *small])
     assert rc == 0
     capsys.readouterr()

@@ -4,6 +4,7 @@
     cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
     cuvo experiment synthetic-baselines --seeds 5004,5005,5006,5007,5008 --style driving
     cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
+    cuvo experiment training-stages --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
 
 Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
 A stage-1 grid is resumable: finished runs (their `summary.json`) are read back, not trained again.
@@ -40,7 +41,8 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
-    sub = p.add_subparsers(dest="experiment", metavar="{stage1-augmentation,stage2-modules,kitti-baselines,synthetic-baselines}")
+    sub = p.add_subparsers(dest="experiment",
+                           metavar="{stage1-augmentation,stage2-modules,training-stages,kitti-baselines,synthetic-baselines}")
 
     a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
@@ -62,6 +64,17 @@ def register(subparsers) -> None:
     m.add_argument("--rows", default=",".join(stage2_modules.ROWS), help="variants (default: all four)")
     _add_grid_arguments(m, [0], "runs/experiments/stage2_modules")
     m.set_defaults(func=run_stage2_modules)
+
+    from cuvo.experiments import training_stages
+
+    ts = sub.add_parser("training-stages", help="Table VII analogue: single-stage vs two-stage training",
+                        description="Stage 2 of the full model with and without the stage-1 initialisation (a "
+                                    "resumable grid of `cuvo train` runs): held-out test loss and ATE.")
+    ts.add_argument("--init", required=True, help="stage-1 run folder for the two-stage row")
+    ts.add_argument("--config", default=training_stages.CONFIG, help="base stage-2 config (default: %(default)s)")
+    ts.add_argument("--rows", default=",".join(training_stages.ROWS), help="rows (default: all three)")
+    _add_grid_arguments(ts, [0], "runs/experiments/training_stages")
+    ts.set_defaults(func=run_training_stages)
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
                        description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
@@ -159,10 +172,23 @@ def run_stage1_augmentation(args) -> int:
 
 
 def run_stage2_modules(args) -> int:
+    from cuvo.experiments import stage2_modules
+
+    return _run_stage2_grid(args, stage2_modules, "stage 2 (reduced)")
+
+
+def run_training_stages(args) -> int:
+    from cuvo.experiments import training_stages
+
+    return _run_stage2_grid(args, training_stages, "single vs two-stage training (reduced)")
+
+
+def _run_stage2_grid(args, experiment, title: str) -> int:
+    """A stage-2 grid of `experiment` (a module with `build_runs` and `PAPER_LABELS`) from one stage-1 run."""
     from cuvo.experiments.grid import run_grid
-    from cuvo.experiments.stage2_modules import PAPER_LABELS, build_runs
     from cuvo.train.stage2 import train
 
+    PAPER_LABELS, build_runs = experiment.PAPER_LABELS, experiment.build_runs
     if not Path(args.config).is_file():
         raise UserError(f"--config {args.config}: no such file (run from the repository root or pass --config)")
     if not Path(args.init).exists():
@@ -175,7 +201,7 @@ def run_stage2_modules(args) -> int:
     out = _writable(args.out)
     records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
                        train_missing=not args.report_only)
-    _report_grid(args, out, records, rows, [0], PAPER_LABELS, "stage 2 (reduced)", False,
+    _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
                  columns={0: "mean ± std over seeds (n), change against the first row"})
     return 0
 
