@@ -104,7 +104,7 @@ def run(args) -> int:
                 "open_args": {"input": str(seq_dir / "image_left"),
                               "intrinsics": ",".join(f"{v:g}" for v in world.intrinsics), "fps": config.fps,
                               "gt": str(seq_dir / "groundtruth.txt")}}
-    progress = _progress(frames, args.no_progress)
+    progress = _progress(frames, args.no_progress, "cuvo demo")
     with RunWriter(out / "cuvo", metadata=metadata) as writer:
         try:
             result = runner.run(rendered(), writer=writer, progress=progress.update)

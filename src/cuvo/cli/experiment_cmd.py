@@ -54,27 +54,16 @@ def register(subparsers) -> None:
     _add_grid_arguments(a, [0, 1, 2], "runs/experiments/stage1_augmentation")
     a.set_defaults(func=run_stage1_augmentation)
 
-    from cuvo.experiments import stage2_modules
+    from cuvo.experiments import stage2_modules, training_stages
 
-    m = sub.add_parser("stage2-modules", help="Table VI analogue: baseline, +C, +U, full in stage 2",
-                       description="Stage 2 of each module variant from the same stage-1 initialisation (a "
-                                   "resumable grid of `cuvo train` runs): held-out test loss and ATE.")
-    m.add_argument("--init", required=True, help="stage-1 run folder (of configs/experiments/stage1_small.yaml)")
-    m.add_argument("--config", default=stage2_modules.CONFIG, help="base stage-2 config (default: %(default)s)")
-    m.add_argument("--rows", default=",".join(stage2_modules.ROWS), help="variants (default: all four)")
-    _add_grid_arguments(m, [0], "runs/experiments/stage2_modules")
-    m.set_defaults(func=run_stage2_modules)
-
-    from cuvo.experiments import training_stages
-
-    ts = sub.add_parser("training-stages", help="Table VII analogue: single-stage vs two-stage training",
-                        description="Stage 2 of the full model with and without the stage-1 initialisation (a "
-                                    "resumable grid of `cuvo train` runs): held-out test loss and ATE.")
-    ts.add_argument("--init", required=True, help="stage-1 run folder for the two-stage row")
-    ts.add_argument("--config", default=training_stages.CONFIG, help="base stage-2 config (default: %(default)s)")
-    ts.add_argument("--rows", default=",".join(training_stages.ROWS), help="rows (default: all three)")
-    _add_grid_arguments(ts, [0], "runs/experiments/training_stages")
-    ts.set_defaults(func=run_training_stages)
+    _add_stage2_grid(sub, "stage2-modules", stage2_modules, run_stage2_modules,
+                     "Table VI analogue: baseline, +C, +U, full in stage 2",
+                     "Stage 2 of each module variant from the same stage-1 initialisation (a resumable grid of "
+                     "`cuvo train` runs): held-out test loss and ATE.")
+    _add_stage2_grid(sub, "training-stages", training_stages, run_training_stages,
+                     "Table VII analogue: single-stage vs two-stage training",
+                     "Stage 2 of the full model with and without the stage-1 initialisation (a resumable grid of "
+                     "`cuvo train` runs): held-out test loss and ATE.")
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
                        description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
@@ -104,6 +93,16 @@ def register(subparsers) -> None:
 def _slug(name: str) -> str:
     """A file name for a method: `classical (ORB + E)` -> `classical_orb_e`."""
     return "_".join("".join(c if c.isalnum() else " " for c in name.lower()).split()) or "method"
+
+
+def _add_stage2_grid(sub, name: str, experiment, func, help_text: str, description: str) -> None:
+    """A stage-2 grid command for `experiment` (a module with CONFIG and ROWS) started from one stage-1 run."""
+    q = sub.add_parser(name, help=help_text, description=description)
+    q.add_argument("--init", required=True, help="stage-1 run folder (of configs/experiments/stage1_small.yaml)")
+    q.add_argument("--config", default=experiment.CONFIG, help="base stage-2 config (default: %(default)s)")
+    q.add_argument("--rows", default=",".join(experiment.ROWS), help="rows (default: all)")
+    _add_grid_arguments(q, [0], f"runs/experiments/{name.replace('-', '_')}")
+    q.set_defaults(func=func)
 
 
 def _add_grid_arguments(p, seeds: list[int], out: str) -> None:

@@ -284,9 +284,9 @@ class _NoProgress:
         pass
 
 
-def _progress(total: int, disabled: bool):
+def _progress(total: int, disabled: bool, label: str = "cuvo run"):
     if disabled:
         return _NoProgress()
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="frame", desc="cuvo run", file=sys.stderr, dynamic_ncols=True)
+    return tqdm(total=total, unit="frame", desc=label, file=sys.stderr, dynamic_ncols=True)
