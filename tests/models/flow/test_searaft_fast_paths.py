@@ -102,3 +102,20 @@ def test_keep_freed_memory_applies_once():
     x = torch.empty(64 << 20, dtype=torch.uint8)  # a 64 MB block, now from the heap; still usable
     x.fill_(3)
     assert int(x[-1]) == 3
+
+
+def test_update_block_inference_equals_autograd_path():
+    from cuvo.models.flow.update import UpdateBlock
+
+    torch.manual_seed(0)
+    block = UpdateBlock(corr_channels=20, dim=16, num_blocks=2)
+    for sub in block.refine:
+        sub.gamma.data.fill_(0.5)  # a layer scale that lets the ConvNeXt branch count
+    hidden, context = _randn(1, 16, 6, 7, seed=9), _randn(1, 16, 6, 7, seed=10)
+    corr, flow = _randn(1, 20, 6, 7, seed=11), _randn(1, 2, 6, 7, seed=12)
+    with torch.no_grad():
+        fast = block(hidden, context, corr, flow)
+    slow = block(hidden, context, corr, flow.requires_grad_())
+    assert torch.allclose(fast, slow.detach(), rtol=1e-5, atol=1e-6)
+    slow.sum().backward()
+    assert flow.grad is not None

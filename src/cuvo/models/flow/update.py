@@ -54,9 +54,15 @@ class UpdateBlock(nn.Module):
 
     def forward(self, hidden: torch.Tensor, context: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """hidden, context (B, dim, h, w), corr (B, corr_channels, h, w), flow (B, 2, h, w) -> new hidden."""
-        inputs = torch.cat([context, self.encoder(flow, corr)], dim=1)
-        for block in self.refine:
-            hidden = block(torch.cat([hidden, inputs], dim=1))
+        dim = hidden.shape[1]
+        x = torch.cat([hidden, context, self.encoder(flow, corr)], dim=1)
+        for k, block in enumerate(self.refine):
+            if k > 0:
+                if torch.is_grad_enabled():  # autograd keeps the previous block's input: a new tensor
+                    x = torch.cat([hidden, x[:, dim:]], dim=1)
+                else:  # inference: overwrite the hidden-state channels of the same buffer
+                    x[:, :dim] = hidden
+            hidden = block(x)
         return hidden
 
 
