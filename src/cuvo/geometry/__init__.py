@@ -4,7 +4,14 @@ Everything is batched torch, float32 or float64, with poses named by their frame
 from b into a).
 """
 
-from cuvo.geometry.camera import backproject, intrinsics_to_matrix, matrix_to_intrinsics, pixel_grid, project
+from cuvo.geometry.camera import (
+    backproject,
+    intrinsics_to_matrix,
+    matrix_to_intrinsics,
+    pixel_grid,
+    project,
+    resize_intrinsics,
+)
 from cuvo.geometry.flow import in_view, rigid_flow, warp_backward
 from cuvo.geometry.frames import (
     R_CV_NED,

@@ -31,6 +31,20 @@ def matrix_to_intrinsics(K: torch.Tensor) -> torch.Tensor:
     return torch.stack([K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2]], dim=-1)
 
 
+def resize_intrinsics(intrinsics: torch.Tensor, sx: float, sy: float) -> torch.Tensor:
+    """(..., 4) `fx, fy, cx, cy` of an image resized by (sx, sy) along (x, y): `f' = f·s`, `c' = (c + 0.5)·s − 0.5`
+    (pixel centres at integer coordinates, the rule of bilinear `align_corners=False` / OpenCV resizing).
+    Returns a new tensor of the input's dtype."""
+    if intrinsics.shape[-1:] != (4,):
+        raise ValueError(f"intrinsics must be (..., 4) fx, fy, cx, cy; got shape {tuple(intrinsics.shape)}")
+    k = intrinsics.clone()
+    k[..., 0] = intrinsics[..., 0] * sx
+    k[..., 1] = intrinsics[..., 1] * sy
+    k[..., 2] = (intrinsics[..., 2] + 0.5) * sx - 0.5
+    k[..., 3] = (intrinsics[..., 3] + 0.5) * sy - 0.5
+    return k
+
+
 def pixel_grid(height: int, width: int, dtype=torch.float32, device=None) -> torch.Tensor:
     """(2,H,W) pixel coordinates: channel 0 = u (column), channel 1 = v (row)."""
     v, u = torch.meshgrid(

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 
 from cuvo.data.sample import PairSample
 from cuvo.errors import UserError
+from cuvo.geometry.camera import resize_intrinsics
 from cuvo.models.pose.encoding import motion_to_encoding
 from cuvo.models.pose.inputs import DOWNSCALE, FLOW_SCALE, NETWORK_SIZE, intrinsics_layer, pose_downscale
 
@@ -30,14 +31,6 @@ def all_finite(x: torch.Tensor) -> bool:
     return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
 
 
-def scale_intrinsics(intrinsics: torch.Tensor, sx: float, sy: float) -> torch.Tensor:
-    """(...,4) `fx, fy, cx, cy` of an image resized by (sx, sy) (pixel centres at integer coordinates)."""
-    k = intrinsics.clone()
-    k[..., 0] = intrinsics[..., 0] * sx
-    k[..., 1] = intrinsics[..., 1] * sy
-    k[..., 2] = (intrinsics[..., 2] + 0.5) * sx - 0.5
-    k[..., 3] = (intrinsics[..., 3] + 0.5) * sy - 0.5
-    return k
 
 
 def network_downscale(network_size) -> int:
@@ -68,7 +61,7 @@ def pose_inputs_from_flow(flow: torch.Tensor, intrinsics: torch.Tensor, network_
     scale = torch.tensor([sx, sy], dtype=small.dtype, device=small.device).view(1, 2, 1, 1)
     flow_in = small * scale * FLOW_SCALE
     if layer is None:
-        k_net = scale_intrinsics(intrinsics.to(torch.float64), sx, sy)
+        k_net = resize_intrinsics(intrinsics.to(torch.float64), sx, sy)
         layer = intrinsics_layer(k_net, (Hn, Wn), downscale, dtype=flow_in.dtype)
     elif tuple(layer.shape[-2:]) != (h, w):
         raise UserError(f"the sample's intrinsics_layer is {tuple(layer.shape[-2:])}, the pose input is {(h, w)}")
@@ -126,7 +119,7 @@ def stage2_inputs(sample: PairSample, image_size: tuple[int, int] | None = None)
         if as_bytes:
             pair = pair.round().to(torch.uint8)
         img0, img1 = pair[0], pair[1]
-        K = scale_intrinsics(K, image_size[1] / W, image_size[0] / H)
+        K = resize_intrinsics(K, image_size[1] / W, image_size[0] / H)
     if not as_bytes:
         for name, img in (("image0", img0), ("image1", img1)):
             if not all_finite(img):

@@ -38,6 +38,7 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.errors import UserError
+from cuvo.geometry.camera import resize_intrinsics
 from cuvo.vo.scale import ScalePolicy, parse_scale
 
 NETWORK_SIZE = (448, 640)
@@ -124,24 +125,19 @@ def prepare_frame(image, intrinsics, size: tuple[int, int] = NETWORK_SIZE,
     array = image_to_rgb_array(image)
     height, width = array.shape[:2]
     new_h, new_w, top, left = crop_geometry(height, width, view)
-    fx, fy, cx, cy = (float(v) for v in np.asarray(intrinsics, dtype=np.float64).reshape(4))
+    k = torch.as_tensor(np.asarray(intrinsics, dtype=np.float64).reshape(4))
     if (new_h, new_w) != (height, width):
         array = cv2.resize(array, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
-        fx, fy, cx, cy = _scaled_intrinsics((fx, fy, cx, cy), new_w / width, new_h / height)
+        k = resize_intrinsics(k, new_w / width, new_h / height)
     crop = array[top:top + view[0], left:left + view[1]]
-    cx, cy = cx - left, cy - top
+    k = k - torch.tensor([0.0, 0.0, left, top], dtype=torch.float64)
     if view != tuple(size):
         shrink = size[0] < view[0] and size[1] < view[1]
         crop = cv2.resize(crop, (size[1], size[0]), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
-        fx, fy, cx, cy = _scaled_intrinsics((fx, fy, cx, cy), size[1] / view[1], size[0] / view[0])
+        k = resize_intrinsics(k, size[1] / view[1], size[0] / view[0])
     tensor = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))
-    return tensor, torch.tensor([fx, fy, cx, cy], dtype=torch.float64)
+    return tensor, k
 
-
-def _scaled_intrinsics(intrinsics, sx: float, sy: float) -> tuple[float, float, float, float]:
-    # the float form of cuvo.train.inputs.scale_intrinsics (pixel centres at integer coordinates)
-    fx, fy, cx, cy = intrinsics
-    return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5
 
 
 def unpack_frame(item, index: int) -> tuple[float, object, object]:
