@@ -67,19 +67,7 @@ def _stack(values: list[torch.Tensor]) -> torch.Tensor:
 def collate_pinnable(samples: list[PairSample]) -> PinnablePairs:
     """`collate_pairs` (same checks and result), returning a `PinnablePairs` (still a `PairSample`); in DataLoader
     workers the tensors are stacked directly into shared memory."""
-    if not samples:
-        raise ValueError("cannot collate an empty list of samples")
-    stacked = {}
-    for name in TENSOR_FIELDS:
-        values = [getattr(s, name) for s in samples]
-        present = [v is not None for v in values]
-        if all(present):
-            stacked[name] = _stack(values)
-        elif any(present):
-            collate_pairs(samples)  # raises its error naming the field
-        else:
-            stacked[name] = None
-    return PinnablePairs(**stacked, meta=[s.meta for s in samples])
+    return collate_pairs(samples, stack=_stack, sample_type=PinnablePairs)
 
 
 @dataclass

@@ -64,8 +64,9 @@ class PairSample:
 TENSOR_FIELDS = tuple(f.name for f in fields(PairSample) if f.name != "meta")
 
 
-def collate_pairs(samples: list[PairSample]) -> PairSample:
-    """Stack unbatched samples into one batched `PairSample`; optional fields must be all present or all None."""
+def collate_pairs(samples: list[PairSample], stack=torch.stack, sample_type: type | None = None) -> PairSample:
+    """Stack unbatched samples into one batched `PairSample` (or `sample_type`, a subclass); optional fields must
+    be all present or all None. `stack(list of tensors) -> tensor` does the stacking (default `torch.stack`)."""
     if not samples:
         raise ValueError("cannot collate an empty list of samples")
     stacked = {}
@@ -73,9 +74,9 @@ def collate_pairs(samples: list[PairSample]) -> PairSample:
         values = [getattr(s, name) for s in samples]
         present = [v is not None for v in values]
         if all(present):
-            stacked[name] = torch.stack(values)
+            stacked[name] = stack(values)
         elif any(present):
             raise ValueError(f"field '{name}' is set in some samples of the batch and None in others")
         else:
             stacked[name] = None
-    return PairSample(**stacked, meta=[s.meta for s in samples])
+    return (sample_type or PairSample)(**stacked, meta=[s.meta for s in samples])
