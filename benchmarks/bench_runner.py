@@ -65,7 +65,13 @@ def main(argv=None) -> int:
     p.add_argument("--amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
     p.add_argument("--no-peak", action="store_true", help="skip the matmul peak measurement")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--allocator", choices=["keep", "default"], default="keep",
+                   help="keep: cuvo.allocator.keep_freed_memory(), as the cuvo command runs (default); default: glibc's")
     args = p.parse_args(argv)
+    if args.allocator == "keep":
+        from cuvo.allocator import keep_freed_memory
+
+        keep_freed_memory()
 
     from cuvo.models.summary import model_summary
     from cuvo.vo.runner import VORunner, paper_view, prepare_frame, resolve_device
@@ -90,7 +96,7 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (H, W, 3), dtype=np.uint8) for _ in range(frames_n + 1)]
 
-    results = {"device": str(device), "threads": threads, "size": [H, W], "network_size": list(net),
+    results = {"device": str(device), "threads": threads, "allocator": args.allocator, "size": [H, W], "network_size": list(net),
                "weights": args.weights, "amp": amp, "frames": frames_n,
                "variant": model.config.variant, "flow_iters": model.config.flow_iters,
                "pair_gflops": pair_flops / 1e9, "reuse_gflops": reuse_flops / 1e9, "modes": {},
