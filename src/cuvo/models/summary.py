@@ -57,7 +57,9 @@ def _flow_summary(flow_variant: str, image_size: tuple[int, int], flow_iters: in
     with torch.device("meta"):
         flow_net = SEARAFT(flow_variant).eval()
         image = torch.zeros(1, 3, *image_size)
-    flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters))
+    # as CUVO runs SEA-RAFT: only the last iteration is upsampled (the official all-iterations forward is 16 G
+    # more at 448x640, the upsampling head of the other iterations)
+    flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters, intermediate=False))
     return {"flow_variant": flow_variant, "flow_input": tuple(image_size), "flow_iters": flow_iters,
             "flow_params": _count(flow_net), "flow_flops": flow_flops, "flow_macs": flow_flops // 2}
 

@@ -223,8 +223,9 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     intrinsics = torch.tensor([[0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2]] * batch, dtype=torch.float64, device=device)
     autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if amp else contextlib.nullcontext
 
+    # SEA-RAFT as CUVO runs it: only the last iteration upsampled (`intermediate=False`)
     with torch.inference_mode(), autocast():
-        flow_out = flow_net(image0, image1, iters=iters)
+        flow_out = flow_net(image0, image1, iters=iters, intermediate=False)
         padder = flow_net.padder_for((H, W))
         prepared1 = flow_net.prepare_image(image1, padder)
         prepared0 = flow_net.prepare_image(image0, padder)
@@ -232,13 +233,13 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
 
     def run_flow():
         with torch.inference_mode(), autocast():
-            flow_net(image0, image1, iters=iters)
+            flow_net(image0, image1, iters=iters, intermediate=False)
 
     def run_flow_sequence():  # one new frame: prepare + encode it, then the pair with the cached features
         with torch.inference_mode(), autocast():
             p1 = flow_net.prepare_image(image1, padder)
             f1 = flow_net.encode_features(p1) if iters > 0 else None
-            flow_net.estimate(prepared0, p1, feats0, f1, padder, iters)
+            flow_net.estimate(prepared0, p1, feats0, f1, padder, iters, intermediate=False)
 
     def run_pose():
         with torch.inference_mode(), autocast():

@@ -51,3 +51,26 @@ def test_param_counts_script_prints_all_variants():
     for variant in ("baseline", "context", "uncertainty", "full", "paper full"):
         assert variant in result.stdout
     assert "19.232M" in result.stdout and "15.135M" in result.stdout
+
+
+def test_flow_flops_are_the_final_only_forward_cuvo_runs():
+    """SEA-RAFT-S at 448x640, 4 iterations: 301.3 GFLOP with every iteration upsampled (the official outputs),
+    and exactly one 3.96 GFLOP upsampling head per skipped iteration less as CUVO runs it."""
+    import torch
+
+    from cuvo.models.flop_count import flop_counter
+    from cuvo.models.flow import SEARAFT
+
+    s = model_summary("full")
+    with torch.device("meta"):
+        net = SEARAFT("S").eval()
+        image = torch.zeros(1, 3, 448, 640)
+    counts = {}
+    for intermediate in (True, False):
+        counter = flop_counter(display=False)
+        with counter, torch.no_grad():
+            net(image, image, iters=4, intermediate=intermediate)
+        counts[intermediate] = counter.get_total_flops()
+    head = 2 * 4480 * (128 * 256 * 9 + 256 * 576)  # upsample_weight: 3x3 conv 128->256, 1x1 conv 256->576
+    assert counts[True] - counts[False] == 4 * head
+    assert s["flow_flops"] == counts[False] and round(counts[True] / 1e9, 1) == 301.3
