@@ -74,7 +74,8 @@ def main(argv=None) -> int:
         keep_freed_memory()
 
     from cuvo.models.summary import model_summary
-    from cuvo.vo.runner import VORunner, paper_view, prepare_frame, resolve_device
+    from cuvo.vo.frames import paper_view, prepare_frame
+    from cuvo.vo.runner import VORunner, resolve_device
     from cuvo.weights.bundled import load_cuvo
 
     device = resolve_device(args.device)

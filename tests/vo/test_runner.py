@@ -8,15 +8,8 @@ import pytest
 import torch
 
 from cuvo.errors import UserError
-from cuvo.vo.runner import (
-    VORunner,
-    check_network_size,
-    parse_intrinsics,
-    pose_uncertainty,
-    paper_view,
-    prepare_frame,
-    unpack_frame,
-)
+from cuvo.vo.frames import paper_view, parse_intrinsics, prepare_frame, unpack_frame
+from cuvo.vo.runner import VORunner, check_network_size, pose_uncertainty
 from cuvo.vo.writer import RunWriter
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -179,7 +179,7 @@ def pair_visuals(model, image0, image1, intrinsics, size: tuple[int, int] = (448
     3x3 convolutions; `firstconv.0` = its first convolution only). `view`: the crop window (default
     `paper_view(size)`, as the runner).
     """
-    from cuvo.vo.runner import paper_view, prepare_frame
+    from cuvo.vo.frames import paper_view, prepare_frame
 
     view = paper_view(size) if view is None else view
     a, k = prepare_frame(image0, intrinsics, size, view)

@@ -8,7 +8,8 @@ incremental writers.
 """
 
 from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory, integrate_motions
-from cuvo.vo.runner import PairEstimate, RunResult, VORunner, parse_intrinsics, prepare_frame
+from cuvo.vo.frames import parse_intrinsics, prepare_frame
+from cuvo.vo.runner import PairEstimate, RunResult, VORunner
 from cuvo.vo.scale import FixedScale, GroundTruthScale, RawScale, ScalePolicy, UnitScale, parse_scale
 from cuvo.vo.writer import RunWriter, TrajectoryWriter, UncertaintyWriter, read_uncertainty
 

@@ -236,9 +236,9 @@ class SyntheticSequence:
 
     def image_tensor(self, i: int, image_dtype: torch.dtype = torch.float32) -> torch.Tensor:
         """(3,H,W) RGB of frame i in [0,255], float32 or uint8 (a contiguous copy either way)."""
-        if image_dtype not in (torch.float32, torch.uint8):
-            raise ValueError(f"image dtype must be float32 or uint8, got {image_dtype}")
-        return torch.from_numpy(self.images[i]).permute(2, 0, 1).to(image_dtype, memory_format=torch.contiguous_format)
+        from cuvo.data.images import image_to_tensor
+
+        return image_to_tensor(self.images[i], image_dtype)
 
     def pair(self, i: int, image_dtype: torch.dtype = torch.float32):
         """`PairSample` (torch) of frames i -> i+1, with images (float32, or uint8 with `image_dtype`), flow,
