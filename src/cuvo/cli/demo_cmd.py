@@ -19,7 +19,7 @@ from cuvo.errors import UserError
 FULL = {"frames": 24, "render": (448, 640), "flow_iters": None}
 QUICK = {"frames": 6, "render": (224, 320), "flow_iters": 2}
 """Rendered frame sizes; the network runs at the size the weights were trained at (the runner crops the paper's
-field of view and resizes, see `cuvo.vo.runner.paper_view`)."""
+field of view and resizes, see `cuvo.vo.frames.paper_view`)."""
 
 
 def register(subparsers) -> None:
