@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.allocator import keep_freed_memory
-from cuvo.models.flow.convnext import ConvNextBlock, linear_gelu
+from cuvo.models.flow.convnext import FUSED_LINEAR_GELU, ConvNextBlock, fused_inference, linear_gelu
 from cuvo.models.flow.corr import CorrelationPyramid, all_pairs_correlation, bilinear_sample
 from cuvo.models.flow.extractor import ResidualBlock
 from cuvo.models.flow.upsample import convex_upsample
@@ -32,10 +32,15 @@ def test_linear_gelu_equals_the_two_modules():
 
 
 def test_convnext_block_inference_equals_autograd_path():
+    """The inference path folds the layer scale into pwconv2 and pwconv2's bias into `final`."""
     torch.manual_seed(0)
     block = ConvNextBlock(24, 8, layer_scale_init=0.5)
+    with torch.no_grad():  # a layer scale and biases that are not all alike
+        block.gamma.copy_(torch.linspace(-1.5, 2.0, 24))
+        block.pwconv2.bias.copy_(torch.linspace(-0.3, 0.4, 24))
     x = _randn(1, 24, 9, 11)
     with torch.no_grad():
+        assert FUSED_LINEAR_GELU and fused_inference(x, block.final.weight)  # this torch build takes the fast path
         fast = block(x)
     slow = block(x.requires_grad_())  # grad enabled: unfused modules
     assert fast.shape == (1, 8, 9, 11) and fast.is_contiguous(memory_format=CL)

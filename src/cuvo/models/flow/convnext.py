@@ -26,12 +26,17 @@ FUSED_LINEAR_GELU = _has_fused_linear_gelu()
 PyTorch's inductor uses on CPU), available in this build."""
 
 
+def fused_inference(x: torch.Tensor, weight: torch.Tensor) -> bool:
+    """Whether the oneDNN fused kernels apply: CPU float32 inference (no autograd, no autocast)."""
+    return (FUSED_LINEAR_GELU and not torch.is_grad_enabled() and x.device.type == "cpu"
+            and x.dtype == torch.float32 and weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"))
+
+
 def linear_gelu(x: torch.Tensor, linear: nn.Linear) -> torch.Tensor:
     """`GELU(linear(x))`, (..., in) -> (..., out). CPU float32 inference runs it as one fused oneDNN kernel
     (no separate passes for the bias and the GELU over the 4·dim-wide activations; same values up to float
     rounding, tested); with autograd, autocast or another device it is the two modules."""
-    if (FUSED_LINEAR_GELU and not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype == torch.float32
-            and linear.weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")):
+    if fused_inference(x, linear.weight):
         return torch.ops.mkldnn._linear_pointwise(x, linear.weight, linear.bias, "gelu", [], "none")
     return F.gelu(linear(x))
 
@@ -53,8 +58,18 @@ class ConvNextBlock(nn.Module):
         # Everything runs in channels-last memory: the NHWC view LayerNorm and the linear layers need is then
         # free, and the residual sum adds two tensors of one layout (a mixed-layout add was 5x slower).
         x = x.contiguous(memory_format=torch.channels_last)
-        y = self.dwconv(x).permute(0, 2, 3, 1)
-        y = self.pwconv2(linear_gelu(self.norm(y), self.pwconv1))
-        y = torch.addcmul(x.permute(0, 2, 3, 1), self.gamma, y)
-        # the 1x1 `final` convolution is a per-pixel linear map: applied to the NHWC sum as one GEMM
-        return F.linear(y, self.final.weight.flatten(1), self.final.bias).permute(0, 3, 1, 2)
+        x_nhwc = x.permute(0, 2, 3, 1)
+        expanded = linear_gelu(self.norm(self.dwconv(x).permute(0, 2, 3, 1)), self.pwconv1)
+        final_weight = self.final.weight.flatten(1)  # the 1x1 `final` conv: one GEMM on the NHWC sum
+        if not fused_inference(x, final_weight):
+            y = torch.addcmul(x_nhwc, self.gamma, self.pwconv2(expanded))
+            return F.linear(y, final_weight, self.final.bias).permute(0, 3, 1, 2)
+        # inference: x + gamma*(e W2^T + b2) = x + e (gamma W2)^T + gamma b2, and the constant gamma b2 passes
+        # through the linear `final` into its bias; so one GEMM accumulates onto the residual (no bias and
+        # layer-scale passes over the activations) and `final` is a fused oneDNN linear (tested)
+        batch, height, width, channels = x_nhwc.shape
+        scaled_weight = (self.pwconv2.weight * self.gamma[:, None]).t()
+        y = torch.addmm(x_nhwc.reshape(-1, channels), expanded.reshape(-1, expanded.shape[-1]), scaled_weight)
+        final_bias = torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias)
+        out = torch.ops.mkldnn._linear_pointwise(y, final_weight, final_bias, "none", [], "none")
+        return out.view(batch, height, width, -1).permute(0, 3, 1, 2)
