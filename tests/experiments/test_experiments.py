@@ -187,3 +187,27 @@ def test_stage2_modules_command_tiny_grid(tmp_path, capsys, monkeypatch):
     assert [r["name"] for r in records] == ["baseline_s0", "full_s0"]
     assert all(r["step"] == 2 and np.isfinite(r["val"]["loss"]) for r in records)
     assert "| +C +U (full) |" in (out / "table.md").read_text()
+
+
+def test_stage2_augmentation_command_tiny_grid(tmp_path, capsys, monkeypatch):
+    """Table IX analogue: strategies x sizes in stage 2, each from the stage-1 run; the size override wins over
+    the config and the table has one column per size."""
+    from cuvo.experiments.stage2_augmentation import build_runs
+
+    init, small = _tiny_stage2_setup(tmp_path, monkeypatch)
+    runs = {r.name: r.overrides for r in build_runs([4, 6], ["none", "full"], [0], init)}
+    assert sorted(runs) == ["full_4_s0", "full_6_s0", "none_4_s0", "none_6_s0"]
+    assert "augment.loss_mode=analogous" in runs["full_6_s0"] and "data.train.pairs=6" in runs["full_6_s0"]
+    assert all(f"init.checkpoint={init}" in o for o in runs.values())
+    small = [a for pair in zip(small[::2], small[1::2]) if not pair[1].startswith("data.train.pairs=") for a in pair]
+    out = tmp_path / "s2aug"
+    rc = main(["experiment", "stage2-augmentation", "--init", str(init), "--rows", "none,hmirror", "--sizes", "4,6",
+               "--steps", "2", "--out", str(out), *small])
+    assert rc == 0
+    capsys.readouterr()
+    records = json.loads((out / "results.json").read_text())["records"]
+    assert [r["name"] for r in records] == ["none_4_s0", "hmirror_4_s0", "none_6_s0", "hmirror_6_s0"]
+    assert all(r["step"] == 2 and np.isfinite(r["val"]["loss"]) for r in records)
+    table = (out / "table.md").read_text()
+    assert "| strategy | 4 pairs | 6 pairs |" in table and "| Horizontal mirroring |" in table
+    assert (out / "loss.png").is_file()

@@ -5,6 +5,7 @@
     cuvo experiment synthetic-baselines --seeds 5004,5005,5006,5007,5008 --style driving
     cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
     cuvo experiment training-stages --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
+    cuvo experiment stage2-augmentation --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
 
 Each writes into --out: `results.json` (every number, the command and its options), `table*.md` and PNG plots.
 A stage-1 grid is resumable: finished runs (their `summary.json`) are read back, not trained again.
@@ -42,7 +43,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
     sub = p.add_subparsers(dest="experiment",
-                           metavar="{stage1-augmentation,stage2-modules,training-stages,kitti-baselines,synthetic-baselines}")
+                           metavar="{stage1-augmentation,stage2-modules,training-stages,stage2-augmentation,"
+                                   "kitti-baselines,synthetic-baselines}")
 
     a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
@@ -54,7 +56,7 @@ def register(subparsers) -> None:
     _add_grid_arguments(a, [0, 1, 2], "runs/experiments/stage1_augmentation")
     a.set_defaults(func=run_stage1_augmentation)
 
-    from cuvo.experiments import stage2_modules, training_stages
+    from cuvo.experiments import stage2_augmentation, stage2_modules, training_stages
 
     _add_stage2_grid(sub, "stage2-modules", stage2_modules, run_stage2_modules,
                      "Table VI analogue: baseline, +C, +U, full in stage 2",
@@ -64,6 +66,11 @@ def register(subparsers) -> None:
                      "Table VII analogue: single-stage vs two-stage training",
                      "Stage 2 of the full model with and without the stage-1 initialisation (a resumable grid of "
                      "`cuvo train` runs): held-out test loss and ATE.")
+    q = _add_stage2_grid(sub, "stage2-augmentation", stage2_augmentation, run_stage2_augmentation,
+                         "Table IX analogue: augmentation strategies x data sizes in stage 2",
+                         "Stage 2 of the full model with each augmentation strategy at several training-set sizes, "
+                         "from one stage-1 initialisation (a resumable grid of `cuvo train` runs).")
+    q.add_argument("--sizes", type=_int_list, default=[150, 600], help="training pairs (default 150,600)")
 
     k = sub.add_parser("kitti-baselines", help="CUVO vs classical VO vs constant velocity on a real KITTI clip",
                        description="Run CUVO models and the classical / constant-velocity baselines on a KITTI clip "
@@ -95,14 +102,16 @@ def _slug(name: str) -> str:
     return "_".join("".join(c if c.isalnum() else " " for c in name.lower()).split()) or "method"
 
 
-def _add_stage2_grid(sub, name: str, experiment, func, help_text: str, description: str) -> None:
-    """A stage-2 grid command for `experiment` (a module with CONFIG and ROWS) started from one stage-1 run."""
+def _add_stage2_grid(sub, name: str, experiment, func, help_text: str, description: str):
+    """A stage-2 grid command for `experiment` (a module with CONFIG and ROWS) started from one stage-1 run;
+    returns its parser."""
     q = sub.add_parser(name, help=help_text, description=description)
     q.add_argument("--init", required=True, help="stage-1 run folder (of configs/experiments/stage1_small.yaml)")
     q.add_argument("--config", default=experiment.CONFIG, help="base stage-2 config (default: %(default)s)")
     q.add_argument("--rows", default=",".join(experiment.ROWS), help="rows (default: all)")
     _add_grid_arguments(q, [0], f"runs/experiments/{name.replace('-', '_')}")
     q.set_defaults(func=func)
+    return q
 
 
 def _add_grid_arguments(p, seeds: list[int], out: str) -> None:
@@ -182,8 +191,15 @@ def run_training_stages(args) -> int:
     return _run_stage2_grid(args, training_stages, "single vs two-stage training (reduced)")
 
 
-def _run_stage2_grid(args, experiment, title: str) -> int:
-    """A stage-2 grid of `experiment` (a module with `build_runs` and `PAPER_LABELS`) from one stage-1 run."""
+def run_stage2_augmentation(args) -> int:
+    from cuvo.experiments import stage2_augmentation
+
+    return _run_stage2_grid(args, stage2_augmentation, "stage 2 (reduced) vs training pairs", sizes=args.sizes)
+
+
+def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = None) -> int:
+    """A stage-2 grid of `experiment` (a module with `build_runs` and `PAPER_LABELS`) from one stage-1 run;
+    with `sizes`, one column per training-set size (and plots), else one column over seeds."""
     from cuvo.experiments.grid import run_grid
     from cuvo.train.stage2 import train
 
@@ -194,14 +210,18 @@ def _run_stage2_grid(args, experiment, title: str) -> int:
         raise UserError(f"--init {args.init}: no such stage-1 run")
     rows = _rows(args.rows)
     try:
-        runs = build_runs(rows, args.seeds, args.init, args.steps, args.config, tuple(args.set))
+        grid_args = (rows, args.seeds, args.init) if sizes is None else (sizes, rows, args.seeds, args.init)
+        runs = build_runs(*grid_args, args.steps, args.config, tuple(args.set))
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
     records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
                        train_missing=not args.report_only)
-    _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
-                 columns={0: "mean ± std over seeds (n), change against the first row"})
+    if sizes is None:
+        _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
+                     columns={0: "mean ± std over seeds (n), change against the first row"})
+    else:
+        _report_grid(args, out, records, rows, sizes, PAPER_LABELS, title, True)
     return 0
 
 
