@@ -148,3 +148,19 @@ def unwrap(model: torch.nn.Module) -> torch.nn.Module:
 def rank_seed(seed: int, rank: int) -> int:
     """A per-rank seed for the global RNGs (dropout and other in-model randomness differ per rank)."""
     return (int(seed) * 1_000_003 + 7919 * int(rank)) % (2**63 - 1)
+
+
+def resolve_device(name: str, info: DistInfo) -> torch.device:
+    """The torch device for `trainer.device` ("auto", "cpu", "cuda", "cuda:N"); torchrun ranks use
+    cuda:LOCAL_RANK."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise UserError(f"trainer.device={name!r} but CUDA is not available on this machine (use cpu or auto)")
+        if name == "cuda":
+            return torch.device("cuda", info.local_rank if info.distributed else torch.cuda.current_device())
+        return torch.device(name)
+    if name != "cpu":
+        raise UserError(f"trainer.device must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {name!r}")
+    return torch.device("cpu")

@@ -24,7 +24,8 @@ from cuvo.errors import UserError
 from cuvo.train.config import TrainConfig, load_config
 from cuvo.train.datasets import build_pairs, build_val_sequences, make_views_fn
 from cuvo.train.inputs import stage1_inputs
-from cuvo.train.trainer import RunResult, Task, Trainer
+from cuvo.train.task import RunResult, Task
+from cuvo.train.trainer import Trainer
 from cuvo.train.validation import evaluate_pose_net
 
 

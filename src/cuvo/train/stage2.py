@@ -29,7 +29,8 @@ from cuvo.train.config import TrainConfig
 from cuvo.train.datasets import build_pairs, build_val_sequences, make_views_fn
 from cuvo.train.inputs import stage2_inputs
 from cuvo.train.stage1 import _as_config, load_pose_init
-from cuvo.train.trainer import RunResult, Task, Trainer
+from cuvo.train.task import RunResult, Task
+from cuvo.train.trainer import Trainer
 
 
 class Stage2Task(Task):

@@ -17,18 +17,18 @@ does the rest:
   `cuvo.train.checkpoint`); SIGINT/SIGTERM write a checkpoint before stopping;
 - `resume`: model, optimizer, scheduler, RNG states, the epoch and the position inside it are restored, so
   the resumed run computes the same steps as an uninterrupted one.
+
+The stage interface and the result are in `cuvo.train.task`, the run's position, throughput window and
+signal flag in `cuvo.train.run_state`; `fit` below is the loop, its parts the methods after it.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import signal
 import sys
 import time
-from collections.abc import Callable
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,13 +49,19 @@ from cuvo.train.distributed import (
     barrier,
     init_distributed,
     rank_seed,
+    resolve_device,
     unwrap,
     wrap_ddp,
 )
 from cuvo.train.logging import MetricsLogger, Progress
+from cuvo.train.run_state import StopSignal, ThroughputWindow, TrainPosition
 from cuvo.train.sampling import EpochBatchSampler
+from cuvo.train.task import RunResult, Task
 from cuvo.train.validation import HeldOutSequence, batched, evaluate_pairs, evaluate_sequences
 from cuvo.train.views import forward_views
+
+
+__all__ = ["RunResult", "Task", "Trainer", "TrainingError"]
 
 
 class TrainingError(UserError):
@@ -63,116 +69,26 @@ class TrainingError(UserError):
 
 
 @dataclass
-class RunResult:
-    """What a finished (or stopped) run returns."""
+class _Run:
+    """What one `Trainer.fit` works with, built by `Trainer._start`."""
 
-    run_dir: Path
-    """The run folder (config.yaml, metrics.csv/jsonl, tensorboard/, checkpoints/)."""
-    final_checkpoint: Path | None
-    """The last checkpoint written (None if the run wrote none)."""
-    step: int
-    """Optimizer steps (iterations) done in total."""
-    epoch: int
-    """Epochs completed."""
-    train_metrics: dict[str, float] = field(default_factory=dict)
-    """The last logged training metrics."""
-    val_metrics: dict[str, float] = field(default_factory=dict)
-    """The last validation metrics."""
-    val_history: list[dict[str, float]] = field(default_factory=list)
-    """Every validation of this process, in order ({"step": ..., metrics...})."""
-    losses: list[float] = field(default_factory=list)
-    """The training loss of every step run by this process (NaN for skipped steps)."""
-    bad_steps: int = 0
-    """Steps skipped because of a non-finite loss or gradient."""
-    bad_samples: int = 0
-    """Samples skipped because they could not be loaded or were not finite."""
-    stopped: str = "completed"
-    """"completed", "max_steps" or "signal"."""
-
-
-class Task:
-    """What a stage supplies to the `Trainer` (see `Stage1Task`, `Stage2Task`)."""
-
-    stage: int = 0
-
-    def __init__(self, cfg: TrainConfig):
-        self.cfg = cfg
-
-    def build_model(self) -> nn.Module:
-        raise NotImplementedError
-
-    def init_weights(self, model: nn.Module) -> None:
-        """Load initial weights (`cfg.init`) into a freshly built model."""
-
-    def trainable_parameters(self, model: nn.Module):
-        return [p for p in model.parameters() if p.requires_grad]
-
-    def has_unused_parameters(self) -> bool:
-        """True when some trainable parameters get no gradient in a step (DDP must then look for them)."""
-        return False
-
-    def prepare(self, sample) -> dict[str, torch.Tensor]:
-        """An unbatched (possibly augmented) `PairSample` -> network inputs + "target" (runs in workers)."""
-        raise NotImplementedError
-
-    def predict(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """A batch dict on the device -> (B,6) predicted encodings."""
-        raise NotImplementedError
-
-    def views_fn(self) -> Callable | None:
-        """`(sample, generator) -> [views]` for `cfg.augment` (None for strategy "none")."""
-        return None
-
-    def train_dataset(self) -> Dataset:
-        raise NotImplementedError
-
-    def val_dataset(self) -> Dataset | None:
-        return None
-
-    def val_sequences(self) -> list[HeldOutSequence]:
-        return []
-
-
-def resolve_device(name: str, info: DistInfo) -> torch.device:
-    """The torch device for `trainer.device` ("auto", "cpu", "cuda", "cuda:N"); torchrun ranks use
-    cuda:LOCAL_RANK."""
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name.startswith("cuda"):
-        if not torch.cuda.is_available():
-            raise UserError(f"trainer.device={name!r} but CUDA is not available on this machine (use cpu or auto)")
-        if name == "cuda":
-            return torch.device("cuda", info.local_rank if info.distributed else torch.cuda.current_device())
-        return torch.device(name)
-    if name != "cpu":
-        raise UserError(f"trainer.device must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {name!r}")
-    return torch.device("cpu")
-
-
-class _StopSignal:
-    """SIGINT/SIGTERM set a flag; the loop checkpoints and stops at the next step boundary."""
-
-    def __init__(self):
-        self.received: int | None = None
-        self._old: dict = {}
-
-    def __enter__(self):
-        import threading
-
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        if self.received is not None:  # a second signal: stop now
-            raise KeyboardInterrupt
-        self.received = signum
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False
+    model: nn.Module
+    train_module: nn.Module  # the model as trained: DDP-wrapped and/or compiled
+    params: list
+    optimizer: torch.optim.Optimizer
+    scheduler: Any
+    dataset: Dataset
+    sampler: EpochBatchSampler
+    steps_per_epoch: int
+    total_steps: int
+    val_items: list | None
+    val_seqs: list[HeldOutSequence]
+    logger: MetricsLogger
+    progress: Progress
+    result: RunResult
+    config_yaml: str
+    position: TrainPosition
+    bad_log: Path
 
 
 class Trainer:
@@ -236,11 +152,84 @@ class Trainer:
     # ------------------------------------------------------------------------------------------- the run
 
     def fit(self) -> RunResult:
+        """Train until `trainer.epochs` / `trainer.max_steps` or a signal; returns the `RunResult`."""
         cfg, info = self.cfg, self.info
         if cfg.trainer.threads:
             torch.set_num_threads(cfg.trainer.threads)
         if cfg.trainer.deterministic:
             torch.use_deterministic_algorithms(True)
+        resume_ckpt = self._resume_checkpoint()
+        run = self._start(resume_ckpt)
+        position = run.position
+        if resume_ckpt is None and cfg.trainer.val_every > 0:
+            self._validate_and_log(run)  # the starting point of the held-out curves
+        window = ThroughputWindow()
+        stop_reason = "completed"
+        with StopSignal() as stopper:
+            while position.epoch < cfg.trainer.epochs and position.step < run.total_steps:
+                run.sampler.set_epoch(position.epoch, position.batch_in_epoch)
+                loader = self._make_loader(run.dataset, run.sampler, position.epoch, cfg.data.num_workers)
+                iterator = iter(loader)
+                while True:
+                    t0 = time.perf_counter()
+                    try:
+                        batch: ViewBatch = next(iterator)
+                    except StopIteration:
+                        break
+                    t_data = time.perf_counter() - t0
+                    self._report_bad(batch, position.counters, run.bad_log, run.progress)
+                    loss_value, grad_norm, view_terms, skipped = self._step(run.train_module, run.model,
+                                                                            run.optimizer, run.params, batch)
+                    if cfg.optim.milestone_unit == "step":
+                        run.scheduler.step()
+                    position.count_step()
+                    self._count_skipped(run, skipped, view_terms)
+                    run.result.losses.append(loss_value)
+                    window.add(batch.size * info.world_size, time.perf_counter() - t0, t_data, loss_value)
+                    if info.is_main:
+                        run.progress.update(1, loss=loss_value, sps=f"{window.samples_per_s:.1f}",
+                                            wait=f"{100 * window.wait_fraction:.0f}%")
+                    if position.step % max(cfg.trainer.log_every, 1) == 0 or position.step == run.total_steps:
+                        self._log_train(run, window, grad_norm, view_terms)
+                        window = ThroughputWindow()
+                    end_of_epoch = position.close_epoch(run.steps_per_epoch)
+                    if end_of_epoch and cfg.optim.milestone_unit == "epoch":
+                        run.scheduler.step()
+                    val_now = (cfg.trainer.val_every > 0 and position.step % cfg.trainer.val_every == 0) or \
+                        (cfg.trainer.val_every == 0 and end_of_epoch)
+                    if val_now and position.step < run.total_steps:
+                        self._validate_and_log(run)
+                    stop_now = any_rank(stopper.received is not None, info, self._flag_device())
+                    ckpt_now = (cfg.trainer.ckpt_every > 0 and position.step % cfg.trainer.ckpt_every == 0) or \
+                        (end_of_epoch and cfg.trainer.ckpt_epochs > 0 and position.epoch % cfg.trainer.ckpt_epochs == 0)
+                    if position.step >= run.total_steps:
+                        stop_reason = "max_steps" if position.epoch < cfg.trainer.epochs else "completed"
+                        break
+                    if stop_now:  # the checkpoint is written once, after the loop
+                        stop_reason = "signal"
+                        break
+                    if ckpt_now:
+                        self._save(run, "epoch" if end_of_epoch else "periodic")
+                    if end_of_epoch:
+                        break
+                del iterator, loader
+                if stop_reason == "signal" or position.step >= run.total_steps:
+                    break
+        if stop_reason != "signal":
+            self._validate_and_log(run)
+        self._save(run, "final" if stop_reason != "signal" else "signal")
+        run.progress.close()
+        run.logger.close()
+        result = self._finish(run, stop_reason)
+        if stop_reason == "signal":
+            raise KeyboardInterrupt(f"stopped by signal {stopper.received} after step {position.step}; "
+                                    f"checkpoint {result.final_checkpoint}")
+        return result
+
+    # ------------------------------------------------------------------------------------------- the run's parts
+
+    def _resume_checkpoint(self):
+        """The checkpoint to resume from (None for a fresh run, whose folder must not hold checkpoints)."""
         resume_ckpt = None
         if self.resume is not None:
             if str(self.resume) == "auto":
@@ -248,10 +237,14 @@ class Trainer:
                 resume_ckpt = ckpt_io.load_checkpoint(found[-1]) if found else None
             else:
                 resume_ckpt = ckpt_io.load_checkpoint(self.resume)
-        elif info.is_main:
+        elif self.info.is_main:
             self._check_run_dir()
-        barrier(info)
+        barrier(self.info)
+        return resume_ckpt
 
+    def _start(self, resume_ckpt) -> _Run:
+        """Model, optimizer, data, held-out data, logger and progress bar; restored from `resume_ckpt`."""
+        cfg, info = self.cfg, self.info
         seed_everything(rank_seed(cfg.seed, 0))  # identical initial weights on every rank
         model = self.task.build_model()
         if resume_ckpt is None:
@@ -266,14 +259,12 @@ class Trainer:
         params = list(self.task.trainable_parameters(model))
         optimizer, scheduler = self._build_optimizer(params)
 
-        step, epoch, batch_in_epoch = 0, 0, 0
-        counters = {"bad_steps": 0, "bad_samples": 0, "samples_seen": 0, "consecutive_bad": 0}
+        position = TrainPosition()
         if resume_ckpt is not None:
             st = resume_ckpt.state
             optimizer.load_state_dict(st["optimizer"])
             scheduler.load_state_dict(st["scheduler"])
-            step, epoch, batch_in_epoch = int(st["step"]), int(st["epoch"]), int(st["batch_in_epoch"])
-            counters.update(st.get("counters", {}))
+            position = TrainPosition.from_state(st)
             rng = st.get("rng_per_rank", {}).get(str(info.rank), st.get("rng"))
             if rng is not None:
                 ckpt_io.set_rng_state(rng)
@@ -284,178 +275,112 @@ class Trainer:
         if cfg.trainer.compile:
             train_module = torch.compile(train_module)
 
-        base = self.task.train_dataset()
         views_fn = self.task.views_fn() if augment_names(cfg.augment.strategy) else None
-        dataset = KeyedViews(base, views_fn, self.task.prepare, seed=cfg.seed, pick_one=self.loss_mode == "random")
+        dataset = KeyedViews(self.task.train_dataset(), views_fn, self.task.prepare, seed=cfg.seed,
+                             pick_one=self.loss_mode == "random")
         sampler = EpochBatchSampler(len(dataset), cfg.trainer.batch_size, seed=cfg.seed, shuffle=True,
                                     drop_last=True, rank=info.rank, world_size=info.world_size)
-        steps_per_epoch = sampler.batches_per_epoch
-        total_steps = steps_per_epoch * cfg.trainer.epochs
+        total_steps = sampler.batches_per_epoch * cfg.trainer.epochs
         if cfg.trainer.max_steps is not None:
             total_steps = min(total_steps, cfg.trainer.max_steps)
 
-        # held-out data (rank 0 validates)
-        val_items, val_seqs = None, []
-        if info.is_main:
-            val_items, val_seqs = self._held_out()
-
+        val_items, val_seqs = self._held_out() if info.is_main else (None, [])  # rank 0 validates
         logger = MetricsLogger(self.run_dir, enabled=info.is_main, tensorboard=cfg.trainer.tensorboard,
-                               resume_step=step if resume_ckpt is not None else None)
+                               resume_step=position.step if resume_ckpt is not None else None)
         config_yaml = dump_yaml(cfg)
         if info.is_main:
             (self.run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
             ckpt_io.atomic_write_text(self.run_dir / "config.yaml", config_yaml)
             if resume_ckpt is None:
                 logger.log_text("config", f"```\n{config_yaml}\n```")
-        progress = Progress(total_steps, initial=step, mode=cfg.trainer.progress, enabled=info.is_main,
+        progress = Progress(total_steps, initial=position.step, mode=cfg.trainer.progress, enabled=info.is_main,
                             desc=f"stage {self.task.stage}")
         result = RunResult(run_dir=self.run_dir, final_checkpoint=resume_ckpt.path if resume_ckpt else None,
-                           step=step, epoch=epoch)
+                           step=position.step, epoch=position.epoch)
+        return _Run(model=model, train_module=train_module, params=params, optimizer=optimizer, scheduler=scheduler,
+                    dataset=dataset, sampler=sampler, steps_per_epoch=sampler.batches_per_epoch,
+                    total_steps=total_steps, val_items=val_items, val_seqs=val_seqs, logger=logger,
+                    progress=progress, result=result, config_yaml=config_yaml, position=position,
+                    bad_log=self.run_dir / "bad_samples.jsonl")
 
-        def save(reason: str) -> None:
-            state = {
-                "optimizer": optimizer.state_dict(),
-                "scheduler": scheduler.state_dict(),
-                "epoch": epoch,
-                "batch_in_epoch": batch_in_epoch,
-                "counters": dict(counters),
-                "reason": reason,
-                "world_size": info.world_size,
-            }
-            rngs = _gather_rng(info)
-            if info.is_main:
-                state["rng"] = rngs["0"]
-                state["rng_per_rank"] = rngs
-                meta = {"epoch": epoch, "batch_in_epoch": batch_in_epoch, "reason": reason, "stage": self.task.stage,
-                        "name": cfg.name, "train_metrics": result.train_metrics, "val_metrics": result.val_metrics}
-                path = ckpt_io.save_checkpoint(ckpt_io.checkpoints_dir(self.run_dir), step=step,
-                                               model_state=unwrap(model).state_dict(), state=state,
-                                               config_yaml=config_yaml, meta=meta, keep=cfg.trainer.keep_checkpoints)
-                result.final_checkpoint = path
-            barrier(info)
-
-        def validate() -> None:
-            if info.is_main and (val_items or val_seqs):
-                metrics = self._validate(model, val_items, val_seqs)
-                metrics_clean = {k: v for k, v in metrics.items() if k != "pairs"}
-                logger.log(step, metrics_clean, split="val", epoch=epoch)
-                result.val_metrics = metrics
-                result.val_history.append({"step": step, **metrics})
-                if "loss" in metrics:
-                    extra = f", dir err {metrics.get('trans_dir_err_deg', float('nan')):.2f} deg" \
-                        if "trans_dir_err_deg" in metrics else ""
-                    ate = f", ATE {metrics['ate']:.4f} m" if "ate" in metrics else ""
-                    progress.write(f"step {step}: val loss {metrics['loss']:.4f}{extra}{ate}")
-            barrier(info)
-
-        bad_log = self.run_dir / "bad_samples.jsonl"
-        window = {"samples": 0, "time": 0.0, "wait": 0.0, "loss": 0.0, "n": 0}
-        stop_reason = "completed"
-        if resume_ckpt is None and cfg.trainer.val_every > 0:
-            validate()  # the starting point of the held-out curves
-        with _StopSignal() as stopper:
-            while epoch < cfg.trainer.epochs and step < total_steps:
-                sampler.set_epoch(epoch, batch_in_epoch)
-                loader = self._make_loader(dataset, sampler, epoch, cfg.data.num_workers)
-                iterator = iter(loader)
-                while True:
-                    t0 = time.perf_counter()
-                    try:
-                        batch: ViewBatch = next(iterator)
-                    except StopIteration:
-                        break
-                    t_data = time.perf_counter() - t0
-                    self._report_bad(batch, counters, bad_log, progress)
-                    loss_value, grad_norm, view_terms, skipped = self._step(train_module, model, optimizer, params,
-                                                                            batch)
-                    if cfg.optim.milestone_unit == "step":
-                        scheduler.step()
-                    step += 1
-                    batch_in_epoch += 1
-                    if skipped:
-                        counters["bad_steps"] += 1
-                        counters["consecutive_bad"] += 1
-                        if info.is_main:
-                            why = "every sample of the batch was bad" if view_terms.get("empty_batch") else \
-                                "non-finite loss or gradient"
-                            progress.write(f"step {step}: skipped ({why}; {counters['bad_steps']} skipped so far)")
-                        if counters["consecutive_bad"] >= cfg.trainer.max_bad_steps:
-                            save("bad_steps")
-                            raise TrainingError(
-                                f"{counters['consecutive_bad']} consecutive steps had a non-finite loss or gradient "
-                                f"(last at step {step}, epoch {epoch}); stopping. Lower optim.lr, check the data "
-                                f"(bad samples are listed in {bad_log}), or raise trainer.max_bad_steps")
-                    else:
-                        counters["consecutive_bad"] = 0
-                    result.losses.append(loss_value)
-                    t_step = time.perf_counter() - t0
-                    window["samples"] += batch.size * info.world_size
-                    window["time"] += t_step
-                    window["wait"] += t_data
-                    if math.isfinite(loss_value):
-                        window["loss"] += loss_value
-                        window["n"] += 1
-                    if info.is_main:
-                        sps = window["samples"] / max(window["time"], 1e-9)
-                        progress.update(1, loss=loss_value, sps=f"{sps:.1f}",
-                                        wait=f"{100 * window['wait'] / max(window['time'], 1e-9):.0f}%")
-                    if step % max(cfg.trainer.log_every, 1) == 0 or step == total_steps:
-                        metrics = {
-                            "loss": window["loss"] / max(window["n"], 1),
-                            "lr": optimizer.param_groups[0]["lr"],
-                            "grad_norm": grad_norm,
-                            "samples_per_s": window["samples"] / max(window["time"], 1e-9),
-                            "data_wait_fraction": window["wait"] / max(window["time"], 1e-9),
-                            "bad_steps": counters["bad_steps"],
-                            "bad_samples": counters["bad_samples"],
-                        }
-                        metrics.update({k: v for k, v in view_terms.items() if k != "empty_batch"})
-                        if self.device.type == "cuda":
-                            metrics["peak_memory_gb"] = torch.cuda.max_memory_allocated(self.device) / 2**30
-                        logger.log(step, metrics, split="train", epoch=epoch)
-                        result.train_metrics = metrics
-                        window = {"samples": 0, "time": 0.0, "wait": 0.0, "loss": 0.0, "n": 0}
-                    end_of_epoch = batch_in_epoch >= steps_per_epoch
-                    if end_of_epoch:
-                        if cfg.optim.milestone_unit == "epoch":
-                            scheduler.step()
-                        epoch += 1
-                        batch_in_epoch = 0
-                    val_now = (cfg.trainer.val_every > 0 and step % cfg.trainer.val_every == 0) or \
-                        (cfg.trainer.val_every == 0 and end_of_epoch)
-                    if val_now and step < total_steps:
-                        validate()
-                    stop_now = any_rank(stopper.received is not None, info, self._flag_device())
-                    ckpt_now = (cfg.trainer.ckpt_every > 0 and step % cfg.trainer.ckpt_every == 0) or \
-                        (end_of_epoch and cfg.trainer.ckpt_epochs > 0 and epoch % cfg.trainer.ckpt_epochs == 0)
-                    if step >= total_steps:
-                        stop_reason = "max_steps" if epoch < cfg.trainer.epochs else "completed"
-                        break
-                    if stop_now:  # the checkpoint is written once, after the loop
-                        stop_reason = "signal"
-                        break
-                    if ckpt_now:
-                        save("epoch" if end_of_epoch else "periodic")
-                    if end_of_epoch:
-                        break
-                del iterator, loader
-                if stop_reason == "signal" or step >= total_steps:
-                    break
-        if stop_reason != "signal":
-            validate()
-        save("final" if stop_reason != "signal" else "signal")
-        progress.close()
-        logger.close()
-        result.step, result.epoch, result.stopped = step, epoch, stop_reason
-        result.bad_steps, result.bad_samples = counters["bad_steps"], counters["bad_samples"]
+    def _save(self, run: _Run, reason: str) -> None:
+        """A checkpoint of the run at its position (rank 0 writes it; every rank takes part)."""
+        info, position = self.info, run.position
+        state = {"optimizer": run.optimizer.state_dict(), "scheduler": run.scheduler.state_dict(),
+                 **position.state(), "reason": reason, "world_size": info.world_size}
+        rngs = _gather_rng(info)
         if info.is_main:
-            summary = {"step": step, "epoch": epoch, "stopped": stop_reason, "bad_steps": result.bad_steps,
-                       "bad_samples": result.bad_samples, "train": result.train_metrics, "val": result.val_metrics,
+            state["rng"] = rngs["0"]
+            state["rng_per_rank"] = rngs
+            meta = {"epoch": position.epoch, "batch_in_epoch": position.batch_in_epoch, "reason": reason,
+                    "stage": self.task.stage, "name": self.cfg.name, "train_metrics": run.result.train_metrics,
+                    "val_metrics": run.result.val_metrics}
+            path = ckpt_io.save_checkpoint(ckpt_io.checkpoints_dir(self.run_dir), step=position.step,
+                                           model_state=unwrap(run.model).state_dict(), state=state,
+                                           config_yaml=run.config_yaml, meta=meta, keep=self.cfg.trainer.keep_checkpoints)
+            run.result.final_checkpoint = path
+        barrier(info)
+
+    def _validate_and_log(self, run: _Run) -> None:
+        """Held-out metrics on rank 0: logged, kept in the result, one line under the progress bar."""
+        if self.info.is_main and (run.val_items or run.val_seqs):
+            metrics = self._validate(run.model, run.val_items, run.val_seqs)
+            run.logger.log(run.position.step, {k: v for k, v in metrics.items() if k != "pairs"}, split="val",
+                           epoch=run.position.epoch)
+            run.result.val_metrics = metrics
+            run.result.val_history.append({"step": run.position.step, **metrics})
+            if "loss" in metrics:
+                extra = f", dir err {metrics['trans_dir_err_deg']:.2f} deg" if "trans_dir_err_deg" in metrics else ""
+                ate = f", ATE {metrics['ate']:.4f} m" if "ate" in metrics else ""
+                run.progress.write(f"step {run.position.step}: val loss {metrics['loss']:.4f}{extra}{ate}")
+        barrier(self.info)
+
+    def _count_skipped(self, run: _Run, skipped: bool, view_terms: dict) -> None:
+        """Count a skipped step; too many in a row write a checkpoint and raise `TrainingError`."""
+        counters, step = run.position.counters, run.position.step
+        if not skipped:
+            counters["consecutive_bad"] = 0
+            return
+        counters["bad_steps"] += 1
+        counters["consecutive_bad"] += 1
+        if self.info.is_main:
+            why = "every sample of the batch was bad" if view_terms.get("empty_batch") else "non-finite loss or gradient"
+            run.progress.write(f"step {step}: skipped ({why}; {counters['bad_steps']} skipped so far)")
+        if counters["consecutive_bad"] >= self.cfg.trainer.max_bad_steps:
+            self._save(run, "bad_steps")
+            raise TrainingError(
+                f"{counters['consecutive_bad']} consecutive steps had a non-finite loss or gradient "
+                f"(last at step {step}, epoch {run.position.epoch}); stopping. Lower optim.lr, check the data "
+                f"(bad samples are listed in {run.bad_log}), or raise trainer.max_bad_steps")
+
+    def _log_train(self, run: _Run, window: ThroughputWindow, grad_norm: float, view_terms: dict) -> None:
+        counters = run.position.counters
+        metrics = {
+            "loss": window.mean_loss,
+            "lr": run.optimizer.param_groups[0]["lr"],
+            "grad_norm": grad_norm,
+            "samples_per_s": window.samples_per_s,
+            "data_wait_fraction": window.wait_fraction,
+            "bad_steps": counters["bad_steps"],
+            "bad_samples": counters["bad_samples"],
+        }
+        metrics.update({k: v for k, v in view_terms.items() if k != "empty_batch"})
+        if self.device.type == "cuda":
+            metrics["peak_memory_gb"] = torch.cuda.max_memory_allocated(self.device) / 2**30
+        run.logger.log(run.position.step, metrics, split="train", epoch=run.position.epoch)
+        run.result.train_metrics = metrics
+
+    def _finish(self, run: _Run, stop_reason: str) -> RunResult:
+        """The result's final fields, and `summary.json` on rank 0."""
+        result, position = run.result, run.position
+        result.step, result.epoch, result.stopped = position.step, position.epoch, stop_reason
+        result.bad_steps, result.bad_samples = position.counters["bad_steps"], position.counters["bad_samples"]
+        if self.info.is_main:
+            summary = {"step": position.step, "epoch": position.epoch, "stopped": stop_reason,
+                       "bad_steps": result.bad_steps, "bad_samples": result.bad_samples, "train": result.train_metrics,
+                       "val": result.val_metrics,
                        "final_checkpoint": str(result.final_checkpoint) if result.final_checkpoint else None}
             ckpt_io.atomic_write_text(self.run_dir / "summary.json", json.dumps(summary, indent=2, default=str))
-        if stop_reason == "signal":
-            raise KeyboardInterrupt(f"stopped by signal {stopper.received} after step {step}; "
-                                    f"checkpoint {result.final_checkpoint}")
         return result
 
     # ------------------------------------------------------------------------------------------- pieces
