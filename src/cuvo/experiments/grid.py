@@ -35,6 +35,24 @@ def check_rows(rows, known) -> None:
         raise ValueError(f"unknown row {unknown[0]!r}; rows: {', '.join(known)}")
 
 
+def size_grid(sizes, rows, seeds, row_overrides: dict, config: str | Path, common: tuple[str, ...] = (),
+              steps: int | None = None, extra: tuple[str, ...] = ()) -> list[GridRun]:
+    """One run per (training pairs, row, seed), named `<row>_<pairs>_s<seed>`: `common`, the row's overrides
+    (`row_overrides[row]`), `data.train.pairs`, the seed, the steps if given, then `extra`."""
+    check_rows(rows, row_overrides)
+    runs = []
+    for pairs in sizes:
+        for row in rows:
+            for seed in seeds:
+                overrides = (*common, *row_overrides[row], f"data.train.pairs={int(pairs)}", f"seed={int(seed)}")
+                if steps is not None:
+                    overrides += (f"trainer.max_steps={int(steps)}",)
+                runs.append(GridRun(name=f"{row}_{int(pairs)}_s{int(seed)}", config=str(config),
+                                    overrides=overrides + tuple(extra),
+                                    labels={"row": row, "pairs": int(pairs), "seed": int(seed)}))
+    return runs
+
+
 def read_finished(run_dir: Path) -> dict | None:
     """The `summary.json` of a finished run in `run_dir`, else None."""
     path = Path(run_dir) / "summary.json"

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cuvo.experiments.grid import GridRun, check_rows
+from cuvo.experiments.grid import GridRun, size_grid
 
 CONFIG = "configs/experiments/stage1_small.yaml"
 """The reduced stage-1 setting (relative to the repository root)."""
@@ -46,15 +46,4 @@ PAPER_LABELS = {
 def build_runs(sizes, rows, seeds, steps: int | None = None, config: str | Path = CONFIG,
                extra: tuple[str, ...] = ()) -> list[GridRun]:
     """The grid: one run per (row, training pairs, seed), named `<row>_<pairs>_s<seed>`."""
-    check_rows(rows, ROWS)
-    runs = []
-    for pairs in sizes:
-        for row in rows:
-            for seed in seeds:
-                overrides = (*ROWS[row], f"data.train.pairs={int(pairs)}", f"seed={int(seed)}")
-                if steps is not None:
-                    overrides += (f"trainer.max_steps={int(steps)}",)
-                runs.append(GridRun(name=f"{row}_{int(pairs)}_s{int(seed)}", config=str(config),
-                                    overrides=overrides + tuple(extra),
-                                    labels={"row": row, "pairs": int(pairs), "seed": int(seed)}))
-    return runs
+    return size_grid(sizes, rows, seeds, ROWS, config, steps=steps, extra=extra)

@@ -14,34 +14,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cuvo.experiments.grid import GridRun, check_rows
+from cuvo.experiments import stage1_augmentation as stage1
+from cuvo.experiments.grid import GridRun, size_grid
 
 CONFIG = "configs/experiments/stage2_small.yaml"
-ROWS: dict[str, tuple[str, ...]] = {
-    "none": ("augment.strategy=none",),
-    "reversal": ("augment.strategy=reversal", "augment.loss_mode=separate"),
-    "hmirror": ("augment.strategy=hmirror", "augment.loss_mode=separate"),
-    "rotation": ("augment.strategy=rotation", "augment.loss_mode=separate"),
-    "full": ("augment.strategy=full", "augment.loss_mode=analogous"),
-}
-"""Row name -> the config overrides that make it."""
-PAPER_LABELS = {"none": "No augmentation", "reversal": "Temporal reversal", "hmirror": "Horizontal mirroring",
-                "rotation": "Random rotation", "full": "Full (analogous loss)"}
+ROWS: dict[str, tuple[str, ...]] = {**{row: stage1.ROWS[row] for row in ("none", "reversal", "hmirror", "rotation")},
+                                    "full": stage1.ROWS["analogy_loss"]}
+"""Row name -> the config overrides that make it (the stage-1 experiment's rows of the same strategies)."""
+PAPER_LABELS = {**{row: stage1.PAPER_LABELS[row] for row in ("none", "reversal", "hmirror", "rotation")},
+                "full": "Full (analogous loss)"}
 
 
 def build_runs(sizes, rows, seeds, init: str | Path, steps: int | None = None, config: str | Path = CONFIG,
                extra: tuple[str, ...] = ()) -> list[GridRun]:
     """One run per (row, training pairs, seed), named `<row>_<pairs>_s<seed>`, all from the stage-1 run `init`."""
-    check_rows(rows, ROWS)
-    runs = []
-    for pairs in sizes:
-        for row in rows:
-            for seed in seeds:
-                overrides = ("model.cuvo.variant=full", *ROWS[row], f"data.train.pairs={int(pairs)}",
-                             f"init.checkpoint={init}", f"seed={int(seed)}")
-                if steps is not None:
-                    overrides += (f"trainer.max_steps={int(steps)}",)
-                runs.append(GridRun(name=f"{row}_{int(pairs)}_s{int(seed)}", config=str(config),
-                                    overrides=overrides + tuple(extra),
-                                    labels={"row": row, "pairs": int(pairs), "seed": int(seed)}))
-    return runs
+    return size_grid(sizes, rows, seeds, ROWS, config, common=("model.cuvo.variant=full", f"init.checkpoint={init}"),
+                     steps=steps, extra=extra)
