@@ -6,6 +6,7 @@ same stage-1 initialisation on images through the frozen flow network, at severa
 | none | - | - |
 | reversal, hmirror, rotation | that one | "separate": one optimizer step per view, as the stage-1 rows |
 | full | reversal + hmirror + rotation (the paper's "Full": every method but vertical mirroring) | the analogous loss, Eq. 24 |
+| analogy | reversal + hmirror + rotation | separate (the best stage-1 row) |
 
 Each view is a new image pair, so the frozen flow network runs once per view: a row with k views costs about
 k times the steps of "none". Every row trains the same optimizer steps; a smaller size means more epochs."""
@@ -19,10 +20,10 @@ from cuvo.experiments.grid import GridRun, size_grid
 
 CONFIG = "configs/experiments/stage2_small.yaml"
 ROWS: dict[str, tuple[str, ...]] = {**{row: stage1.ROWS[row] for row in ("none", "reversal", "hmirror", "rotation")},
-                                    "full": stage1.ROWS["analogy_loss"]}
+                                    "full": stage1.ROWS["analogy_loss"], "analogy": stage1.ROWS["analogy"]}
 """Row name -> the config overrides that make it (the stage-1 experiment's rows of the same strategies)."""
 PAPER_LABELS = {**{row: stage1.PAPER_LABELS[row] for row in ("none", "reversal", "hmirror", "rotation")},
-                "full": "Full (analogous loss)"}
+                "full": "Full (analogous loss)", "analogy": "Full, separate gradients"}
 
 
 def build_runs(sizes, rows, seeds, init: str | Path, steps: int | None = None, config: str | Path = CONFIG,
