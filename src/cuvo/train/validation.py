@@ -54,7 +54,10 @@ def evaluate_pairs(predict: Callable[[dict], torch.Tensor], batches: Iterable[di
     """Metrics over held-out batches (each a dict with a "target" (B,6) and the network inputs).
 
     Returns loss, loss_trans, loss_rot (batch means of Eq. 20 and its terms), trans_dir_err_deg (mean),
-    trans_dir_err_median_deg, rot_err_deg (mean), rot_err_median_deg and pairs (how many).
+    trans_dir_err_median_deg, trans_flipped_fraction (the share of pairs whose predicted translation points
+    more than 90 degrees away from the true one: a forward/backward mix-up, which a trajectory pays for with
+    twice the step; meaningless for pairs that do not move), rot_err_deg (mean), rot_err_median_deg and pairs
+    (how many).
     """
     trans_all, rot_all, dir_all, roterr_all = [], [], [], []
     for batch in batches:
@@ -76,6 +79,7 @@ def evaluate_pairs(predict: Callable[[dict], torch.Tensor], batches: Iterable[di
         "loss_rot": float(rot.mean()),
         "trans_dir_err_deg": float(direction.mean()),
         "trans_dir_err_median_deg": float(direction.median()),
+        "trans_flipped_fraction": float((direction > 90.0).double().mean()),
         "rot_err_deg": float(roterr.mean()),
         "rot_err_median_deg": float(roterr.median()),
         "pairs": int(trans.numel()),
