@@ -211,3 +211,16 @@ def test_stage2_augmentation_command_tiny_grid(tmp_path, capsys, monkeypatch):
     table = (out / "table.md").read_text()
     assert "| strategy | 4 pairs | 6 pairs |" in table and "| Horizontal mirroring |" in table
     assert (out / "loss.png").is_file()
+
+    # re-validation from the final checkpoints reproduces the training's own final validation, adds the
+    # flipped-translation shares, and is cached
+    rc = main(["experiment", "stage2-augmentation", "--init", str(init), "--rows", "none,hmirror", "--sizes", "4,6",
+               "--steps", "2", "--out", str(out), "--report-only", "--revalidate", *small])
+    assert rc == 0
+    capsys.readouterr()
+    again = {r["name"]: r["val"] for r in json.loads((out / "results.json").read_text())["records"]}
+    for r in records:
+        assert again[r["name"]]["loss"] == pytest.approx(r["val"]["loss"], rel=1e-6)
+        assert 0.0 <= again[r["name"]]["trans_flipped_fraction"] <= 1.0
+        assert (out / r["name"] / "revalidated.json").is_file()
+    assert "held-out pairs with the translation pointing backwards" in (out / "table.md").read_text()

@@ -124,6 +124,9 @@ def _add_grid_arguments(p, seeds: list[int], out: str) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra override for every run")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: tabulate the finished runs, cells not run are marked so")
+    p.add_argument("--revalidate", action="store_true",
+                   help="recompute each finished run's held-out metrics from its final checkpoint with the current "
+                        "metric code (e.g. metrics added after it was trained); cached in <run>/revalidated.json")
 
 
 def _writable(out: str) -> Path:
@@ -133,7 +136,9 @@ def _writable(out: str) -> Path:
 
 
 METRICS = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direction error [deg]",
-           "rot_err_deg": "rotation error [deg]", "ate": "ATE on held-out sequences [m]"}
+           "rot_err_deg": "rotation error [deg]", "ate": "ATE on held-out sequences [m]",
+           "trans_flipped_fraction": "held-out pairs with the translation pointing backwards (share)",
+           "seq_trans_flipped_fraction": "held-out sequence steps with the translation pointing backwards (share)"}
 """Validation metrics tabulated by the training grids (keys of `summary.json` "val")."""
 
 
@@ -174,7 +179,8 @@ def run_stage1_augmentation(args) -> int:
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
-    records = run_grid(runs, out, log=lambda m: print(m, flush=True), train_missing=not args.report_only)
+    records = run_grid(runs, out, log=lambda m: print(m, flush=True), train_missing=not args.report_only,
+                       revalidate=args.revalidate)
     _report_grid(args, out, records, rows, args.sizes, PAPER_LABELS, "stage 1 (reduced) vs training pairs", True)
     return 0
 
@@ -216,7 +222,7 @@ def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = Non
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
     records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
-                       train_missing=not args.report_only)
+                       train_missing=not args.report_only, revalidate=args.revalidate)
     if sizes is None:
         _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
                      columns={0: "mean ± std over seeds (n), change against the first row"})

@@ -66,10 +66,12 @@ def read_finished(run_dir: Path) -> dict | None:
 
 
 def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | None = None,
-             log: Callable[[str], None] = print, train_missing: bool = True) -> list[dict]:
+             log: Callable[[str], None] = print, train_missing: bool = True, revalidate: bool = False) -> list[dict]:
     """Train every run not finished yet (`train_missing=False`: leave them out); returns one record per
     finished run: its labels, overrides, the final validation metrics ("val"), the final training metrics
-    ("train") and the wall time of the training ("seconds", None for a run read back)."""
+    ("train") and the wall time of the training ("seconds", None for a run read back). With `revalidate`,
+    "val" is recomputed from each run's final checkpoint with the current metric code
+    (`cuvo.train.revalidate.revalidate_run`, cached in the run folder)."""
     if train is None:
         from cuvo.train.stage1 import train
     names = [r.name for r in runs]
@@ -96,7 +98,12 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
             log(f"[{k + 1}/{len(runs)}] {run.name}: done in {seconds:.0f} s, val loss {summary['val'].get('loss', float('nan')):.4f}")
         else:
             log(f"[{k + 1}/{len(runs)}] {run.name}: finished before, read back")
+        val = summary.get("val", {})
+        if revalidate:
+            from cuvo.train.revalidate import revalidate_run
+
+            val = revalidate_run(run_dir)
         records.append({"name": run.name, "labels": dict(run.labels), "overrides": list(run.overrides),
-                        "val": summary.get("val", {}), "train": summary.get("train", {}), "seconds": seconds,
+                        "val": val, "train": summary.get("train", {}), "seconds": seconds,
                         "step": summary.get("step")})
     return records

@@ -226,6 +226,18 @@ class Trainer:
                                     f"checkpoint {result.final_checkpoint}")
         return result
 
+    def validate_checkpoint(self, checkpoint: str | Path) -> dict[str, float]:
+        """The held-out metrics of a checkpoint (folder or run folder) with this config's held-out data and the
+        current metric code, without training (single process)."""
+        from cuvo.weights.safe_load import load_strict
+
+        ckpt = ckpt_io.load_checkpoint(checkpoint)
+        model = self.task.build_model()
+        load_strict(model, ckpt.model, what=f"model of checkpoint {ckpt.path}")
+        model.to(self.device)
+        items, seqs = self._held_out()
+        return self._validate(model, items, seqs)
+
     # ------------------------------------------------------------------------------------------- the run's parts
 
     def _resume_checkpoint(self):

@@ -116,16 +116,24 @@ def sequence_ate(pred_encodings: torch.Tensor, T_w_c: torch.Tensor) -> float:
 @torch.no_grad()
 def evaluate_sequences(predict: Callable[[dict], torch.Tensor], sequences: Sequence[HeldOutSequence],
                        batch_size: int = 32) -> dict[str, float]:
-    """{"ate": mean over sequences, "ate/<name>": per sequence} (metres, after per-frame GT scale + Sim(3))."""
+    """{"ate": mean over sequences, "ate/<name>": per sequence} (metres, after per-frame GT scale + Sim(3)),
+    and "seq_trans_flipped_fraction": the share of the sequences' steps whose predicted translation points
+    more than 90 degrees away from the true one (when the pairs carry their "target")."""
     out: dict[str, float] = {}
-    values = []
+    values, flipped, steps = [], 0, 0
     for seq in sequences:
-        preds = [predict(b).float().cpu() for b in batched(seq.pairs, batch_size)]
-        value = sequence_ate(torch.cat(preds), seq.T_w_c)
+        preds = torch.cat([predict(b).float().cpu() for b in batched(seq.pairs, batch_size)])
+        value = sequence_ate(preds, seq.T_w_c)
         out[f"ate/{seq.name}"] = value
         values.append(value)
+        if seq.pairs and "target" in seq.pairs[0]:
+            targets = torch.stack([pair["target"] for pair in seq.pairs]).float()
+            flipped += int((translation_direction_error_deg(preds, targets) > 90.0).sum())
+            steps += len(targets)
     if values:
         out["ate"] = float(np.mean(values))
+    if steps:
+        out["seq_trans_flipped_fraction"] = flipped / steps
     return out
 
 
