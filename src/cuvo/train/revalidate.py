@@ -17,7 +17,7 @@ CACHE_NAME = "revalidated.json"
 def revalidate_run(run_dir: str | Path, use_cache: bool = True) -> dict[str, float]:
     """Held-out metrics of the newest checkpoint of `run_dir`, from the run's own `config.yaml` (its held-out
     data, seeds and thread count). Cached in `<run_dir>/revalidated.json` per checkpoint."""
-    from cuvo.train.checkpoint import resolve_checkpoint
+    from cuvo.train.checkpoint import atomic_write_text, resolve_checkpoint
     from cuvo.train.config import config_from_yaml_text
     from cuvo.train.distributed import DistInfo
     from cuvo.train.stage1 import Stage1Task
@@ -43,7 +43,5 @@ def revalidate_run(run_dir: str | Path, use_cache: bool = True) -> dict[str, flo
         metrics = Trainer(cfg, task, run_dir=run_dir, dist_info=DistInfo()).validate_checkpoint(checkpoint)
     finally:
         torch.set_num_threads(threads)
-    from cuvo.train.checkpoint import atomic_write_text
-
     atomic_write_text(cache, json.dumps({"checkpoint": checkpoint.name, "val": metrics}, indent=2, default=str) + "\n")
     return metrics

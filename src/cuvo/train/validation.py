@@ -36,6 +36,9 @@ class HeldOutSequence:
     """(N,4,4) float64 ground-truth camera-to-world poses."""
 
 
+FLIPPED_DEG = 90.0
+"""A predicted translation more than this far from the true direction counts as pointing backwards."""
+
 def rotation_error_deg(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """(B,6), (B,6) encodings -> (B,) geodesic angle between the two rotations, degrees."""
     R_hat = encoding_to_motion(pred.double())[:, :3, :3]
@@ -79,7 +82,7 @@ def evaluate_pairs(predict: Callable[[dict], torch.Tensor], batches: Iterable[di
         "loss_rot": float(rot.mean()),
         "trans_dir_err_deg": float(direction.mean()),
         "trans_dir_err_median_deg": float(direction.median()),
-        "trans_flipped_fraction": float((direction > 90.0).double().mean()),
+        "trans_flipped_fraction": float((direction > FLIPPED_DEG).double().mean()),
         "rot_err_deg": float(roterr.mean()),
         "rot_err_median_deg": float(roterr.median()),
         "pairs": int(trans.numel()),
@@ -128,7 +131,7 @@ def evaluate_sequences(predict: Callable[[dict], torch.Tensor], sequences: Seque
         values.append(value)
         if seq.pairs and "target" in seq.pairs[0]:
             targets = torch.stack([pair["target"] for pair in seq.pairs]).float()
-            flipped += int((translation_direction_error_deg(preds, targets) > 90.0).sum())
+            flipped += int((translation_direction_error_deg(preds, targets) > FLIPPED_DEG).sum())
             steps += len(targets)
     if values:
         out["ate"] = float(np.mean(values))
