@@ -84,6 +84,29 @@ def test_lookup_grid_equals_the_per_level_normalisation():
     assert out[:, 75:].abs().max() > 0
 
 
+@pytest.mark.parametrize("coords_layout", ["nchw", "channels_last"])
+def test_lookup_hands_grid_sample_pixel_major_grids(monkeypatch, coords_layout):
+    """With B = 1 and NCHW coords the flattened centres would be a pixel-innermost view; grids built from
+    them inherit that layout and grid_sample reads them about 3x slower (docs/searaft.md, Speed)."""
+    import cuvo.models.flow.corr as corr_module
+
+    grids = []
+    plain_grid_sample = F.grid_sample
+
+    def recording_grid_sample(maps, grid, **kwargs):
+        grids.append(grid)
+        return plain_grid_sample(maps, grid, **kwargs)
+
+    monkeypatch.setattr(corr_module.F, "grid_sample", recording_grid_sample)
+    pyramid = CorrelationPyramid(_randn(1, 8, 16, 20, seed=3), _randn(1, 8, 16, 20, seed=4), levels=3, radius=2)
+    coords = torch.rand(1, 2, 16, 20, generator=torch.Generator().manual_seed(5)) * 10
+    if coords_layout == "channels_last":
+        coords = coords.contiguous(memory_format=CL)
+    pyramid.lookup(coords)
+    assert len(grids) == 3
+    assert all(grid.shape == (320, 5, 5, 2) and grid.is_contiguous() for grid in grids)
+
+
 def test_convex_upsample_reads_either_layout_and_is_a_convex_combination():
     flow, info, mask = _randn(2, 2, 5, 6, seed=6), _randn(2, 4, 5, 6, seed=7), _randn(2, 576, 5, 6, seed=8)
     flow_up, info_up = convex_upsample(flow, info, mask)

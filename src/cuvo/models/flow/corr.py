@@ -109,7 +109,9 @@ class CorrelationPyramid:
                 f"got {tuple(coords.shape)}"
             )
         window = 2 * self.radius + 1
-        centres = coords.permute(0, 2, 3, 1).reshape(-1, 1, 1, 2)
+        # copied to pixel-major memory: with B = 1 the reshape would be a view of NCHW coords (pixel index
+        # innermost), the sampling grids below would inherit that layout and grid_sample read them 3x slower
+        centres = coords.permute(0, 2, 3, 1).contiguous().view(-1, 1, 1, 2)
         offsets = self.window_offsets(coords.device, coords.dtype).view(1, window, window, 2)
         per_level = []
         for level, corr in enumerate(self.pyramid):
