@@ -5,9 +5,14 @@
     .venv/bin/python benchmarks/bench_searaft.py --quick               # small size, 1 repeat (smoke test)
 
 Reported:
-- FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (`cuvo.models.flop_count`, fused kernels included) (convolutions, matmuls; 2 per MAC);
-- time per pair (best of `--repeats`) and achieved GFLOP/s as a fraction of `measure_matmul_peak_gflops`
-  (measured between the runs; the highest value is used, so the fraction is a lower bound);
+- FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (`cuvo.models.flop_count`; convolutions,
+  matmuls; 2 per MAC) of the official formulation (counted on the `meta` device: the plain modules), and
+  the FLOPs the inference fast paths actually execute (fewer: the ConvNeXt `final` layer is composed with
+  pwconv2, see docs/searaft.md);
+- time per pair (best of `--repeats`) and achieved GFLOP/s — the official formulation's FLOPs per second,
+  as model-FLOP utilisation is usually stated, and the executed ones — as a fraction of
+  `measure_matmul_peak_gflops` (measured between the runs; the highest value is used, so the fraction is a
+  lower bound);
 - sequence mode (`StreamingFlow`): time per new frame in steady state (one feature-encoder pass plus one
   pair's refinement) and time per produced flow over `--seq-frames` frames, each against the pairwise time;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
@@ -92,6 +97,8 @@ def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dic
 
 
 def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, dict]:
+    """FLOPs `model(image1, image2)` executes under the caller's grad mode and device, in total and per
+    top-level submodule (the all-pairs correlation matmuls, outside any submodule, as "correlation")."""
     counter = flop_counter(display=False)
     with counter:
         model(image1, image2, iters=iters, intermediate=intermediate)
@@ -103,6 +110,16 @@ def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, d
     total = counter.get_total_flops()
     per_module["correlation"] = total - sum(per_module.values())  # the all-pairs matmuls, outside submodules
     return total, per_module
+
+
+def count_model_flops(variant, height, width, iters, intermediate=True) -> tuple[int, dict]:
+    """FLOPs of the official formulation: the same network on the `meta` device (shapes only), where the
+    CPU inference fast paths do not apply."""
+    with torch.device("meta"):
+        model = SEARAFT(variant).eval()
+        image = torch.zeros(1, 3, height, width)
+    with torch.no_grad():
+        return count_flops(model, image, image, iters, intermediate)
 
 
 def main(argv=None) -> dict:
@@ -145,9 +162,11 @@ def main(argv=None) -> dict:
     image1, image2 = frames[0], frames[1]
 
     with torch.inference_mode():
-        flops, per_module = count_flops(model, image1, image2, args.iters, intermediate)
+        flops, per_module = count_model_flops(args.variant, args.height, args.width, args.iters, intermediate)
+        executed_flops, _ = count_flops(model, image1, image2, args.iters, intermediate)
         results["gflops_per_pair"] = flops / 1e9
         results["gflops_per_module"] = {k: v / 1e9 for k, v in per_module.items()}
+        results["executed_gflops_per_pair"] = executed_flops / 1e9
         peak_dtype = amp_dtype if amp_dtype is not None else torch.float32
 
         def quick_peak() -> float:
@@ -173,6 +192,7 @@ def main(argv=None) -> dict:
             pair_seconds_all=pair_times,
             achieved_gflops=flops / pair_time / 1e9,
             fraction_of_peak=flops / pair_time / 1e9 / peak,
+            executed_fraction_of_peak=executed_flops / pair_time / 1e9 / peak,
         )
         if sequence_times:
             per_frame = min(t["per_frame"] for t in sequence_times)
@@ -216,10 +236,13 @@ def report(r: dict) -> None:
           f"clock={r['clock']}, allocator={r.get('allocator', 'default')}, outputs={r.get('outputs', 'all')}")
     print(f"  FLOPs per pair          {r['gflops_per_pair']:8.1f} G  "
           + ", ".join(f"{k} {v:.1f}" for k, v in r["gflops_per_module"].items()))
+    if "executed_gflops_per_pair" in r:
+        print(f"  FLOPs executed          {r['executed_gflops_per_pair']:8.1f} G  (the inference fast paths)")
     print(f"  matmul peak             {r['peak_gflops']:8.1f} GFLOP/s (best of "
           + ", ".join(f"{p:.0f}" for p in r["peak_gflops_all"]) + ")")
     print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
-          f"{100 * r['fraction_of_peak']:.1f} % of peak")
+          f"{100 * r['fraction_of_peak']:.1f} % of peak"
+          + (f" (executed FLOPs: {100 * r['executed_fraction_of_peak']:.1f} %)" if "executed_fraction_of_peak" in r else ""))
     if "sequence_seconds_per_frame" in r:
         print(f"  sequence mode per frame {r['sequence_seconds_per_frame']:8.3f} s   -> "
               f"{r['sequence_vs_pairwise']:.3f} x pairwise (steady state: one feature pass + one pair)")

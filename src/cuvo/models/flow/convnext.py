@@ -64,12 +64,15 @@ class ConvNextBlock(nn.Module):
         if not fused_inference(x, final_weight):
             y = torch.addcmul(x_nhwc, self.gamma, self.pwconv2(expanded))
             return F.linear(y, final_weight, self.final.bias).permute(0, 3, 1, 2)
-        # inference: x + gamma*(e W2^T + b2) = x + e (gamma W2)^T + gamma b2, and the constant gamma b2 passes
-        # through the linear `final` into its bias; so one GEMM accumulates onto the residual (no bias and
-        # layer-scale passes over the activations) and `final` is a fused oneDNN linear (tested)
+        # inference: `final` is linear and the residual sum is read by nothing else, so
+        #   final(x + gamma*(e W2^T + b2)) = x Wf^T + e (Wf diag(gamma) W2)^T + (bf + Wf (gamma*b2)):
+        # the dim-wide sum is never formed and the expanded activations e meet a (output_dim x 4*output_dim)
+        # weight instead of a (dim x 4*output_dim) one (4480x512x128 instead of 4480x512x384 multiply-adds
+        # per block in SEA-RAFT; equal up to float rounding, tested)
         batch, height, width, channels = x_nhwc.shape
-        scaled_weight = (self.pwconv2.weight * self.gamma[:, None]).t()
-        y = torch.addmm(x_nhwc.reshape(-1, channels), expanded.reshape(-1, expanded.shape[-1]), scaled_weight)
+        composed_weight = final_weight @ (self.pwconv2.weight * self.gamma[:, None])  # (output_dim, 4*output_dim)
         final_bias = torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias)
-        out = torch.ops.mkldnn._linear_pointwise(y, final_weight, final_bias, "none", [], "none")
+        out = torch.ops.mkldnn._linear_pointwise(
+            expanded.reshape(-1, expanded.shape[-1]), composed_weight, final_bias, "none", [], "none")
+        out.addmm_(x_nhwc.reshape(-1, channels), final_weight.t())
         return out.view(batch, height, width, -1).permute(0, 3, 1, 2)
