@@ -80,6 +80,10 @@ def test_lookup_grid_equals_the_per_level_normalisation():
                           for level, corr in enumerate(pyramid.pyramid)], dim=-1).permute(0, 3, 1, 2)
     assert out.shape == (1, 4 * 25, 16, 20)
     assert torch.allclose(out, expected, rtol=1e-5, atol=1e-5)
+    # float32 on the CPU builds the grid with a GEMM, float64 with the broadcast addcmul: the same samples
+    pyramid64 = CorrelationPyramid(_randn(1, 8, 16, 20, seed=3).double(), _randn(1, 8, 16, 20, seed=4).double(),
+                                   levels=4, radius=2)
+    assert torch.allclose(pyramid64.lookup(coords.double()), out.double(), rtol=1e-5, atol=1e-5)
     # the 2-px-wide top level (16x20 / 8) is still sampled exactly: the windows are not all zero
     assert out[:, 75:].abs().max() > 0
 

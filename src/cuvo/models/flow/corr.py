@@ -113,13 +113,25 @@ class CorrelationPyramid:
         # innermost), the sampling grids below would inherit that layout and grid_sample read them 3x slower
         centres = coords.permute(0, 2, 3, 1).contiguous().view(-1, 1, 1, 2)
         offsets = self.window_offsets(coords.device, coords.dtype).view(1, window, window, 2)
+        # on the CPU in float32 the grid is one small GEMM, (N, 2) @ (2, 2 w^2) plus a bias row: 4x faster than
+        # the broadcast addcmul (whose innermost loop is the 2 coordinates); elsewhere the addcmul (a GEMM
+        # could run in TF32 on a GPU or in bf16 under autocast, too coarse for sampling positions)
+        by_matmul = (coords.device.type == "cpu" and coords.dtype == torch.float32
+                     and not torch.is_autocast_enabled("cpu"))
         per_level = []
         for level, corr in enumerate(self.pyramid):
             if min(corr.shape[-2:]) > 1:
                 # the sampling grid in grid_sample's [-1, 1] units in one pass: centre * a + (offset * a' - 1)
                 # (the same map as `bilinear_sample`'s normalisation of centre / 2^l + offset, regrouped)
                 size = torch.tensor([corr.shape[-1] - 1, corr.shape[-2] - 1], device=coords.device, dtype=coords.dtype)
-                grid = torch.addcmul(offsets * (2 / size) - 1, centres, 2 / (size * 2**level))
+                scale, shift = 2 / (size * 2**level), offsets * (2 / size) - 1
+                if by_matmul:
+                    scale_matrix = torch.zeros(2, window * window, 2, dtype=coords.dtype)
+                    scale_matrix[0, :, 0], scale_matrix[1, :, 1] = scale[0], scale[1]
+                    grid = torch.addmm(shift.flatten(), centres.view(-1, 2), scale_matrix.view(2, -1))
+                    grid = grid.view(-1, window, window, 2)
+                else:
+                    grid = torch.addcmul(shift, centres, scale)
                 sampled = F.grid_sample(corr, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
             else:
                 sampled = bilinear_sample(corr, centres / 2**level + offsets)
