@@ -151,3 +151,36 @@ def test_update_block_inference_equals_autograd_path():
     assert torch.allclose(fast, slow.detach(), rtol=1e-5, atol=1e-6)
     slow.sum().backward()
     assert flow.grad is not None
+
+
+@pytest.mark.parametrize("layout", ["nchw", "channels_last"])
+@pytest.mark.parametrize("with_bias", [True, False])
+def test_conv3x3_by_gemm_equals_conv2d(layout, with_bias):
+    from cuvo.models.flow.gemm_conv import conv3x3_by_gemm
+
+    x = _randn(2, 10, 5, 7, seed=13)
+    if layout == "channels_last":
+        x = x.contiguous(memory_format=CL)
+    weight, bias = _randn(6, 10, 3, 3, seed=14), (_randn(6, seed=15) if with_bias else None)
+    out = conv3x3_by_gemm(x, weight, bias)
+    assert out.shape == (2, 6, 5, 7) and out.is_contiguous(memory_format=CL)
+    assert torch.allclose(out, F.conv2d(x, weight, bias, padding=1), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="not"):
+        conv3x3_by_gemm(x, _randn(6, 10, 1, 1), bias)
+
+
+def test_flow_head_inference_equals_autograd_path(monkeypatch):
+    import cuvo.models.flow.update as update_module
+    from cuvo.models.flow.update import FlowHead
+
+    calls = []
+    gemm_conv = update_module.conv3x3_by_gemm
+    monkeypatch.setattr(update_module, "conv3x3_by_gemm", lambda *args: calls.append(1) or gemm_conv(*args))
+    torch.manual_seed(0)
+    head = FlowHead(16)
+    hidden = _randn(1, 16, 6, 7, seed=16).contiguous(memory_format=CL)
+    with torch.no_grad():
+        fast = head(hidden)
+    assert calls == [1]  # the GEMM path was taken
+    slow = head(hidden.clone().requires_grad_())
+    assert torch.allclose(fast, slow.detach(), rtol=1e-5, atol=1e-6)

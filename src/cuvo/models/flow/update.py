@@ -15,7 +15,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cuvo.models.flow.convnext import ConvNextBlock
+from cuvo.models.flow.convnext import ConvNextBlock, fused_inference
+from cuvo.models.flow.gemm_conv import conv3x3_by_gemm
 
 
 class MotionEncoder(nn.Module):
@@ -78,3 +79,11 @@ class FlowHead(nn.Sequential):
             nn.ReLU(inplace=True),
             nn.Conv2d(2 * dim, 6, 3, padding=1),
         )
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        """(B, dim, h, w) -> (B, 6, h, w)."""
+        features = self[1](self[0](hidden))
+        output = self[2]
+        if fused_inference(features, output.weight):  # 6 output channels: faster as one GEMM (gemm_conv)
+            return conv3x3_by_gemm(features, output.weight, output.bias)
+        return output(features)
