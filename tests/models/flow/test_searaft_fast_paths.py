@@ -184,3 +184,26 @@ def test_flow_head_inference_equals_autograd_path(monkeypatch):
     assert calls == [1]  # the GEMM path was taken
     slow = head(hidden.clone().requires_grad_())
     assert torch.allclose(fast, slow.detach(), rtol=1e-5, atol=1e-6)
+
+
+def test_fused_conv2d_equals_conv_and_relu_and_follows_weight_updates():
+    from cuvo.models.flow.conv import Conv2d
+
+    torch.manual_seed(0)
+    conv = Conv2d(5, 7, 3, padding=1)
+    x = _randn(1, 5, 6, 9, seed=17).contiguous(memory_format=CL)
+    with torch.no_grad():
+        for activation, plain in (("none", lambda y: y), ("relu", F.relu)):
+            fast = conv(x, activation)
+            expected = plain(F.conv2d(x, conv.weight, conv.bias, padding=1))
+            assert fast.is_contiguous(memory_format=CL)
+            assert torch.allclose(fast, expected, rtol=1e-5, atol=1e-6)
+        conv.weight.mul_(-2.0)  # an in-place update must not leave a stale channels-last copy behind
+        assert torch.allclose(conv(x, "relu"), F.relu(F.conv2d(x, conv.weight, conv.bias, padding=1)),
+                              rtol=1e-5, atol=1e-6)
+        conv.load_state_dict({"weight": torch.ones_like(conv.weight), "bias": torch.zeros(7)})
+        assert torch.allclose(conv(x), F.conv2d(x, torch.ones_like(conv.weight), None, padding=1), rtol=1e-5, atol=1e-5)
+    slow = conv(x.clone().requires_grad_(), "relu")  # autograd: the module and F.relu
+    assert torch.allclose(slow.detach(), F.relu(F.conv2d(x, conv.weight, conv.bias, padding=1)), atol=1e-6)
+    with pytest.raises(ValueError, match="activation"):
+        conv(x, "gelu")

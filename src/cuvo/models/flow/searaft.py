@@ -22,6 +22,7 @@ from torch import nn
 
 from cuvo.errors import UserError
 from cuvo.models.flow.config import SEARAFTConfig, searaft_config
+from cuvo.models.flow.conv import Conv2d
 from cuvo.models.flow.corr import CorrelationPyramid, min_grid_size
 from cuvo.models.flow.extractor import ResNetEncoder
 from cuvo.models.flow.padder import InputPadder
@@ -92,7 +93,7 @@ class SEARAFT(nn.Module):
             block_dims=config.block_dims,
         )
         self.cnet = ResNetEncoder(input_dim=6, **encoder_args)
-        self.init_conv = nn.Conv2d(config.feature_dim, config.feature_dim, 3, padding=1)
+        self.init_conv = Conv2d(config.feature_dim, config.feature_dim, 3, padding=1)
         self.upsample_weight = UpsampleWeightHead(config.dim)
         self.flow_head = FlowHead(config.dim)
         self.fnet = ResNetEncoder(input_dim=3, **encoder_args)

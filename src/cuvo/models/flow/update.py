@@ -12,9 +12,9 @@ One iteration (see `SEARAFT.forward`):
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
+from cuvo.models.flow.conv import Conv2d
 from cuvo.models.flow.convnext import ConvNextBlock, fused_inference
 from cuvo.models.flow.gemm_conv import conv3x3_by_gemm
 
@@ -27,20 +27,20 @@ class MotionEncoder(nn.Module):
 
     def __init__(self, corr_channels: int = 324, dim: int = 128):
         super().__init__()
-        self.convc1 = nn.Conv2d(corr_channels, 2 * dim, 1)
-        self.convc2 = nn.Conv2d(2 * dim, dim + dim // 2, 3, padding=1)
-        self.convf1 = nn.Conv2d(2, dim, 7, padding=3)
-        self.convf2 = nn.Conv2d(dim, dim // 2, 3, padding=1)
-        self.conv = nn.Conv2d(2 * dim, dim - 2, 3, padding=1)
+        self.convc1 = Conv2d(corr_channels, 2 * dim, 1)
+        self.convc2 = Conv2d(2 * dim, dim + dim // 2, 3, padding=1)
+        self.convf1 = Conv2d(2, dim, 7, padding=3)
+        self.convf2 = Conv2d(dim, dim // 2, 3, padding=1)
+        self.conv = Conv2d(2 * dim, dim - 2, 3, padding=1)
 
     def forward(self, flow: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
         """flow (B, 2, h, w), corr (B, corr_channels, h, w) -> (B, dim, h, w)."""
         # channels-last like the correlation windows, so the concatenations keep one layout
         flow = flow.contiguous(memory_format=torch.channels_last)
         corr = corr.contiguous(memory_format=torch.channels_last)
-        corr_features = F.relu(self.convc2(F.relu(self.convc1(corr))))
-        flow_features = F.relu(self.convf2(F.relu(self.convf1(flow))))
-        motion = F.relu(self.conv(torch.cat([corr_features, flow_features], dim=1)))
+        corr_features = self.convc2(self.convc1(corr, "relu"), "relu")
+        flow_features = self.convf2(self.convf1(flow, "relu"), "relu")
+        motion = self.conv(torch.cat([corr_features, flow_features], dim=1), "relu")
         return torch.cat([motion, flow], dim=1)
 
 
@@ -75,14 +75,14 @@ class FlowHead(nn.Sequential):
 
     def __init__(self, dim: int = 128):
         super().__init__(
-            nn.Conv2d(dim, 2 * dim, 3, padding=1),
+            Conv2d(dim, 2 * dim, 3, padding=1),
             nn.ReLU(inplace=True),
             nn.Conv2d(2 * dim, 6, 3, padding=1),
         )
 
     def forward(self, hidden: torch.Tensor) -> torch.Tensor:
         """(B, dim, h, w) -> (B, 6, h, w)."""
-        features = self[1](self[0](hidden))
+        features = self[0](hidden, "relu")  # the ReLU (self[1]) applied inside the convolution
         output = self[2]
         if fused_inference(features, output.weight):  # 6 output channels: faster as one GEMM (gemm_conv)
             return conv3x3_by_gemm(features, output.weight, output.bias)

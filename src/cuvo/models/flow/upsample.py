@@ -11,6 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from cuvo.models.flow.conv import Conv2d
+
 
 class UpsampleWeightHead(nn.Sequential):
     """hidden (B, dim, h, w) -> (B, 576, h, w) mask logits (9 neighbours x 8 x 8 sub-pixels).
@@ -20,10 +22,14 @@ class UpsampleWeightHead(nn.Sequential):
 
     def __init__(self, dim: int = 128):
         super().__init__(
-            nn.Conv2d(dim, 2 * dim, 3, padding=1),
+            Conv2d(dim, 2 * dim, 3, padding=1),
             nn.ReLU(inplace=True),
-            nn.Conv2d(2 * dim, 64 * 9, 1),
+            Conv2d(2 * dim, 64 * 9, 1),
         )
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        """(B, dim, h, w) -> (B, 576, h, w)."""
+        return self[2](self[0](hidden, "relu"))  # the ReLU (self[1]) applied inside the first convolution
 
 
 def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
