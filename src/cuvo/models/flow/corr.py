@@ -35,16 +35,24 @@ def all_pairs_correlation(features1: torch.Tensor, features2: torch.Tensor) -> t
     When sqrt(C) is a power of two (C = 256 in SEA-RAFT) the division is exact, so it is applied to the
     (small) features of image 1 instead of the (large) product: the same numbers, one pass less. Either
     memory layout of the features is read without a copy (`flatten` is a view of NCHW and of channels-last)."""
-    batch, channels, height1, width1 = features1.shape
+    return _correlate(*_queries(features1), features2)
+
+
+def _queries(features1: torch.Tensor) -> tuple[torch.Tensor, float]:
+    """(B, C, H1, W1) -> queries (B, H1*W1, C) and the divisor still to apply to their products (1.0 when
+    1/sqrt(C) is exact and already applied to the queries)."""
+    norm = math.sqrt(features1.shape[1])
+    if norm == 2.0 ** round(math.log2(norm)):
+        features1, norm = features1 / norm, 1.0
+    return features1.flatten(2).transpose(1, 2), norm
+
+
+def _correlate(queries: torch.Tensor, norm: float, features2: torch.Tensor) -> torch.Tensor:
+    """queries (B, P, C), features2 (B, C, H2, W2) -> (B*P, 1, H2, W2), divided by `norm`."""
+    batch, pixels, _ = queries.shape
     height2, width2 = features2.shape[-2:]
-    norm = math.sqrt(channels)
-    exact_scale = norm == 2.0 ** round(math.log2(norm))
-    if exact_scale:
-        features1 = features1 / norm
-    queries = features1.flatten(2).transpose(1, 2)  # (B, H1*W1, C)
-    keys = features2.flatten(2)  # (B, C, H2*W2)
-    corr = torch.bmm(queries, keys).reshape(batch * height1 * width1, 1, height2, width2)
-    return corr if exact_scale else corr / norm
+    corr = torch.bmm(queries, features2.flatten(2)).reshape(batch * pixels, 1, height2, width2)
+    return corr if norm == 1.0 else corr / norm
 
 
 def bilinear_sample(maps: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
@@ -85,10 +93,11 @@ class CorrelationPyramid:
         self.radius = radius
         self.batch, _, self.height, self.width = features1.shape
         self.pyramid = []
+        queries, norm = _queries(features1)  # scaled once for all levels
         for level in range(levels):
             if level > 0:
                 features2 = F.interpolate(features2, scale_factor=0.5, mode="bilinear", align_corners=False)
-            self.pyramid.append(all_pairs_correlation(features1, features2))
+            self.pyramid.append(_correlate(queries, norm, features2))
 
     def window_offsets(self, device, dtype) -> torch.Tensor:
         """(2r+1, 2r+1, 2) offsets; entry [i, j] = (d_i, d_j) is added to (x, y): x offset major."""
@@ -113,11 +122,13 @@ class CorrelationPyramid:
         # innermost), the sampling grids below would inherit that layout and grid_sample read them 3x slower
         centres = coords.permute(0, 2, 3, 1).contiguous().view(-1, 1, 1, 2)
         offsets = self.window_offsets(coords.device, coords.dtype).view(1, window, window, 2)
-        # on the CPU in float32 the grid is one small GEMM, (N, 2) @ (2, 2 w^2) plus a bias row: 4x faster than
+        # on the CPU in float32 the grid is one small GEMM, (N, 3) @ (3, 2 w^2): 4x faster than
         # the broadcast addcmul (whose innermost loop is the 2 coordinates); elsewhere the addcmul (a GEMM
         # could run in TF32 on a GPU or in bf16 under autocast, too coarse for sampling positions)
         by_matmul = (coords.device.type == "cpu" and coords.dtype == torch.float32
                      and not torch.is_autocast_enabled("cpu"))
+        if by_matmul:
+            centres_one = torch.cat([centres.view(-1, 2), centres.new_ones(centres.shape[0], 1)], dim=1)
         per_level = []
         for level, corr in enumerate(self.pyramid):
             if min(corr.shape[-2:]) > 1:
@@ -125,11 +136,10 @@ class CorrelationPyramid:
                 # (the same map as `bilinear_sample`'s normalisation of centre / 2^l + offset, regrouped)
                 size = torch.tensor([corr.shape[-1] - 1, corr.shape[-2] - 1], device=coords.device, dtype=coords.dtype)
                 scale, shift = 2 / (size * 2**level), offsets * (2 / size) - 1
-                if by_matmul:
-                    scale_matrix = torch.zeros(2, window * window, 2, dtype=coords.dtype)
-                    scale_matrix[0, :, 0], scale_matrix[1, :, 1] = scale[0], scale[1]
-                    grid = torch.addmm(shift.flatten(), centres.view(-1, 2), scale_matrix.view(2, -1))
-                    grid = grid.view(-1, window, window, 2)
+                if by_matmul:  # [x, y, 1] @ [[a_x on x entries], [a_y on y entries], [shift]]
+                    grid_terms = torch.zeros(3, window * window, 2, dtype=coords.dtype)
+                    grid_terms[0, :, 0], grid_terms[1, :, 1], grid_terms[2] = scale[0], scale[1], shift.view(-1, 2)
+                    grid = torch.mm(centres_one, grid_terms.view(3, -1)).view(-1, window, window, 2)
                 else:
                     grid = torch.addcmul(shift, centres, scale)
                 sampled = F.grid_sample(corr, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
