@@ -207,3 +207,20 @@ def test_fused_conv2d_equals_conv_and_relu_and_follows_weight_updates():
     assert torch.allclose(slow.detach(), F.relu(F.conv2d(x, conv.weight, conv.bias, padding=1)), atol=1e-6)
     with pytest.raises(ValueError, match="activation"):
         conv(x, "gelu")
+
+
+def test_folded_convnext_weights_follow_parameter_updates():
+    """The composed weight is cached between calls and rebuilt when any source parameter changes."""
+    torch.manual_seed(0)
+    block = ConvNextBlock(12, 4, layer_scale_init=0.5)
+    x = _randn(1, 12, 5, 6, seed=18)
+    with torch.no_grad():
+        first = block(x)
+        assert torch.equal(block(x), first)  # served from the cache
+        block.gamma.mul_(-3.0)
+        block.load_state_dict({**block.state_dict(), "final.bias": torch.full((4,), 0.25)})
+        updated = block(x)
+    expected = block(x.clone().requires_grad_()).detach()
+    assert not torch.allclose(updated, first, atol=1e-3)
+    assert torch.allclose(updated, expected, rtol=1e-5, atol=1e-6)
+    assert not any("derived" in key for key in block.state_dict())

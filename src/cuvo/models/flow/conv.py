@@ -2,8 +2,8 @@
 
 The refinement's convolutions (motion encoder, flow and upsampling heads, `init_conv`) read channels-last
 activations. Through `F.conv2d` each call then copies its NCHW weight to channels-last and the ReLU after it
-is another pass over the output. In inference this class keeps a channels-last copy of the weight (made
-again whenever the parameter changes: keyed by its storage and version counter) and calls
+is another pass over the output. In inference this class keeps a channels-last copy of the weight
+(`cuvo.models.flow.derived`: made again whenever the parameter changes) and calls
 `mkldnn._convolution_pointwise` with the ReLU applied as the output is written — about 1 ms per call at
 448x640 (docs/searaft.md, Speed). Same parameters and names as `nn.Conv2d`; with autograd, autocast, another
 dtype or device, or NCHW input it is `nn.Conv2d` followed by `F.relu`. Equal up to float rounding (tested).
@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from cuvo.models.flow.convnext import fused_inference
+from cuvo.models.flow.derived import derived_tensor
 
 ACTIVATIONS = ("none", "relu")
 
@@ -36,10 +37,5 @@ class Conv2d(nn.Conv2d):
         return F.relu(y) if activation == "relu" else y
 
     def _channels_last_weight(self) -> torch.Tensor:
-        weight = self.weight
-        key = (weight.data_ptr(), weight._version, weight.device, weight.dtype)
-        cached = self.__dict__.get("_channels_last_cache")
-        if cached is None or cached[0] != key:
-            cached = (key, weight.detach().contiguous(memory_format=torch.channels_last))
-            self.__dict__["_channels_last_cache"] = cached
-        return cached[1]
+        return derived_tensor(self, "channels_last_weight", (self.weight,),
+                              lambda: self.weight.detach().contiguous(memory_format=torch.channels_last))

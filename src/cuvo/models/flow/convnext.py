@@ -13,6 +13,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from cuvo.models.flow.derived import derived_tensor
+
 
 def _has_fused_linear_gelu() -> bool:
     try:
@@ -70,8 +72,11 @@ class ConvNextBlock(nn.Module):
         # weight instead of a (dim x 4*output_dim) one (4480x512x128 instead of 4480x512x384 multiply-adds
         # per block in SEA-RAFT; equal up to float rounding, tested)
         batch, height, width, channels = x_nhwc.shape
-        composed_weight = final_weight @ (self.pwconv2.weight * self.gamma[:, None])  # (output_dim, 4*output_dim)
-        final_bias = torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias)
+        sources = (self.final.weight, self.final.bias, self.pwconv2.weight, self.pwconv2.bias, self.gamma)
+        composed_weight = derived_tensor(  # (output_dim, 4*output_dim)
+            self, "composed_weight", sources, lambda: final_weight @ (self.pwconv2.weight * self.gamma[:, None]))
+        final_bias = derived_tensor(
+            self, "composed_bias", sources, lambda: torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias))
         out = torch.ops.mkldnn._linear_pointwise(
             expanded.reshape(-1, expanded.shape[-1]), composed_weight, final_bias, "none", [], "none")
         out.addmm_(x_nhwc.reshape(-1, channels), final_weight.t())
