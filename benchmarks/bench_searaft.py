@@ -163,6 +163,7 @@ def main(argv=None) -> dict:
 
     with torch.inference_mode():
         flops, per_module = count_model_flops(args.variant, args.height, args.width, args.iters, intermediate)
+        model(image1, image2, iters=args.iters, intermediate=intermediate)  # builds the cached folded weights
         executed_flops, _ = count_flops(model, image1, image2, args.iters, intermediate)
         results["gflops_per_pair"] = flops / 1e9
         results["gflops_per_module"] = {k: v / 1e9 for k, v in per_module.items()}

@@ -1,4 +1,4 @@
-"""`flop_counter` counts the fused CPU inference kernels like their unfused forms."""
+"""`flop_counter` counts the fused CPU inference kernels (2 FLOPs per multiply-add, as `addmm`)."""
 
 import torch
 
@@ -13,12 +13,26 @@ def _count(fn) -> int:
     return counter.get_total_flops()
 
 
-def test_fused_and_unfused_convnext_block_count_the_same():
+def test_fused_kernels_are_counted_and_the_folded_block_executes_fewer_flops():
     block = ConvNextBlock(16, 8)
     x = torch.rand(1, 16, 6, 7)
-    with torch.no_grad():
-        fused = _count(lambda: block(x))  # linear_gelu takes the oneDNN kernel here (where the build has it)
-    unfused = _count(lambda: block(x))  # grad enabled: the two modules
     pixels = 6 * 7
-    expected = 2 * pixels * (16 * 49 + 16 * 32 + 32 * 16 + 16 * 8)  # dwconv, pwconv1, pwconv2, final
-    assert fused == unfused == expected
+    unfused = _count(lambda: block(x))  # grad enabled: the plain modules
+    assert unfused == 2 * pixels * (16 * 49 + 16 * 32 + 32 * 16 + 16 * 8)  # dwconv, pwconv1, pwconv2, final
+    with torch.no_grad():
+        block(x)  # builds the folded weights once (cached afterwards)
+        fused = _count(lambda: block(x))  # oneDNN kernels (where the build has them), `final` composed with pwconv2
+    # dwconv, pwconv1 (fused with GELU), the expanded activations times the composed (8 x 32) weight, the
+    # residual input times `final`'s (8 x 16) weight
+    assert fused == 2 * pixels * (16 * 49 + 16 * 32 + 32 * 8 + 16 * 8)
+
+
+def test_fused_convolution_counts_as_the_module():
+    from cuvo.models.flow.conv import Conv2d
+
+    conv = Conv2d(6, 10, 3, padding=1)
+    x = torch.rand(1, 6, 5, 7).contiguous(memory_format=torch.channels_last)
+    unfused = _count(lambda: conv(x, "relu"))  # grad enabled: nn.Conv2d + ReLU
+    with torch.no_grad():
+        fused = _count(lambda: conv(x, "relu"))  # oneDNN's fused kernel (where the build has it)
+    assert fused == unfused == 2 * 5 * 7 * 10 * 6 * 9

@@ -1,11 +1,13 @@
 """`flop_counter()`: `torch.utils.flop_counter.FlopCounterMode` that also counts the fused oneDNN kernels our
-CPU inference paths call (`cuvo.models.flow.convnext.linear_gelu`), which PyTorch's counter does not know.
-Use it wherever FLOPs are reported, so that fused and unfused runs give the same count."""
+CPU inference paths call (`cuvo.models.flow.convnext.linear_gelu`, `cuvo.models.flow.conv.Conv2d`) and
+`Tensor.addmm_`, which PyTorch's counter does not know. Use it wherever FLOPs are reported. (The inference
+paths execute fewer FLOPs than the official formulation where layers are composed; count on the `meta`
+device, where they do not apply, for the model's FLOPs.)"""
 
 from __future__ import annotations
 
 import torch
-from torch.utils.flop_counter import FlopCounterMode
+from torch.utils.flop_counter import FlopCounterMode, conv_flop_count
 
 
 def linear_pointwise_flops(input_shape, weight_shape, *args, out_shape=None, **kwargs) -> int:
@@ -16,9 +18,23 @@ def linear_pointwise_flops(input_shape, weight_shape, *args, out_shape=None, **k
     return 2 * rows * weight_shape[0] * weight_shape[1]
 
 
+def convolution_pointwise_flops(input_shape, weight_shape, *args, out_shape=None, **kwargs) -> int:
+    """oneDNN's fused convolution: counted as `aten.convolution` counts (the bias and activation are free)."""
+    return conv_flop_count(list(input_shape), list(weight_shape), list(out_shape), transposed=False)
+
+
+def addmm_inplace_flops(self_shape, a_shape, b_shape, *args, out_shape=None, **kwargs) -> int:
+    """`Tensor.addmm_`: as `addmm` (PyTorch's table lists only the out-of-place op)."""
+    rows, inner = a_shape
+    return 2 * rows * inner * b_shape[1]
+
+
 def flop_counter(**kwargs) -> FlopCounterMode:
-    """A `FlopCounterMode(**kwargs)` (e.g. `display=False`) with the fused kernels registered."""
+    """A `FlopCounterMode(**kwargs)` (e.g. `display=False`) with the fused kernels and `addmm_` registered."""
     custom = dict(kwargs.pop("custom_mapping", None) or {})
+    custom.setdefault(torch.ops.aten.addmm_, addmm_inplace_flops)
     if hasattr(torch.ops.mkldnn, "_linear_pointwise"):
         custom.setdefault(torch.ops.mkldnn._linear_pointwise, linear_pointwise_flops)  # keyed by the op packet
+    if hasattr(torch.ops.mkldnn, "_convolution_pointwise"):
+        custom.setdefault(torch.ops.mkldnn._convolution_pointwise, convolution_pointwise_flops)
     return FlopCounterMode(custom_mapping=custom, **kwargs)
