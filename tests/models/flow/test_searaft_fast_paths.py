@@ -224,3 +224,37 @@ def test_folded_convnext_weights_follow_parameter_updates():
     assert not torch.allclose(updated, first, atol=1e-3)
     assert torch.allclose(updated, expected, rtol=1e-5, atol=1e-6)
     assert not any("derived" in key for key in block.state_dict())
+
+
+def test_encoder_fast_path_equals_the_plain_modules_and_keeps_gradients():
+    """Eval-mode BatchNorm folded into cached weights with the ReLU fused (inference); with autograd the fold
+    is recomputed, so fine-tuning with frozen statistics still trains the convolutions."""
+    from cuvo.models.flow.extractor import ResNetEncoder
+
+    torch.manual_seed(0)
+    encoder = ResNetEncoder(input_dim=3, output_dim=12, initial_dim=8, block_dims=(8, 12, 16)).eval()
+    for module in encoder.modules():  # running statistics that are not the identity
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.running_mean.uniform_(-0.5, 0.5)
+            module.running_var.uniform_(0.5, 2.0)
+    image = _randn(1, 3, 32, 40, seed=19)
+
+    def plain(x):  # the official composition, module by module
+        x = F.relu(encoder.bn1(encoder.conv1(x)))
+        for block in (*encoder.layer1, *encoder.layer2, *encoder.layer3):
+            y = F.relu(block.bn1(block.conv1(x)))
+            y = F.relu(block.bn2(block.conv2(y)))
+            x = F.relu((x if block.downsample is None else block.downsample(x)) + y)
+        return encoder.final_conv(x)
+
+    with torch.no_grad():
+        expected = plain(image)
+        fast = encoder(image)
+        again = encoder(image)  # the cached folded weights
+        encoder.layer2[0].bn1.running_var.mul_(4.0)  # a statistics update must rebuild the fold
+        updated, updated_expected = encoder(image), plain(image)
+    assert torch.allclose(fast, expected, rtol=1e-5, atol=1e-5) and torch.equal(fast, again)
+    assert torch.allclose(updated, updated_expected, rtol=1e-5, atol=1e-5)
+    assert not torch.allclose(updated, fast, atol=1e-4)
+    encoder(image).square().mean().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in (encoder.conv1.weight, encoder.layer3[1].conv2.weight))

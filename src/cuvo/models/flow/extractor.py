@@ -16,18 +16,40 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from cuvo.models.flow.convnext import fused_inference
+from cuvo.models.flow.derived import derived_tensor
 
-def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d) -> torch.Tensor:
-    """`norm(conv(x))`. In eval mode BatchNorm is a per-channel affine map, folded here into the
-    convolution's weights and bias (one pass over the activations instead of two; equal up to rounding)."""
+
+def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: str = "none") -> torch.Tensor:
+    """`norm(conv(x))`, then a ReLU when `activation` is "relu".
+
+    In eval mode BatchNorm is a per-channel affine map, folded into the convolution's weight and bias (one
+    pass over the activations instead of two; equal up to rounding). The folded weight is cached until a
+    parameter or running statistic changes (`cuvo.models.flow.derived`); in CPU float32 inference on
+    channels-last input the convolution is oneDNN's fused kernel with the ReLU applied as it writes."""
     if norm.training or not norm.track_running_stats:
-        return norm(conv(x))
+        y = norm(conv(x))
+        return F.relu(y) if activation == "relu" else y
+    channels_last = x.is_contiguous(memory_format=torch.channels_last)
+    if torch.is_grad_enabled():  # fine-tuning with frozen statistics: the fold must stay differentiable
+        weight, bias = _fold_batchnorm(conv, norm, channels_last)
+    else:
+        sources = (conv.weight, conv.bias, norm.weight, norm.bias, norm.running_mean, norm.running_var)
+        weight, bias = derived_tensor(conv, "batchnorm_folded_cl" if channels_last else "batchnorm_folded",
+                                      sources, lambda: _fold_batchnorm(conv, norm, channels_last))
+    if fused_inference(x, weight) and channels_last:
+        return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, list(conv.padding), list(conv.stride),
+                                                       list(conv.dilation), conv.groups, activation, [], "")
+    y = F.conv2d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups)
+    return F.relu(y, inplace=not torch.is_grad_enabled()) if activation == "relu" else y
+
+
+def _fold_batchnorm(conv: nn.Conv2d, norm: nn.BatchNorm2d, channels_last: bool) -> tuple[torch.Tensor, torch.Tensor]:
     scale = norm.weight * torch.rsqrt(norm.running_var + norm.eps)
     weight = conv.weight * scale.view(-1, 1, 1, 1)
-    if x.is_contiguous(memory_format=torch.channels_last):
+    if channels_last:
         weight = weight.contiguous(memory_format=torch.channels_last)  # same layout as the activations
-    bias = (conv.bias - norm.running_mean) * scale + norm.bias
-    return F.conv2d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups)
+    return weight, (conv.bias - norm.running_mean) * scale + norm.bias
 
 
 class ResidualBlock(nn.Module):
@@ -52,8 +74,8 @@ class ResidualBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, in, H, W) -> (B, out, H/stride, W/stride)."""
-        y = self.relu(conv_bn(x, self.conv1, self.bn1))
-        y = self.relu(conv_bn(y, self.conv2, self.bn2))
+        y = conv_bn(x, self.conv1, self.bn1, "relu")
+        y = conv_bn(y, self.conv2, self.bn2, "relu")
         shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
         if torch.is_grad_enabled():  # autograd needs y (ReLU's output) unchanged
             return self.relu(shortcut + y)
@@ -82,7 +104,6 @@ class ResNetEncoder(nn.Module):
         self.input_dim = input_dim
         self.conv1 = nn.Conv2d(input_dim, initial_dim, kernel_size=7, stride=2, padding=3)
         self.bn1 = nn.BatchNorm2d(initial_dim)
-        self.relu = nn.ReLU(inplace=True)
         in_channels = initial_dim
         stages = []
         for stage, (channels, blocks) in enumerate(zip(block_dims, blocks_per_stage)):
@@ -109,7 +130,7 @@ class ResNetEncoder(nn.Module):
         """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8), in channels-last
         memory (what the correlation and the refinement read fastest; `.contiguous()` gives NCHW)."""
         x = x.contiguous(memory_format=torch.channels_last)  # NHWC: the faster layout for these convolutions
-        x = self.relu(conv_bn(x, self.conv1, self.bn1))
+        x = conv_bn(x, self.conv1, self.bn1, "relu")
         x = self.layer1(x)
         x = self.layer2(x)
         x = self.layer3(x)
