@@ -258,3 +258,20 @@ def test_encoder_fast_path_equals_the_plain_modules_and_keeps_gradients():
     assert not torch.allclose(updated, fast, atol=1e-4)
     encoder(image).square().mean().backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in (encoder.conv1.weight, encoder.layer3[1].conv2.weight))
+
+
+def test_model_built_under_inference_mode_runs_the_fast_paths():
+    """Parameters created under inference_mode keep no version counter: the derived weights are then built
+    on every call instead of cached (the result is the same)."""
+    from cuvo.models.flow import SEARAFT
+
+    torch.manual_seed(0)
+    reference = SEARAFT("S").eval()
+    image1, image2 = torch.rand(1, 3, 64, 80) * 255, torch.rand(1, 3, 64, 80) * 255
+    with torch.inference_mode():
+        model = SEARAFT("S").eval()
+        model.load_state_dict(reference.state_dict())
+        assert next(model.parameters()).is_inference()
+        out = model(image1, image2, iters=2, intermediate=False)
+        expected = reference(image1, image2, iters=2, intermediate=False)
+    assert torch.equal(out.flow, expected.flow)
