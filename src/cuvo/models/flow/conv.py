@@ -7,6 +7,7 @@ is another pass over the output. In inference this class keeps a channels-last c
 `mkldnn._convolution_pointwise` with the ReLU applied as the output is written — about 1 ms per call at
 448x640 (docs/searaft.md, Speed). Same parameters and names as `nn.Conv2d`; with autograd, autocast, another
 dtype or device, or NCHW input it is `nn.Conv2d` followed by `F.relu`. Equal up to float rounding (tested).
+`convolution` is the call itself, also used by the encoders with their BatchNorm-folded weights.
 """
 
 from __future__ import annotations
@@ -15,10 +16,31 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cuvo.models.flow.convnext import fused_inference
 from cuvo.models.flow.derived import derived_tensor
+from cuvo.models.flow.fast_path import fused_inference
 
 ACTIVATIONS = ("none", "relu")
+
+
+def fast_path_applies(x: torch.Tensor, conv: nn.Conv2d) -> bool:
+    """Whether `convolution(x, ..., conv)` runs oneDNN's fused kernel: CPU float32 inference on channels-last
+    input, zero padding given as numbers."""
+    return (fused_inference(x, conv.weight) and x.is_contiguous(memory_format=torch.channels_last)
+            and conv.padding_mode == "zeros" and not isinstance(conv.padding, str))
+
+
+def convolution(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, conv: nn.Conv2d,
+                activation: str = "none") -> torch.Tensor:
+    """`conv`'s convolution (its stride, padding, dilation, groups) of x (B, in, H, W) with `weight` and `bias`
+    — the module's own or a folded pair — then `activation` ("none" or "relu") -> (B, out, H', W').
+    oneDNN's fused kernel where `fast_path_applies(x, conv)` (pass `weight` in channels-last memory there)."""
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"convolution: activation must be one of {ACTIVATIONS}, got {activation!r}")
+    if fast_path_applies(x, conv):
+        return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, list(conv.padding), list(conv.stride),
+                                                       list(conv.dilation), conv.groups, activation, [], "")
+    y = conv._conv_forward(x, weight, bias)
+    return F.relu(y, inplace=not torch.is_grad_enabled()) if activation == "relu" else y
 
 
 class Conv2d(nn.Conv2d):
@@ -26,15 +48,8 @@ class Conv2d(nn.Conv2d):
 
     def forward(self, x: torch.Tensor, activation: str = "none") -> torch.Tensor:
         """(B, in, H, W) -> (B, out, H', W'); `activation` "none" or "relu"."""
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"Conv2d: activation must be one of {ACTIVATIONS}, got {activation!r}")
-        if (fused_inference(x, self.weight) and x.is_contiguous(memory_format=torch.channels_last)
-                and self.padding_mode == "zeros" and not isinstance(self.padding, str)):
-            return torch.ops.mkldnn._convolution_pointwise(
-                x, self._channels_last_weight(), self.bias, list(self.padding), list(self.stride),
-                list(self.dilation), self.groups, activation, [], "")
-        y = super().forward(x)
-        return F.relu(y) if activation == "relu" else y
+        weight = self._channels_last_weight() if fast_path_applies(x, self) else self.weight
+        return convolution(x, weight, self.bias, self, activation)
 
     def _channels_last_weight(self) -> torch.Tensor:
         return derived_tensor(self, "channels_last_weight", (self.weight,),

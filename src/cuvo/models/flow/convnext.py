@@ -14,24 +14,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from cuvo.models.flow.derived import derived_tensor
+from cuvo.models.flow.fast_path import ONEDNN_FUSED_KERNELS, fused_inference
 
 
-def _has_fused_linear_gelu() -> bool:
-    try:
-        return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
-    except (AttributeError, RuntimeError):
-        return False
-
-
-FUSED_LINEAR_GELU = _has_fused_linear_gelu()
-"""oneDNN's linear with the bias and the exact (erf) GELU applied as the GEMM writes its output (the kernel
-PyTorch's inductor uses on CPU), available in this build."""
-
-
-def fused_inference(x: torch.Tensor, weight: torch.Tensor) -> bool:
-    """Whether the oneDNN fused kernels apply: CPU float32 inference (no autograd, no autocast)."""
-    return (FUSED_LINEAR_GELU and not torch.is_grad_enabled() and x.device.type == "cpu"
-            and x.dtype == torch.float32 and weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"))
+FUSED_LINEAR_GELU = ONEDNN_FUSED_KERNELS
+"""oneDNN's linear with the bias and the exact (erf) GELU applied as the GEMM writes its output, available in
+this build (`cuvo.models.flow.fast_path`)."""
 
 
 def linear_gelu(x: torch.Tensor, linear: nn.Linear) -> torch.Tensor:
@@ -73,10 +61,9 @@ class ConvNextBlock(nn.Module):
         # per block in SEA-RAFT; equal up to float rounding, tested)
         batch, height, width, channels = x_nhwc.shape
         sources = (self.final.weight, self.final.bias, self.pwconv2.weight, self.pwconv2.bias, self.gamma)
-        composed_weight = derived_tensor(  # (output_dim, 4*output_dim)
-            self, "composed_weight", sources, lambda: final_weight @ (self.pwconv2.weight * self.gamma[:, None]))
-        final_bias = derived_tensor(
-            self, "composed_bias", sources, lambda: torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias))
+        composed_weight, final_bias = derived_tensor(self, "composed", sources, lambda: (
+            final_weight @ (self.pwconv2.weight * self.gamma[:, None]),  # (output_dim, 4*output_dim)
+            torch.addmv(self.final.bias, final_weight, self.gamma * self.pwconv2.bias)))
         out = torch.ops.mkldnn._linear_pointwise(
             expanded.reshape(-1, expanded.shape[-1]), composed_weight, final_bias, "none", [], "none")
         out.addmm_(x_nhwc.reshape(-1, channels), final_weight.t())

@@ -9,14 +9,17 @@ live in the module's `__dict__`: they are not parameters or buffers and are not 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TypeVar
 
 import torch
 from torch import nn
 
+Derived = TypeVar("Derived")
+
 
 def derived_tensor(owner: nn.Module, name: str, sources: tuple[torch.Tensor, ...],
-                   build: Callable[[], torch.Tensor]) -> torch.Tensor:
-    """`build()` (a function of `sources` only), cached on `owner` under `name` until a source changes.
+                   build: Callable[[], Derived]) -> Derived:
+    """`build()` (a function of `sources` only: a tensor or a tuple of them), cached on `owner` under `name` until a source changes.
     Built afresh on every call when a source is an inference tensor (one made under `torch.inference_mode`,
     e.g. a model constructed there): those keep no version counter, so a change could not be noticed."""
     if any(t.is_inference() for t in sources):

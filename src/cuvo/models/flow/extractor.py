@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cuvo.models.flow.convnext import fused_inference
+from cuvo.models.flow.conv import convolution
 from cuvo.models.flow.derived import derived_tensor
 
 
@@ -37,11 +37,7 @@ def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: 
         sources = (conv.weight, conv.bias, norm.weight, norm.bias, norm.running_mean, norm.running_var)
         weight, bias = derived_tensor(conv, "batchnorm_folded_cl" if channels_last else "batchnorm_folded",
                                       sources, lambda: _fold_batchnorm(conv, norm, channels_last))
-    if fused_inference(x, weight) and channels_last:
-        return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, list(conv.padding), list(conv.stride),
-                                                       list(conv.dilation), conv.groups, activation, [], "")
-    y = F.conv2d(x, weight, bias, conv.stride, conv.padding, conv.dilation, conv.groups)
-    return F.relu(y, inplace=not torch.is_grad_enabled()) if activation == "relu" else y
+    return convolution(x, weight, bias, conv, activation)
 
 
 def _fold_batchnorm(conv: nn.Conv2d, norm: nn.BatchNorm2d, channels_last: bool) -> tuple[torch.Tensor, torch.Tensor]:

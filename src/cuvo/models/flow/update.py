@@ -15,7 +15,8 @@ import torch
 from torch import nn
 
 from cuvo.models.flow.conv import Conv2d
-from cuvo.models.flow.convnext import ConvNextBlock, fused_inference
+from cuvo.models.flow.convnext import ConvNextBlock
+from cuvo.models.flow.fast_path import fused_inference
 from cuvo.models.flow.gemm_conv import conv3x3_by_gemm
 
 
