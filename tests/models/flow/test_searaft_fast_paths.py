@@ -49,15 +49,40 @@ def test_convnext_block_inference_equals_autograd_path():
     assert x.grad is not None and block.pwconv1.weight.grad is not None
 
 
-def test_residual_block_in_place_inference_equals_autograd_path():
+@pytest.mark.parametrize("input_nonnegative", [False, True])
+def test_residual_block_in_place_inference_equals_autograd_path(input_nonnegative):
+    """Inference adds in place, fuses a projected shortcut's sum and ReLU into its 1x1 convolution, and skips
+    the final ReLU of an identity block whose input is a ReLU output (then exactly the identity)."""
     torch.manual_seed(0)
     for stride, channels in ((1, 6), (2, 10)):
-        block = ResidualBlock(6, channels, stride=stride).eval()
+        block = ResidualBlock(6, channels, stride=stride, input_nonnegative=input_nonnegative).eval()
+        for bn in (block.bn1, block.bn2, getattr(block, "bn3", block.bn1)):  # statistics with negative outputs
+            bn.running_mean.uniform_(-0.5, 0.5)
         x = _randn(1, 6, 12, 16).contiguous(memory_format=CL)
+        if input_nonnegative:
+            x = x.relu()
         with torch.no_grad():
             fast = block(x)
         slow = block(x.clone().requires_grad_())
+        assert fast.min() >= 0 and slow.min() == 0
         assert torch.allclose(fast, slow.detach(), rtol=1e-6, atol=1e-6)
+
+
+def test_convolution_with_residual_equals_conv_plus_residual():
+    from cuvo.models.flow.conv import convolution
+
+    conv = torch.nn.Conv2d(5, 7, 1, stride=2)
+    x = _randn(1, 5, 8, 10, seed=20).contiguous(memory_format=CL)
+    residual = _randn(1, 7, 4, 5, seed=21).contiguous(memory_format=CL)
+    weight = conv.weight.detach().contiguous(memory_format=CL)
+    with torch.no_grad():
+        plain = F.conv2d(x, conv.weight, conv.bias, stride=2) + residual
+        for activation, expected in (("none", plain), ("relu", F.relu(plain))):
+            fused = convolution(x, weight, conv.bias, conv, activation, residual=residual)
+            assert torch.allclose(fused, expected, rtol=1e-5, atol=1e-6)
+            assert torch.equal(residual, _randn(1, 7, 4, 5, seed=21))  # the residual is not written to
+    with_autograd = convolution(x, conv.weight, conv.bias, conv, "relu", residual=residual)
+    assert torch.allclose(with_autograd.detach(), F.relu(plain), rtol=1e-5, atol=1e-6)
 
 
 def test_correlation_reads_either_layout():
@@ -147,10 +172,37 @@ def test_update_block_inference_equals_autograd_path():
     corr, flow = _randn(1, 20, 6, 7, seed=11), _randn(1, 2, 6, 7, seed=12)
     with torch.no_grad():
         fast = block(hidden, context, corr, flow)
+        constant = block.constant_context(context)  # the context's share of both ConvNeXt blocks, once
+        split = block(hidden, context, corr, flow, constant)
+        again = block(fast, context, corr, flow, constant)  # reused by a later iteration
+        motion = block.encoder(flow, corr)
     slow = block(hidden, context, corr, flow.requires_grad_())
+    assert len(constant) == 2 and block.constant_context(context.requires_grad_()) is None
     assert torch.allclose(fast, slow.detach(), rtol=1e-5, atol=1e-6)
+    assert torch.allclose(split, slow.detach(), rtol=1e-5, atol=1e-6)
+    assert torch.allclose(again, block(slow.detach(), context.detach(), corr, flow.detach()).detach(), rtol=1e-5, atol=1e-5)
+    # the motion features: the padded convolution's ReLU features, then the flow itself in the last two channels
+    assert torch.equal(motion[:, -2:], flow.detach()) and motion[:, :-2].min() >= 0
     slow.sum().backward()
     assert flow.grad is not None
+
+
+def test_convnext_forward_split_equals_forward_on_the_concatenation():
+    torch.manual_seed(0)
+    block = ConvNextBlock(24, 8, layer_scale_init=0.5).eval()
+    with torch.no_grad():
+        block.gamma.copy_(torch.linspace(-1.5, 2.0, 24))
+    before, constant, after = _randn(1, 8, 9, 11, seed=22), _randn(1, 6, 9, 11, seed=23), _randn(1, 10, 9, 11, seed=24)
+    with torch.no_grad():
+        expected = block(torch.cat([before, constant, after], dim=1))
+        precomputed = block.constant_channels(constant, start=8)
+        split = block.forward_split(before, precomputed, after)
+        assert split.shape == (1, 8, 9, 11) and split.is_contiguous(memory_format=CL)
+        assert torch.allclose(split, expected, rtol=1e-5, atol=1e-6)
+        with pytest.raises(ValueError, match="match"):
+            block.forward_split(after, precomputed, before)  # the constant slice is not at channel 10
+    with pytest.raises(ValueError, match="inference"):
+        block.constant_channels(constant, start=8)  # autograd on: the plain path must run
 
 
 @pytest.mark.parametrize("layout", ["nchw", "channels_last"])

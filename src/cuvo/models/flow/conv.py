@@ -30,16 +30,22 @@ def fast_path_applies(x: torch.Tensor, conv: nn.Conv2d) -> bool:
 
 
 def convolution(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, conv: nn.Conv2d,
-                activation: str = "none") -> torch.Tensor:
+                activation: str = "none", residual: torch.Tensor | None = None) -> torch.Tensor:
     """`conv`'s convolution (its stride, padding, dilation, groups) of x (B, in, H, W) with `weight` and `bias`
-    — the module's own or a folded pair — then `activation` ("none" or "relu") -> (B, out, H', W').
-    oneDNN's fused kernel where `fast_path_applies(x, conv)` (pass `weight` in channels-last memory there)."""
+    — the module's own or a folded pair — plus `residual` (B, out, H', W') when given, then `activation`
+    ("none" or "relu") -> (B, out, H', W'). oneDNN's fused kernel where `fast_path_applies(x, conv)` (pass
+    `weight` in channels-last memory there): the sum and the ReLU are applied as the output is written."""
     if activation not in ACTIVATIONS:
         raise ValueError(f"convolution: activation must be one of {ACTIVATIONS}, got {activation!r}")
     if fast_path_applies(x, conv):
-        return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, list(conv.padding), list(conv.stride),
-                                                       list(conv.dilation), conv.groups, activation, [], "")
+        geometry = (list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups)
+        if residual is None:
+            return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, *geometry, activation, [], "")
+        return torch.ops.mkldnn._convolution_pointwise.binary(
+            x, residual, weight, bias, *geometry, "add", None, None if activation == "none" else activation, [], "")
     y = conv._conv_forward(x, weight, bias)
+    if residual is not None:
+        y = y + residual
     return F.relu(y, inplace=not torch.is_grad_enabled()) if activation == "relu" else y
 
 

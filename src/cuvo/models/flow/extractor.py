@@ -16,12 +16,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cuvo.models.flow.conv import convolution
+from cuvo.models.flow.conv import Conv2d, convolution
 from cuvo.models.flow.derived import derived_tensor
 
 
-def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: str = "none") -> torch.Tensor:
-    """`norm(conv(x))`, then a ReLU when `activation` is "relu".
+def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: str = "none",
+            residual: torch.Tensor | None = None) -> torch.Tensor:
+    """`norm(conv(x))` plus `residual` when given, then a ReLU when `activation` is "relu".
 
     In eval mode BatchNorm is a per-channel affine map, folded into the convolution's weight and bias (one
     pass over the activations instead of two; equal up to rounding). The folded weight is cached until a
@@ -29,6 +30,7 @@ def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: 
     channels-last input the convolution is oneDNN's fused kernel with the ReLU applied as it writes."""
     if norm.training or not norm.track_running_stats:
         y = norm(conv(x))
+        y = y if residual is None else y + residual
         return F.relu(y) if activation == "relu" else y
     channels_last = x.is_contiguous(memory_format=torch.channels_last)
     if torch.is_grad_enabled():  # fine-tuning with frozen statistics: the fold must stay differentiable
@@ -37,7 +39,7 @@ def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: 
         sources = (conv.weight, conv.bias, norm.weight, norm.bias, norm.running_mean, norm.running_var)
         weight, bias = derived_tensor(conv, "batchnorm_folded_cl" if channels_last else "batchnorm_folded",
                                       sources, lambda: _fold_batchnorm(conv, norm, channels_last))
-    return convolution(x, weight, bias, conv, activation)
+    return convolution(x, weight, bias, conv, activation, residual)
 
 
 def _fold_batchnorm(conv: nn.Conv2d, norm: nn.BatchNorm2d, channels_last: bool) -> tuple[torch.Tensor, torch.Tensor]:
@@ -53,10 +55,15 @@ class ResidualBlock(nn.Module):
 
     When the shortcut is projected, its BatchNorm is registered twice, as `bn3` and as `downsample.1`
     (the same module, as in the official `BasicBlock`), so the state dict holds both alias names.
+
+    `input_nonnegative`: the input is a ReLU's output (true for every block of `ResNetEncoder`). With an
+    identity shortcut the final ReLU then adds two non-negative tensors and changes nothing, and inference
+    skips that pass over the activations.
     """
 
-    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
+    def __init__(self, in_channels: int, out_channels: int, stride: int = 1, input_nonnegative: bool = False):
         super().__init__()
+        self.input_nonnegative = input_nonnegative
         self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)
         self.conv2 = nn.Conv2d(out_channels, out_channels, 3, padding=1)
         self.bn1 = nn.BatchNorm2d(out_channels)
@@ -72,10 +79,14 @@ class ResidualBlock(nn.Module):
         """(B, in, H, W) -> (B, out, H/stride, W/stride)."""
         y = conv_bn(x, self.conv1, self.bn1, "relu")
         y = conv_bn(y, self.conv2, self.bn2, "relu")
-        shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
         if torch.is_grad_enabled():  # autograd needs y (ReLU's output) unchanged
+            shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
             return self.relu(shortcut + y)
-        return self.relu(y.add_(shortcut))  # inference: no new 1/2-resolution buffer (page faults cost more than the add)
+        if self.downsample is not None:  # relu(bn3(conv(x)) + y): the sum and ReLU fused into the 1x1 conv
+            return conv_bn(x, self.downsample[0], self.bn3, "relu", residual=y)
+        # inference: in place, no new 1/2-resolution buffer (page faults cost more than the add)
+        y.add_(x)
+        return y if self.input_nonnegative else self.relu(y)
 
 
 class ResNetEncoder(nn.Module):
@@ -106,11 +117,12 @@ class ResNetEncoder(nn.Module):
             stride = 1 if stage == 0 else 2
             layer = []
             for index in range(blocks):
-                layer.append(ResidualBlock(in_channels, channels, stride=stride if index == 0 else 1))
+                layer.append(ResidualBlock(in_channels, channels, stride=stride if index == 0 else 1,
+                                           input_nonnegative=True))  # the stem and every block end in a ReLU
                 in_channels = channels
             stages.append(nn.Sequential(*layer))
         self.layer1, self.layer2, self.layer3 = stages
-        self.final_conv = nn.Conv2d(block_dims[2], output_dim, 1)
+        self.final_conv = Conv2d(block_dims[2], output_dim, 1)
         self.reset_parameters()
 
     def reset_parameters(self) -> None:

@@ -169,10 +169,11 @@ class SEARAFT(nn.Module):
             pyramid = CorrelationPyramid(features1, features2, self.config.corr_levels, self.config.radius)
             batch, _, height, width = flow_8x.shape
             coords0 = coords_grid(batch, height, width, device=flow_8x.device, dtype=flow_8x.dtype)
+            constant = self.update_block.constant_context(context)  # inference: the context's share, once
         for iteration in range(iters):
             flow_8x = flow_8x.detach()
             corr = pyramid.lookup(coords0 + flow_8x)
-            hidden = self.update_block(hidden, context, corr, flow_8x)
+            hidden = self.update_block(hidden, context, corr, flow_8x, constant)
             delta_flow, info_8x, upsample_mask = self.predict(hidden, upsample=intermediate or iteration == iters - 1)
             flow_8x = flow_8x + delta_flow
             if upsample_mask is not None:

@@ -14,8 +14,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from cuvo.models.flow.conv import Conv2d
-from cuvo.models.flow.convnext import ConvNextBlock
+from cuvo.models.flow.conv import Conv2d, convolution, fast_path_applies
+from cuvo.models.flow.convnext import ConstantChannels, ConvNextBlock
+from cuvo.models.flow.derived import derived_tensor
 from cuvo.models.flow.fast_path import fused_inference
 from cuvo.models.flow.gemm_conv import conv3x3_by_gemm
 
@@ -41,23 +42,55 @@ class MotionEncoder(nn.Module):
         corr = corr.contiguous(memory_format=torch.channels_last)
         corr_features = self.convc2(self.convc1(corr, "relu"), "relu")
         flow_features = self.convf2(self.convf1(flow, "relu"), "relu")
-        motion = self.conv(torch.cat([corr_features, flow_features], dim=1), "relu")
-        return torch.cat([motion, flow], dim=1)
+        features = torch.cat([corr_features, flow_features], dim=1)
+        if fast_path_applies(features, self.conv):
+            # inference: `conv` padded by two zero filters to all `dim` output channels (oneDNN runs 128 output
+            # channels faster than 126), then the flow written into the last two: no concatenation
+            motion = convolution(features, *self._padded_conv(), self.conv, "relu")
+            motion[:, -2:] = flow
+            return motion
+        return torch.cat([self.conv(features, "relu"), flow], dim=1)
+
+    def _padded_conv(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """`conv`'s weight (channels-last) and bias with two zero output channels appended."""
+        def build():
+            weight = torch.cat([self.conv.weight, self.conv.weight.new_zeros(2, *self.conv.weight.shape[1:])])
+            return weight.contiguous(memory_format=torch.channels_last), torch.cat([self.conv.bias, self.conv.bias.new_zeros(2)])
+        return derived_tensor(self.conv, "padded_to_dim", (self.conv.weight, self.conv.bias), build)
 
 
 class UpdateBlock(nn.Module):
     """The recurrent cell: motion features + context refine the hidden state through ConvNeXt blocks
-    (official `BasicUpdateBlock`). Each block sees `cat(hidden, context, motion)` (dim * 3 channels)."""
+    (official `BasicUpdateBlock`). Each block sees `cat(hidden, context, motion)` (dim * 3 channels).
+
+    The context is the same in every iteration of a pair: in inference, `constant_context(context)` does
+    the blocks' work on it once, and `forward(..., constant=...)` reuses it (`ConvNextBlock.forward_split`).
+    """
 
     def __init__(self, corr_channels: int = 324, dim: int = 128, num_blocks: int = 2):
         super().__init__()
         self.encoder = MotionEncoder(corr_channels, dim)
         self.refine = nn.ModuleList(ConvNextBlock(3 * dim, dim) for _ in range(num_blocks))
 
-    def forward(self, hidden: torch.Tensor, context: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
-        """hidden, context (B, dim, h, w), corr (B, corr_channels, h, w), flow (B, 2, h, w) -> new hidden."""
+    def constant_context(self, context: torch.Tensor) -> list[ConstantChannels] | None:
+        """Each ConvNeXt block's precomputed work on `context` (B, dim, h, w) for `forward`; None where the
+        inference fast paths do not apply (autograd, autocast, another dtype or device)."""
+        if not fused_inference(context, self.refine[0].final.weight):
+            return None
+        return [block.constant_channels(context, context.shape[1]) for block in self.refine]
+
+    def forward(self, hidden: torch.Tensor, context: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor,
+                constant: list[ConstantChannels] | None = None) -> torch.Tensor:
+        """hidden, context (B, dim, h, w), corr (B, corr_channels, h, w), flow (B, 2, h, w) -> new hidden.
+
+        `constant`: `constant_context(context)` of this same context, or None (computed here)."""
         dim = hidden.shape[1]
-        x = torch.cat([hidden, context, self.encoder(flow, corr)], dim=1)
+        motion = self.encoder(flow, corr)
+        if constant is not None and fused_inference(hidden, self.refine[0].final.weight):
+            for block, context_part in zip(self.refine, constant):
+                hidden = block.forward_split(hidden, context_part, motion)
+            return hidden
+        x = torch.cat([hidden, context, motion], dim=1)
         for k, block in enumerate(self.refine):
             if k > 0:
                 if torch.is_grad_enabled():  # autograd keeps the previous block's input: a new tensor
