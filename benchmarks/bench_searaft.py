@@ -12,9 +12,12 @@ Reported:
 - time per pair (best of `--repeats`) and achieved GFLOP/s — the official formulation's FLOPs per second,
   as model-FLOP utilisation is usually stated, and the executed ones — as a fraction of
   `measure_matmul_peak_gflops` (measured between the runs; the highest value is used, so the fraction is a
-  lower bound);
+  lower bound) and, because a shared machine's speed drifts, each repeat against the peaks measured just
+  before and after it (`fraction_of_adjacent_peak`: the best repeat);
 - sequence mode (`StreamingFlow`): time per new frame in steady state (one feature-encoder pass plus one
   pair's refinement) and time per produced flow over `--seq-frames` frames, each against the pairwise time;
+  and the median over all pushes of each push against a pairwise call of the same pair timed just before
+  it (`sequence_vs_adjacent_pairwise`: on a shared machine, whose speed drifts, the steadier figure);
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
 The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
@@ -26,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import statistics
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -88,12 +92,20 @@ def frames_for(count: int, batch: int, height: int, width: int, device, memory_f
 
 def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dict:
     """Sequence mode through `StreamingFlow`: `per_frame` = time of each push after the first (one feature
-    pass + one pair refinement: the steady-state cost of a new frame); `per_flow` = whole run / (N - 1)."""
+    pass + one pair refinement: the steady-state cost of a new frame); `per_flow` = whole run / (N - 1).
+    Before each push the same pair is also run pairwise (`model(previous, frame)`; the stream keeps its
+    state): `push_vs_adjacent_pair` holds each push's time over that call's, a ratio taken within seconds,
+    which the drifting speed of a shared machine leaves alone."""
     stream = StreamingFlow(model, iters=iters, intermediate=intermediate)
     first = timed(lambda: stream.push(frames[0]), device, clock)
-    rest = sum(timed(lambda frame=frame: stream.push(frame), device, clock) for frame in frames[1:])
+    pushes, ratios = [], []
+    for previous, frame in zip(frames[:-1], frames[1:]):
+        pair = timed(lambda: model(previous, frame, iters=iters, intermediate=intermediate), device, clock)
+        pushes.append(timed(lambda: stream.push(frame), device, clock))
+        ratios.append(pushes[-1] / pair)
     flows = len(frames) - 1
-    return {"per_frame": rest / flows, "per_flow": (first + rest) / flows}
+    return {"per_frame": sum(pushes) / flows, "per_flow": (first + sum(pushes)) / flows,
+            "push_vs_adjacent_pair": ratios}
 
 
 def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, dict]:
@@ -186,6 +198,13 @@ def main(argv=None) -> dict:
 
         peak = max(peaks)
         pair_time = min(pair_times)
+        # each repeat against the better of the two peaks measured just before and after it: on a machine
+        # whose speed drifts (shared hosts), the same minutes for both; the best repeat is reported
+        adjacent = [flops / t / 1e9 / max(peaks[i], peaks[i + 1]) for i, t in enumerate(pair_times)]
+        results.update(
+            fraction_of_adjacent_peak=max(adjacent),
+            fraction_of_adjacent_peak_all=adjacent,
+        )
         results.update(
             peak_gflops=peak,
             peak_gflops_all=peaks,
@@ -205,6 +224,9 @@ def main(argv=None) -> dict:
                 sequence_seconds_all=sequence_times,
                 sequence_vs_pairwise=per_frame / pair_time,
                 sequence_per_flow_vs_pairwise=per_flow / pair_time,
+                # every push against the pairwise call of the same pair just before it (drift-free)
+                sequence_vs_adjacent_pairwise=statistics.median(
+                    ratio for t in sequence_times for ratio in t["push_vs_adjacent_pair"]),
             )
 
         if device.type == "cuda":
@@ -244,9 +266,15 @@ def report(r: dict) -> None:
     print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
           f"{100 * r['fraction_of_peak']:.1f} % of peak"
           + (f" (executed FLOPs: {100 * r['executed_fraction_of_peak']:.1f} %)" if "executed_fraction_of_peak" in r else ""))
+    if "fraction_of_adjacent_peak" in r:
+        print(f"  against adjacent peaks  {100 * r['fraction_of_adjacent_peak']:8.1f} % (best repeat, each against the "
+              f"peaks measured just before and after it)")
     if "sequence_seconds_per_frame" in r:
         print(f"  sequence mode per frame {r['sequence_seconds_per_frame']:8.3f} s   -> "
               f"{r['sequence_vs_pairwise']:.3f} x pairwise (steady state: one feature pass + one pair)")
+        if "sequence_vs_adjacent_pairwise" in r:
+            print(f"  {'':24s}           {r['sequence_vs_adjacent_pairwise']:.3f} x pairwise: median over all pushes of "
+                  f"each one against the pairwise call of its pair just before it")
         print(f"  sequence mode per flow  {r['sequence_seconds_per_flow']:8.3f} s   -> "
               f"{r['sequence_per_flow_vs_pairwise']:.3f} x pairwise ({r['sequence_frames']} frames, first included)")
     for name, c in r.get("cuda", {}).items():

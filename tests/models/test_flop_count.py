@@ -36,3 +36,34 @@ def test_fused_convolution_counts_as_the_module():
     with torch.no_grad():
         fused = _count(lambda: conv(x, "relu"))  # oneDNN's fused kernel (where the build has it)
     assert fused == unfused == 2 * 5 * 7 * 10 * 6 * 9
+
+
+def test_fused_convolution_with_a_residual_counts_the_convolution_only():
+    """`.binary` (X, other, W, ...) shares an op packet with `.default` (X, W, ...): the weight is found
+    by its place, not taken from the residual's shape."""
+    from cuvo.models.flow.conv import convolution
+
+    conv = torch.nn.Conv2d(6, 10, 1, stride=2)
+    x = torch.rand(1, 6, 8, 12).contiguous(memory_format=torch.channels_last)
+    residual = torch.rand(1, 10, 4, 6).contiguous(memory_format=torch.channels_last)
+    weight = conv.weight.detach().contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        fused = _count(lambda: convolution(x, weight, conv.bias, conv, "relu", residual=residual))
+    assert fused == 2 * 4 * 6 * 10 * 6
+
+
+def test_searaft_executes_fewer_flops_than_its_official_formulation():
+    """The inference paths compose and reuse (ConvNeXt `final`, the context's share once per pair); they
+    never add convolution work beyond two zero filters of the motion encoder's last convolution."""
+    from cuvo.models.flow import SEARAFT
+
+    torch.manual_seed(0)
+    image = torch.rand(1, 3, 64, 96) * 255
+    with torch.device("meta"):
+        meta = SEARAFT("S").eval()
+    with torch.no_grad():
+        official = _count(lambda: meta(image.to("meta"), image.to("meta"), intermediate=False))
+        model = SEARAFT("S").eval()
+        model(image, image, intermediate=False)
+        executed = _count(lambda: model(image, image, intermediate=False))
+    assert 0.9 * official < executed < official

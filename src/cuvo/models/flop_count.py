@@ -1,5 +1,6 @@
 """`flop_counter()`: `torch.utils.flop_counter.FlopCounterMode` that also counts the fused oneDNN kernels our
-CPU inference paths call (`cuvo.models.flow.convnext.linear_gelu`, `cuvo.models.flow.conv.Conv2d`) and
+CPU inference paths call (`cuvo.models.flow.convnext.linear_gelu`, `cuvo.models.flow.conv.convolution`,
+also with a residual sum) and
 `Tensor.addmm_`, which PyTorch's counter does not know. Use it wherever FLOPs are reported. (The inference
 paths execute fewer FLOPs than the official formulation where layers are composed; count on the `meta`
 device, where they do not apply, for the model's FLOPs.)"""
@@ -18,8 +19,11 @@ def linear_pointwise_flops(input_shape, weight_shape, *args, out_shape=None, **k
     return 2 * rows * weight_shape[0] * weight_shape[1]
 
 
-def convolution_pointwise_flops(input_shape, weight_shape, *args, out_shape=None, **kwargs) -> int:
-    """oneDNN's fused convolution: counted as `aten.convolution` counts (the bias and activation are free)."""
+def convolution_pointwise_flops(input_shape, second, third, *args, out_shape=None, **kwargs) -> int:
+    """oneDNN's fused convolution: counted as `aten.convolution` counts (the bias, the residual sum and the
+    activation are free). The counter keys both overloads by one op packet: `.default` is (X, W, B, ...),
+    `.binary` (X, other, W, B, ...); only in `.binary` is the third argument a 4-D weight."""
+    weight_shape = third if isinstance(third, (tuple, list, torch.Size)) and len(third) == 4 else second
     return conv_flop_count(list(input_shape), list(weight_shape), list(out_shape), transposed=False)
 
 
