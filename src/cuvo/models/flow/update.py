@@ -77,7 +77,8 @@ class UpdateBlock(nn.Module):
         inference fast paths do not apply (autograd, autocast, another dtype or device)."""
         if not fused_inference(context, self.refine[0].final.weight):
             return None
-        return [block.constant_channels(context, context.shape[1]) for block in self.refine]
+        dim = context.shape[1]  # the context follows the hidden state's dim channels in each block's input
+        return [block.constant_channels(context, start=dim) for block in self.refine]
 
     def forward(self, hidden: torch.Tensor, context: torch.Tensor, corr: torch.Tensor, flow: torch.Tensor,
                 constant: list[ConstantChannels] | None = None) -> torch.Tensor:
