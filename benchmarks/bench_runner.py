@@ -11,7 +11,9 @@ Modes timed (random weights: the cost does not depend on them; random frames; `-
 or checkpoint, which runs at its own network size):
 - `pairwise`: `CUVO.forward` on each consecutive pair (no reuse: both feature encodings every pair);
 - `streaming`: `VORunner.step` frame by frame (the previous frame's features reused);
-- `sequence bN`: `VORunner.run` with N pairs per batch (features reused, pairs batched).
+- `sequence bN`: `VORunner.run` with N pairs per batch (features reused, pairs batched); per frame in steady
+  state: from the first frame's output (its feature encoding only) to the last, over the N - 1 pairs. The
+  whole run per pair, the first frame's encoding included, is in the JSON (`whole_run_ms_per_frame`).
 Latency is per frame (= per pair) in steady state (the first frame / warm-up excluded). FLOPs per frame come
 from `cuvo.models.summary` (flop_counter; 2 FLOPs per multiply-add): a full pair for `pairwise`, a pair
 minus one feature encoding for the reuse modes. "% of peak" = achieved FLOP/s over the float32 matmul peak
@@ -147,11 +149,17 @@ def main(argv=None) -> int:
     for batch in batches:
         runner = VORunner(model, K, size=net, device=device, amp=amp, batch_size=batch)
         runner.run(frames[: batch + 1])  # warm-up at this batch size
+        # steady state, as for streaming: from the first frame's output (its feature encoding alone, no pair)
+        # to the last pose, over the N - 1 pairs; the whole run, first frame included, is kept beside it
         start = time.perf_counter()
-        result = runner.run(frames)
+        first_done = None
+        for _ in runner.iter_run(frames):
+            if first_done is None:
+                first_done = time.perf_counter()
         elapsed = time.perf_counter() - start
-        per_frame = elapsed / (len(frames) - 1)
-        results["modes"][f"sequence b{batch}"] = _summary([per_frame], reuse_flops, model_seconds=result.model_seconds)
+        per_frame = (time.perf_counter() - first_done) / (len(frames) - 1)
+        results["modes"][f"sequence b{batch}"] = _summary([per_frame], reuse_flops, model_seconds=runner.model_seconds,
+                                                          whole_run_ms_per_frame=1000 * elapsed / (len(frames) - 1))
 
     if not args.no_peak:
         from cuvo.report.peak import measure_matmul_peak_gflops
@@ -179,12 +187,11 @@ def main(argv=None) -> int:
     return 0
 
 
-def _summary(times, flops, model_seconds=None):
+def _summary(times, flops, **extra):
     latency = statistics.median(times)
     out = {"ms_per_frame": 1000 * latency, "fps": 1 / latency, "gflops_per_s": flops / latency / 1e9,
            "runs": len(times)}
-    if model_seconds is not None:
-        out["model_seconds"] = model_seconds
+    out.update(extra)
     return out
 
 
