@@ -18,6 +18,7 @@ Reported:
   pair's refinement) and time per produced flow over `--seq-frames` frames, each against the pairwise time;
   and the median over all pushes of each push against a pairwise call of the same pair timed just before
   it (`sequence_vs_adjacent_pairwise`: on a shared machine, whose speed drifts, the steadier figure);
+- with `--breakdown`: each encoder timed alone against its FLOPs, and the rest of the pair by difference;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
 The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
@@ -65,6 +66,9 @@ def parse_args(argv=None):
     parser.add_argument("--outputs", choices=["all", "final"], default="all",
                         help="all: every iteration upsampled (the official outputs); final: only the last "
                              "(`intermediate=False`, what CUVO and the runner use)")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="also time the feature and context encoders alone: their share of a pair and their "
+                             "fraction of the peak, the rest (correlation, refinement, heads) by difference")
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     return parser.parse_args(argv)
@@ -106,6 +110,28 @@ def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dic
     flows = len(frames) - 1
     return {"per_frame": sum(pushes) / flows, "per_flow": (first + sum(pushes)) / flows,
             "push_vs_adjacent_pair": ratios}
+
+
+def time_breakdown(model, image1, image2, per_module, flops, pair_time, peak, repeats, device, clock) -> dict:
+    """Each encoder timed alone (best of `repeats`) with its official FLOPs; "rest" = the pair's best time minus
+    two feature-encoder passes and one context-encoder pass (correlation, refinement, heads, upsampling, image
+    preparation), with the remaining FLOPs. Fractions against `peak` (GFLOP/s)."""
+    padder = model.padder_for(image1.shape[-2:])
+    prepared1, prepared2 = model.prepare_image(image1, padder), model.prepare_image(image2, padder)
+    both = torch.cat([prepared1, prepared2], dim=1)
+    parts = {
+        "feature_encoder": (min(timed(lambda: model.fnet(prepared1), device, clock) for _ in range(repeats)),
+                            per_module["fnet"] / 2, 2),
+        "context_encoder": (min(timed(lambda: model.cnet(both), device, clock) for _ in range(repeats)),
+                            per_module["cnet"], 1),
+    }
+    rest_seconds = pair_time - sum(seconds * count for seconds, _, count in parts.values())
+    rest_flops = flops - sum(part_flops * count for _, part_flops, count in parts.values())
+    parts["rest"] = (rest_seconds, rest_flops, 1)
+    return {name: {"seconds": seconds, "passes_per_pair": count, "gflops": part_flops / 1e9,
+                   "share_of_pair": seconds * count / pair_time,
+                   "fraction_of_peak": part_flops / seconds / 1e9 / peak if seconds > 0 else float("nan")}
+            for name, (seconds, part_flops, count) in parts.items()}
 
 
 def count_flops(model, image1, image2, iters, intermediate=True) -> tuple[int, dict]:
@@ -229,6 +255,11 @@ def main(argv=None) -> dict:
                     ratio for t in sequence_times for ratio in t["push_vs_adjacent_pair"]),
             )
 
+        if args.breakdown:
+            with autocast():
+                results["breakdown"] = time_breakdown(model, image1, image2, per_module, flops, pair_time, peak,
+                                                      args.repeats, device, clock)
+
         if device.type == "cuda":
             results["cuda"] = {}
             for batch in args.batch_sizes:
@@ -277,6 +308,10 @@ def report(r: dict) -> None:
                   f"each one against the pairwise call of its pair just before it")
         print(f"  sequence mode per flow  {r['sequence_seconds_per_flow']:8.3f} s   -> "
               f"{r['sequence_per_flow_vs_pairwise']:.3f} x pairwise ({r['sequence_frames']} frames, first included)")
+    for name, part in r.get("breakdown", {}).items():
+        print(f"  {name:22s}  {1000 * part['seconds']:8.1f} ms x {part['passes_per_pair']} = "
+              f"{100 * part['share_of_pair']:.1f} % of the pair, {part['gflops']:.1f} GFLOP per pass = "
+              f"{100 * part['fraction_of_peak']:.1f} % of peak")
     for name, c in r.get("cuda", {}).items():
         print(f"  {name:22s}  {c['fps_pairs']:8.1f} pairs/s, peak memory {c['peak_memory_gib']:.2f} GiB")
 
