@@ -3,7 +3,8 @@
     python benchmarks/gpu_check.py --out gpu_results            # on a CUDA machine (PYTHONPATH=src if not installed)
     .venv/bin/python benchmarks/gpu_check.py --out /tmp/gpu --device cpu --quick   # dry run of the plumbing here
 
-Steps, run one after another as separate processes (a failing step is logged and the next one still runs);
+Steps, run one after another as separate processes (a failing step, or one past `--step-timeout`, is logged and
+the next one still runs);
 each writes one JSON into --out, and every step's output goes to `log.txt` there (7 files in all):
 1. `agreement.json`: SEA-RAFT-S (seeded weights, the ConvNeXt layer scale raised so the blocks matter) and the
    full CUVO model on the device against the same models in CPU float32, TF32 off. The CPU path is the one
@@ -33,6 +34,8 @@ def parse_args(argv=None):
     parser.add_argument("--out", type=Path, required=True, help="folder for the JSON files and log.txt")
     parser.add_argument("--device", default="cuda", help="cuda (default) or cpu for a dry run")
     parser.add_argument("--quick", action="store_true", help="small sizes and few repeats (a dry run of the plumbing)")
+    parser.add_argument("--step-timeout", type=float, default=240.0,
+                        help="seconds after which a step is stopped and the next one runs (default 240)")
     parser.add_argument("--step", choices=["agreement"], help=argparse.SUPPRESS)  # internal: one step in-process
     return parser.parse_args(argv)
 
@@ -135,12 +138,19 @@ def main(argv=None) -> int:
             print(header, flush=True)
             log.write(header + "\n")
             log.flush()
-            completed = subprocess.run(command, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            footer = f"== {name}: exit {completed.returncode} after {time.perf_counter() - start:.0f} s"
-            log.write(completed.stdout + footer + "\n")
+            try:
+                completed = subprocess.run(command, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                           text=True, timeout=args.step_timeout)
+                output, status = completed.stdout, f"exit {completed.returncode}"
+                ok = completed.returncode == 0
+            except subprocess.TimeoutExpired as expired:  # keep the slot for the remaining steps
+                output = expired.stdout.decode(errors="replace") if isinstance(expired.stdout, bytes) else (expired.stdout or "")
+                status, ok = f"stopped at the {args.step_timeout:.0f} s step timeout", False
+            footer = f"== {name}: {status} after {time.perf_counter() - start:.0f} s"
+            log.write(output + footer + "\n")
             log.flush()
-            print(completed.stdout + footer, flush=True)
-            if completed.returncode != 0:
+            print(output + footer, flush=True)
+            if not ok:
                 failed.append(name)
     print("all steps passed" if not failed else f"failed: {', '.join(failed)}")
     return 1 if failed else 0
