@@ -103,13 +103,13 @@ def agreement(args) -> dict:
     for index, (info_dev, info_cpu) in enumerate(zip(dev.infos, cpu.infos)):
         results["outputs"][f"searaft.infos[{index}]"] = max_relative_error(info_dev, info_cpu)
 
-    model = load_cuvo("random", config=CUVOConfig(variant="full", flow_variant="S"), seed=0).eval()
-    intrinsics = torch.tensor([[0.8 * width, 0.8 * width, (width - 1) / 2, (height - 1) / 2]])
-    if args.quick:  # the bundled model's network size
+    if args.quick:  # the bundled model, at its network size
         model = load_cuvo("cuvo_synthetic").eval()
         height, width = model.config.image_size
         image1, image2 = (torch.nn.functional.interpolate(x, size=(height, width)) for x in (image1, image2))
-        intrinsics = torch.tensor([[0.8 * width, 0.8 * width, (width - 1) / 2, (height - 1) / 2]])
+    else:  # the paper's model at the paper's size
+        model = load_cuvo("random", config=CUVOConfig(variant="full", flow_variant="S"), seed=0).eval()
+    intrinsics = torch.tensor([[0.8 * width, 0.8 * width, (width - 1) / 2, (height - 1) / 2]])
     with torch.inference_mode():
         pose_cpu = model(image1, image2, intrinsics).pose
         pose_dev = model.to(device)(image1.to(device), image2.to(device), intrinsics.to(device)).pose
