@@ -1,0 +1,48 @@
+"""`benchmarks/gpu_check.py` on the CPU (`--device cpu --quick`): its plumbing works before a GPU session
+spends its few device minutes on it. Every step must succeed and leave the JSON that the docs read."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_gpu_check_dry_run_writes_every_result(tmp_path):
+    out = tmp_path / "gpu"
+    env = dict(os.environ, OMP_NUM_THREADS="1")  # the steps run beside the other slow tests' processes
+    completed = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "gpu_check.py"), "--out", str(out),
+                                "--device", "cpu", "--quick"], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
+                               timeout=900)
+    assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
+    assert sorted(p.name for p in out.iterdir()) == sorted([
+        "agreement.json", "searaft_fp32.json", "searaft_bf16.json", "runner.json", "profile_fp32.json",
+        "profile_bf16.json", "log.txt"])  # 7 files: within the device tool's 8-file return limit
+
+    agreement = json.loads((out / "agreement.json").read_text())
+    # CPU against CPU: the same kernels on the same inputs, so the comparison itself must report agreement
+    assert agreement["within_tolerance"] and agreement["worst"] <= 1e-6
+    assert {"searaft.flow", "searaft.hidden", "searaft.context", "cuvo.pose"} <= set(agreement["outputs"])
+    assert sum(name.startswith("searaft.flows[") for name in agreement["outputs"]) == 5  # iters + 1
+
+    fp32 = json.loads((out / "searaft_fp32.json").read_text())
+    bf16 = json.loads((out / "searaft_bf16.json").read_text())
+    assert (fp32["amp"], fp32["outputs"], bf16["amp"], bf16["outputs"]) == ("none", "all", "bf16", "final")
+    assert fp32["pair_seconds"] > 0 and fp32["gflops_per_pair"] > bf16["gflops_per_pair"] > 0
+
+    runner = json.loads((out / "runner.json").read_text())
+    assert {"pairwise", "streaming"} <= set(runner["modes"])
+    assert all(mode["ms_per_frame"] > 0 for mode in runner["modes"].values())
+
+    for name in ("profile_fp32.json", "profile_bf16.json"):
+        profile = json.loads((out / name).read_text())
+        assert profile, name
+    log = (out / "log.txt").read_text()
+    assert log.count(": exit 0 after") == 6
