@@ -156,10 +156,11 @@ def main(argv=None) -> int:
         for _ in runner.iter_run(frames):
             if first_done is None:
                 first_done = time.perf_counter()
-        elapsed = time.perf_counter() - start
-        per_frame = (time.perf_counter() - first_done) / (len(frames) - 1)
-        results["modes"][f"sequence b{batch}"] = _summary([per_frame], reuse_flops, model_seconds=runner.model_seconds,
-                                                          whole_run_ms_per_frame=1000 * elapsed / (len(frames) - 1))
+        end = time.perf_counter()
+        pairs = len(frames) - 1
+        results["modes"][f"sequence b{batch}"] = _summary([(end - first_done) / pairs], reuse_flops,
+                                                          model_seconds=runner.model_seconds,
+                                                          whole_run_ms_per_frame=1000 * (end - start) / pairs)
 
     if not args.no_peak:
         from cuvo.report.peak import measure_matmul_peak_gflops

@@ -84,7 +84,8 @@ class UpdateBlock(nn.Module):
                 constant: list[ConstantChannels] | None = None) -> torch.Tensor:
         """hidden, context (B, dim, h, w), corr (B, corr_channels, h, w), flow (B, 2, h, w) -> new hidden.
 
-        `constant`: `constant_context(context)` of this same context, or None (computed here)."""
+        `constant`: `constant_context(context)` of this same context, or None (the blocks then run on the
+        concatenated input, as in training)."""
         dim = hidden.shape[1]
         motion = self.encoder(flow, corr)
         if constant is not None and fused_inference(hidden, self.refine[0].final.weight):
