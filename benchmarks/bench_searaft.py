@@ -7,8 +7,8 @@
 Reported:
 - FLOPs per pair from `torch.utils.flop_counter.FlopCounterMode` (`cuvo.models.flop_count`; convolutions,
   matmuls; 2 per MAC) of the official formulation (counted on the `meta` device: the plain modules), and
-  the FLOPs the inference fast paths actually execute (fewer: the ConvNeXt `final` layer is composed with
-  pwconv2, see docs/searaft.md);
+  the FLOPs the inference fast paths actually execute (fewer: Winograd's algorithm for the wide 3x3
+  convolutions, the ConvNeXt `final` layer composed with pwconv2, see docs/searaft.md);
 - time per pair (best of `--repeats`) and achieved GFLOP/s — the official formulation's FLOPs per second,
   as model-FLOP utilisation is usually stated, and the executed ones — as a fraction of
   `measure_matmul_peak_gflops` (measured between the runs; the highest value is used, so the fraction is a
@@ -19,6 +19,8 @@ Reported:
   and the median over all pushes of each push against a pairwise call of the same pair timed just before
   it (`sequence_vs_adjacent_pairwise`: on a shared machine, whose speed drifts, the steadier figure);
 - with `--breakdown`: each encoder timed alone against its FLOPs, and the rest of the pair by difference;
+- with `--compare-direct`: each repeat's pair also timed with the 3x3 convolutions on oneDNN's direct kernel
+  instead of Winograd's algorithm (`cuvo.models.flow.winograd`), the baseline in the same minutes;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
 The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
@@ -42,6 +44,7 @@ from cuvo.models.flop_count import flop_counter
 from cuvo.report.peak import measure_matmul_peak_gflops
 
 from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
+from cuvo.models.flow.winograd import direct_convolutions  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -69,6 +72,10 @@ def parse_args(argv=None):
     parser.add_argument("--breakdown", action="store_true",
                         help="also time the feature and context encoders alone: their share of a pair and their "
                              "fraction of the peak, the rest (correlation, refinement, heads) by difference")
+    parser.add_argument("--compare-direct", action="store_true",
+                        help="also time each repeat's pair with every 3x3 convolution on oneDNN's direct kernel "
+                             "(`cuvo.models.flow.winograd.direct_convolutions`), interleaved: the baseline of "
+                             "the Winograd path in the same minutes")
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     return parser.parse_args(argv)
@@ -213,10 +220,17 @@ def main(argv=None) -> dict:
 
         with autocast():
             model(image1, image2, iters=args.iters, intermediate=intermediate)  # warm-up
-            peaks, pair_times, sequence_times = [quick_peak()], [], []
+            peaks, pair_times, sequence_times, direct_times = [quick_peak()], [], [], []
+            if args.compare_direct:
+                with direct_convolutions():
+                    model(image1, image2, iters=args.iters, intermediate=intermediate)  # warm-up
             for _ in range(args.repeats):  # interleaved, so that load from other processes hits all alike
                 pair_times.append(timed(lambda: model(image1, image2, iters=args.iters, intermediate=intermediate),
                                         device, clock))
+                if args.compare_direct:
+                    with direct_convolutions():
+                        direct_times.append(timed(
+                            lambda: model(image1, image2, iters=args.iters, intermediate=intermediate), device, clock))
                 if args.seq_frames >= 2:
                     sequence_times.append(time_sequence(model, frames, args.iters, device, clock, intermediate))
                 peaks.append(quick_peak())
@@ -240,6 +254,14 @@ def main(argv=None) -> dict:
             fraction_of_peak=flops / pair_time / 1e9 / peak,
             executed_fraction_of_peak=executed_flops / pair_time / 1e9 / peak,
         )
+        if direct_times:
+            results.update(
+                direct_pair_seconds=min(direct_times),
+                direct_pair_seconds_all=direct_times,
+                direct_fraction_of_peak=flops / min(direct_times) / 1e9 / peak,
+                # each repeat's Winograd pair against its direct pair, timed just after it
+                winograd_vs_direct=statistics.median(w / d for w, d in zip(pair_times, direct_times)),
+            )
         if sequence_times:
             per_frame = min(t["per_frame"] for t in sequence_times)
             per_flow = min(t["per_flow"] for t in sequence_times)
@@ -297,6 +319,10 @@ def report(r: dict) -> None:
     print(f"  time per pair           {r['pair_seconds']:8.3f} s   -> {r['achieved_gflops']:.1f} GFLOP/s = "
           f"{100 * r['fraction_of_peak']:.1f} % of peak"
           + (f" (executed FLOPs: {100 * r['executed_fraction_of_peak']:.1f} %)" if "executed_fraction_of_peak" in r else ""))
+    if "direct_pair_seconds" in r:
+        print(f"  direct 3x3 convolutions {r['direct_pair_seconds']:8.3f} s   -> "
+              f"{100 * r['direct_fraction_of_peak']:.1f} % of peak; Winograd / direct {r['winograd_vs_direct']:.3f} "
+              f"(median over repeats, each pair against the direct one just after it)")
     if "fraction_of_adjacent_peak" in r:
         print(f"  against adjacent peaks  {100 * r['fraction_of_adjacent_peak']:8.1f} % (best repeat, each against the "
               f"peaks measured just before and after it)")

@@ -54,8 +54,10 @@ def test_fused_convolution_with_a_residual_counts_the_convolution_only():
 
 def test_searaft_executes_fewer_flops_than_its_official_formulation():
     """The inference paths compose and reuse (ConvNeXt `final`, the context's share once per pair); they
-    never add convolution work beyond two zero filters of the motion encoder's last convolution."""
+    never add convolution work beyond two zero filters of the motion encoder's last convolution. Winograd's
+    algorithm for the wide 3x3 convolutions executes fewer still."""
     from cuvo.models.flow import SEARAFT
+    from cuvo.models.flow.winograd import direct_convolutions
 
     torch.manual_seed(0)
     image = torch.rand(1, 3, 64, 96) * 255
@@ -66,4 +68,23 @@ def test_searaft_executes_fewer_flops_than_its_official_formulation():
         model = SEARAFT("S").eval()
         model(image, image, intermediate=False)
         executed = _count(lambda: model(image, image, intermediate=False))
-    assert 0.9 * official < executed < official
+        with direct_convolutions():
+            executed_direct = _count(lambda: model(image, image, intermediate=False))
+    assert 0.9 * official < executed_direct < official
+    assert 0.4 * official < executed < 0.8 * executed_direct
+
+
+def test_winograd_convolution_counts_its_three_gemms():
+    """F(4x4, 3x3) on P tiles: the input transform (36x36 @ 36 x P*C), the 36 tile GEMMs (P x C @ C x O) and
+    the output transform (16x36 @ 36 x P*O), 2 FLOPs per multiply-add: a quarter of the direct convolution's
+    multiplies in the tile GEMMs."""
+    from cuvo.models.flow.winograd import conv3x3_winograd, transform_weight
+
+    channels, out_channels, height, width = 128, 136, 10, 13
+    tiles = 3 * 4  # ceil(10 / 4) * ceil(13 / 4)
+    x = torch.rand(1, channels, height, width).contiguous(memory_format=torch.channels_last)
+    transformed = transform_weight(torch.rand(out_channels, channels, 3, 3))
+    with torch.no_grad():
+        counted = _count(lambda: conv3x3_winograd(x, transformed, None, "relu"))
+    assert counted == 2 * (36 * 36 * tiles * channels + 36 * tiles * channels * out_channels
+                           + 16 * 36 * tiles * out_channels)

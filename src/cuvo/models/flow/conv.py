@@ -18,6 +18,7 @@ from torch import nn
 
 from cuvo.models.flow.derived import derived_tensor
 from cuvo.models.flow.fast_path import fused_inference
+from cuvo.models.flow.winograd import conv3x3_winograd, transform_weight, winograd_applies
 
 ACTIVATIONS = ("none", "relu")
 
@@ -39,6 +40,9 @@ def convolution(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None
         raise ValueError(f"convolution: activation must be one of {ACTIVATIONS}, got {activation!r}")
     if fast_path_applies(x, conv):
         geometry = (list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups)
+        if residual is None and winograd_applies(x, weight, *geometry):
+            transformed = derived_tensor(conv, "winograd_weight", (weight,), lambda: transform_weight(weight))
+            return conv3x3_winograd(x, transformed, bias, activation)
         if residual is None:
             return torch.ops.mkldnn._convolution_pointwise(x, weight, bias, *geometry, activation, [], "")
         return torch.ops.mkldnn._convolution_pointwise.binary(
