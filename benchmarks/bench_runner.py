@@ -40,20 +40,6 @@ def _sync(device):
         torch.cuda.synchronize(device)
 
 
-def feature_encoder_flops(model, size) -> int:
-    from cuvo.models.flop_count import flop_counter
-
-    with torch.device("meta"):
-        from cuvo.models.flow import SEARAFT
-
-        net = SEARAFT(model.config.flow_variant).eval()
-        image = torch.zeros(1, 3, *size)
-    counter = flop_counter(display=False)
-    with counter, torch.no_grad():
-        net.encode_features(net.prepare_image(image, net.padder_for(size)))
-    return int(counter.get_total_flops())
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cpu")
@@ -94,7 +80,7 @@ def main(argv=None) -> int:
     summary = model_summary(model.config.variant, flow_variant=model.config.flow_variant, image_size=net,
                             flow_iters=model.config.flow_iters, pose_config=model.pose_net.config)
     pair_flops = summary["total_flops"]
-    reuse_flops = pair_flops - feature_encoder_flops(model, net)
+    reuse_flops = pair_flops - summary["flow_feature_encoder_flops"]
     K = (0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2)
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (H, W, 3), dtype=np.uint8) for _ in range(frames_n + 1)]

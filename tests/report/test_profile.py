@@ -71,11 +71,13 @@ def test_profile_model_on_a_small_model(monkeypatch):
 
     # model_summary builds the standard S network on the meta device; give it the tiny one's numbers instead
     monkeypatch.setattr(cuvo.models.summary, "model_summary",
-                        lambda *a, **k: {"flow_flops": 10**9, "pose_flops": 10**8, "total_flops": 11 * 10**8})
+                        lambda *a, **k: {"flow_flops": 10**9, "pose_flops": 10**8, "total_flops": 11 * 10**8,
+                                         "flow_feature_encoder_flops": 3 * 10**8})
     report = profile_model(model, size=(288, 544), warmup=0, repeats=1, measure_memory=False)
     names = [r.name for r in report.rows]
     assert names == ["Flow", "Flow (sequence)", "Pose", "Total"]
     total = report.row("Total")
     assert total.params == sum(p.numel() for p in model.parameters())
     assert total.latency_ms > 0 and total.peak_memory_bytes is None and total.fps > 0
-    assert report.row("Flow (sequence)").flops < report.row("Flow").flops
+    # one feature-encoder pass fewer, by the official count (not the fast paths' executed one)
+    assert report.row("Flow (sequence)").flops == 10**9 - 3 * 10**8

@@ -60,8 +60,11 @@ def _flow_summary(flow_variant: str, image_size: tuple[int, int], flow_iters: in
     # as CUVO runs SEA-RAFT: only the last iteration is upsampled (the official all-iterations forward is 16 G
     # more at 448x640, the upsampling head of the other iterations)
     flow_flops = _flops(lambda: flow_net(image, image, iters=flow_iters, intermediate=False))
+    # one feature-encoder pass: what sequence mode saves per pair by reusing the previous frame's features
+    encoder_flops = _flops(lambda: flow_net.encode_features(flow_net.prepare_image(image, flow_net.padder_for(image_size))))
     return {"flow_variant": flow_variant, "flow_input": tuple(image_size), "flow_iters": flow_iters,
-            "flow_params": _count(flow_net), "flow_flops": flow_flops, "flow_macs": flow_flops // 2}
+            "flow_params": _count(flow_net), "flow_flops": flow_flops, "flow_macs": flow_flops // 2,
+            "flow_feature_encoder_flops": encoder_flops}
 
 
 def default_downscale(image_size: tuple[int, int]) -> int:
@@ -83,8 +86,9 @@ def model_summary(variant: str, flow_variant: str = "S", image_size: tuple[int, 
     (default `PoseNetConfig.for_variant(variant, width_multiplier=width_multiplier)`) sets the widths; give
     one or the other. Returns a dict with `variant`, `pose_params`, `pose_parts` (per block), `pose_flops`,
     `pose_macs`, `pose_input`, `downscale`, `widths`, and with `include_flow` also `flow_variant`,
-    `flow_params`, `flow_flops`, `flow_macs`, `flow_iters`, `flow_input`, `total_params`, `total_flops`,
-    `total_macs`; `paper` holds Table V for comparison.
+    `flow_params`, `flow_flops`, `flow_macs`, `flow_iters`, `flow_input`, `flow_feature_encoder_flops` (one
+    feature-encoder pass: what sequence mode saves per pair), `total_params`, `total_flops`, `total_macs`;
+    `paper` holds Table V for comparison.
     """
     from cuvo.models.pose.posenet import PoseNet
 

@@ -227,7 +227,6 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     with torch.inference_mode(), autocast():
         flow_out = flow_net(image0, image1, iters=iters, intermediate=False)
         padder = flow_net.padder_for((H, W))
-        prepared1 = flow_net.prepare_image(image1, padder)
         prepared0 = flow_net.prepare_image(image0, padder)
         feats0 = flow_net.encode_features(prepared0) if iters > 0 else None
 
@@ -250,14 +249,8 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
             model(image0, image1, intrinsics.float())
 
     flow_params, pose_params = _count(flow_net), _count(pose_net)
-    fnet_flops = None
-    if iters > 0:
-        from cuvo.models.flop_count import flop_counter
-
-        counter = flop_counter(display=False)
-        with counter, torch.inference_mode():
-            flow_net.encode_features(prepared1)
-        fnet_flops = int(counter.get_total_flops())
+    # official formulation's count (the `meta` device), like the other rows: the fast paths execute fewer
+    fnet_flops = summary["flow_feature_encoder_flops"] * batch if iters > 0 else None
     specs = [
         ("Flow", run_flow, flow_params, summary["flow_flops"] * batch, _param_bytes(flow_net)),
         ("Flow (sequence)", run_flow_sequence, flow_params,

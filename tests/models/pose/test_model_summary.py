@@ -74,3 +74,9 @@ def test_flow_flops_are_the_final_only_forward_cuvo_runs():
     head = 2 * 4480 * (128 * 256 * 9 + 256 * 576)  # upsample_weight: 3x3 conv 128->256, 1x1 conv 256->576
     assert counts[True] - counts[False] == 4 * head
     assert s["flow_flops"] == counts[False] and round(counts[True] / 1e9, 1) == 301.3
+    # one feature-encoder pass (ResNet, S: 7x7 stem, three stages of two blocks, final 1x1), by hand
+    full, half, quarter = 224 * 320, 112 * 160, 56 * 80
+    encoder = 2 * (full * 147 * 64 + 4 * full * 576 * 64
+                   + half * 576 * 128 + 3 * half * 1152 * 128 + half * 64 * 128
+                   + quarter * 1152 * 256 + 3 * quarter * 2304 * 256 + quarter * 128 * 256 + quarter * 256 * 256)
+    assert s["flow_feature_encoder_flops"] == encoder == 60_656_189_440

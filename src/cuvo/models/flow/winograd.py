@@ -11,8 +11,8 @@ become 36 GEMMs of (tiles x C_in) @ (C_in x C_out):
 
 36 multiplies per 16 outputs and input channel instead of 144: the GEMMs do 4x fewer multiply-adds, and
 the transforms are small GEMMs and copies. On this machine that makes SEA-RAFT's wide 3x3 convolutions at
-1/8 and 1/4 resolution 1.2-1.5x faster than oneDNN's direct kernel; narrow ones (64 channels, or 64
-outputs) are slower, because the transformed tiles are 2.25x the input and the transforms are memory-bound
+1/8 and 1/4 resolution 1.0-1.8x faster than oneDNN's direct kernel (`benchmarks/bench_winograd.py`), and a
+whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the transformed tiles are 2.25x the input and the transforms are memory-bound
 (`winograd_applies`; docs/searaft.md, Speed).
 
 The interpolation points are 0, +-1, +-1/2 and infinity instead of Lavin's 0, +-1, +-2: the transform
