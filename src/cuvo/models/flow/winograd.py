@@ -32,7 +32,6 @@ from fractions import Fraction
 from functools import lru_cache
 
 import torch
-import torch.nn.functional as F
 
 OUTPUT_TILE = 4
 """m: outputs per tile side."""
@@ -138,16 +137,15 @@ def conv3x3_winograd(x: torch.Tensor, transformed_weight: torch.Tensor, bias: to
                          f"{channels} input channels (expected ({INPUT_TILE * INPUT_TILE}, {channels}, O))")
     m, n = OUTPUT_TILE, INPUT_TILE
     tiles_y, tiles_x = -(-height // m), -(-width // m)
-    # zero padding of 1, and up to a whole number of tiles; NHWC view of the channels-last result
-    padded = F.pad(x, (1, tiles_x * m + 1 - width, 1, tiles_y * m + 1 - height)).permute(0, 2, 3, 1)
-    if not padded.is_contiguous():
-        padded = padded.contiguous()
+    padded = _zero_padded_nhwc(x, tiles_y * m + 1 - height, tiles_x * m + 1 - width)
     stride_b, stride_y, stride_x, stride_c = padded.stride()
     input_transform, output_transform = _kron_transforms(x.dtype, x.device)
     out = torch.empty(batch, tiles_y, m, tiles_x, m, out_channels, dtype=x.dtype, device=x.device)
     # a few rows of tiles at a time (`chunk_tiles`): one pass over all of them at 1/4 resolution was slower
     # than the direct kernel
     rows_per_chunk = max(1, -(-chunk_tiles(channels, out_channels) // (batch * tiles_x)))
+    chunks = -(-tiles_y // rows_per_chunk)
+    rows_per_chunk = -(-tiles_y // chunks)  # chunks of equal size: no small last one with small GEMMs
     for first in range(0, tiles_y, rows_per_chunk):
         rows = min(rows_per_chunk, tiles_y - first)
         pixels = batch * rows * tiles_x
@@ -181,6 +179,21 @@ def chunk_tiles(in_channels: int, out_channels: int) -> int:
     than the direct kernel in one pass; 256 -> 256 at 1/8 resolution is fastest in one pass (280 tiles:
     there the bigger GEMMs win)."""
     return max(1, CHUNK_TILES * in_channels * out_channels // (128 * 128))
+
+
+def _zero_padded_nhwc(x: torch.Tensor, bottom: int, right: int) -> torch.Tensor:
+    """x (B, C, H, W) -> (B, 1 + H + bottom, 1 + W + right, C) contiguous: one zero row on top, one zero column
+    on the left, `bottom` rows and `right` columns below and to the right. Only the border is zeroed
+    (`F.pad` fills the whole buffer first, and is slower on channels-last input: 2.1 against 1.4 ms at
+    128 x 112 x 160 on two threads)."""
+    batch, channels, height, width = x.shape
+    out = x.new_empty(batch, 1 + height + bottom, 1 + width + right, channels)
+    out[:, 1:height + 1, 1:width + 1].copy_(x.permute(0, 2, 3, 1))
+    out[:, 0].zero_()
+    out[:, height + 1:].zero_()
+    out[:, 1:height + 1, 0].zero_()
+    out[:, 1:height + 1, width + 1:].zero_()
+    return out
 
 
 @lru_cache(maxsize=None)
