@@ -94,18 +94,24 @@ def _count(monkeypatch, name):
     return calls
 
 
-def test_searaft_runs_winograd_in_inference_and_matches_direct(monkeypatch, one_thread):
+@pytest.fixture
+def model_and_images():
+    """A seeded SEA-RAFT-S and a 64x96 image pair (a fresh model per test: one test changes a weight)."""
     torch.manual_seed(0)
-    model = SEARAFT("S").eval()
-    image1, image2 = torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
+    return SEARAFT("S").eval(), torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
+
+
+def test_searaft_runs_winograd_in_inference_and_matches_direct(monkeypatch, one_thread, model_and_images):
+    model, image1, image2 = model_and_images
     calls = _count(monkeypatch, "conv3x3_winograd")
     with torch.inference_mode():
         ours = model(image1, image2, iters=2, intermediate=False)
         ran = len(calls)
         with direct_convolutions():
             direct = model(image1, image2, iters=2, intermediate=False)
-    # per pair: layer2 and layer3 of three encoder passes, init_conv, the motion encoder and flow head
-    assert ran > 20 and len(calls) == ran
+    # three encoder passes x (3 stride-1 convolutions in layer2 + 3 in layer3), init_conv, convc2 and conv per
+    # iteration, the flow head's first layer for the initial flow and each iteration, the upsampling head once
+    assert ran == 3 * 6 + 1 + 2 * 2 + 3 + 1 and len(calls) == ran
     scale = max(1.0, float(direct.flow.abs().max()))
     assert (ours.flow - direct.flow).abs().max() <= 1e-4 * scale
     with torch.enable_grad():
@@ -114,18 +120,18 @@ def test_searaft_runs_winograd_in_inference_and_matches_direct(monkeypatch, one_
     assert not calls  # autograd runs the plain modules
 
 
-def test_transformed_weights_are_cached_under_inference_mode_and_follow_updates(monkeypatch, one_thread):
+def test_transformed_weights_are_cached_under_inference_mode_and_follow_updates(monkeypatch, one_thread,
+                                                                                model_and_images):
     """The Winograd weight of a BatchNorm-folded weight is derived from a derived tensor, itself an
     inference tensor when built under inference_mode: cached all the same, rebuilt when a parameter changes."""
-    torch.manual_seed(0)
-    model = SEARAFT("S").eval()
-    image1, image2 = torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
+    model, image1, image2 = model_and_images
     transforms = _count(monkeypatch, "transform_weight")
     with torch.inference_mode():
         first = model(image1, image2, iters=1, intermediate=False)
         built = len(transforms)
         again = model(image1, image2, iters=1, intermediate=False)
-    assert built > 10 and len(transforms) == built and torch.equal(first.flow, again.flow)
+    # one per Winograd convolution module: 2 encoders x 6, init_conv, convc2, conv, flow head, upsampling head
+    assert built == 2 * 6 + 1 + 2 + 2 and len(transforms) == built and torch.equal(first.flow, again.flow)
     with torch.no_grad():
         model.fnet.layer3[1].conv2.weight.mul_(-1.0)
     with torch.inference_mode():
