@@ -57,13 +57,24 @@ def test_conv3x3_winograd_equals_conv2d(batch, channels, out_channels, height, w
     assert (ours.double() - expected).abs().max() <= 1e-4 * expected.abs().max()
 
 
-def test_chunks_of_tile_rows_give_the_one_pass_result(monkeypatch):
-    x = _randn(1, 128, 30, 44).contiguous(memory_format=CL)
+@pytest.mark.parametrize("batch, chunk_tiles, chunks", [
+    (1, 11, 8),   # one row of 11 tiles per chunk: 8 chunks of one image
+    (1, 30, 3),   # at most 30 tiles: three rows (33 tiles) per chunk, 3 + 3 + 2 rows
+    (3, 100, 3),  # whole images (8 rows x 11 = 88 tiles each), one per chunk
+    (3, 200, 2),  # whole images, two then one
+])
+def test_chunks_give_the_one_pass_result(monkeypatch, batch, chunk_tiles, chunks):
+    x = _randn(batch, 128, 30, 44).contiguous(memory_format=CL)
     weight, bias = _randn(128, 128, 3, 3, seed=1) / 34, _randn(128, seed=2)
     transformed = transform_weight(weight)
+    monkeypatch.setattr(winograd, "CHUNK_TILES", 10**6)
     one_pass = conv3x3_winograd(x, transformed, bias, "relu")
-    monkeypatch.setattr(winograd, "CHUNK_TILES", 11)  # one row of 11 tiles per chunk: 8 chunks
+    tile_gemms = []  # one batched GEMM per chunk
+    original_bmm = torch.bmm
+    monkeypatch.setattr(torch, "bmm", lambda a, b: tile_gemms.append(a.shape[1]) or original_bmm(a, b))
+    monkeypatch.setattr(winograd, "CHUNK_TILES", chunk_tiles)
     chunked = conv3x3_winograd(x, transformed, bias, "relu")
+    assert len(tile_gemms) == chunks and sum(tile_gemms) == batch * 88
     assert torch.allclose(chunked, one_pass, rtol=1e-6, atol=1e-6)
 
 
@@ -71,6 +82,8 @@ def test_conv3x3_winograd_checks_the_transformed_weight():
     x = torch.zeros(1, 128, 8, 8).contiguous(memory_format=CL)
     with pytest.raises(ValueError, match="does not fit 128 input channels"):
         conv3x3_winograd(x, torch.zeros(36, 64, 128), None)
+    with pytest.raises(ValueError, match="activation must be"):
+        conv3x3_winograd(x, torch.zeros(36, 128, 128), None, "gelu")
 
 
 def test_applies_only_to_wide_stride_one_3x3_convolutions_on_channels_last_input():

@@ -30,6 +30,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from fractions import Fraction
 from functools import lru_cache
+from itertools import product
 
 import torch
 
@@ -130,6 +131,8 @@ def conv3x3_winograd(x: torch.Tensor, transformed_weight: torch.Tensor, bias: to
     Returns:
         (B, O, H, W) in channels-last memory; equal to the direct convolution up to float rounding.
     """
+    if activation not in ("none", "relu"):
+        raise ValueError(f"conv3x3_winograd: activation must be 'none' or 'relu', got {activation!r}")
     batch, channels, height, width = x.shape
     tiles_count, weight_channels, out_channels = transformed_weight.shape
     if (tiles_count, weight_channels) != (INPUT_TILE * INPUT_TILE, channels):
@@ -142,23 +145,25 @@ def conv3x3_winograd(x: torch.Tensor, transformed_weight: torch.Tensor, bias: to
     input_transform, output_transform = _kron_transforms(x.dtype, x.device)
     out = torch.empty(batch, tiles_y, m, tiles_x, m, out_channels, dtype=x.dtype, device=x.device)
     # a few rows of tiles at a time (`chunk_tiles`): one pass over all of them at 1/4 resolution was slower
-    # than the direct kernel
-    rows_per_chunk = max(1, -(-chunk_tiles(channels, out_channels) // (batch * tiles_x)))
-    chunks = -(-tiles_y // rows_per_chunk)
-    rows_per_chunk = -(-tiles_y // chunks)  # chunks of equal size: no small last one with small GEMMs
-    for first in range(0, tiles_y, rows_per_chunk):
-        rows = min(rows_per_chunk, tiles_y - first)
-        pixels = batch * rows * tiles_x
-        # (6, 6, B, rows, tiles_x, C): the overlapping 6x6 tiles (stride 4), tile position outermost
-        tiles = padded.as_strided((n, n, batch, rows, tiles_x, channels),
+    # than the direct kernel. Chunks hold rows of one image, or whole images when one is smaller than a chunk.
+    target = chunk_tiles(channels, out_channels)
+    if tiles_y * tiles_x >= target:
+        images_per_chunk, rows_per_chunk = 1, _balanced(tiles_y, -(-target // tiles_x))
+    else:
+        images_per_chunk, rows_per_chunk = _balanced(batch, target // (tiles_y * tiles_x)), tiles_y
+    for first_image, first_row in product(range(0, batch, images_per_chunk), range(0, tiles_y, rows_per_chunk)):
+        images, rows = min(images_per_chunk, batch - first_image), min(rows_per_chunk, tiles_y - first_row)
+        pixels = images * rows * tiles_x
+        # (6, 6, images, rows, tiles_x, C): the overlapping 6x6 tiles (stride 4), tile position outermost
+        tiles = padded.as_strided((n, n, images, rows, tiles_x, channels),
                                   (stride_y, stride_x, stride_b, m * stride_y, m * stride_x, stride_c),
-                                  padded.storage_offset() + first * m * stride_y).contiguous()
+                                  padded.storage_offset() + first_image * stride_b + first_row * m * stride_y).contiguous()
         transformed = torch.mm(input_transform, tiles.view(n * n, -1)).view(n * n, pixels, channels)
-        product = torch.bmm(transformed, transformed_weight)
-        blocks = torch.mm(output_transform, product.view(n * n, -1)).view(m, m, batch, rows, tiles_x, out_channels)
-        # to (B, rows, 4, tiles_x, 4, O), i.e. (B, H', W', O): the scatter and the bias in one pass
+        products = torch.bmm(transformed, transformed_weight)
+        blocks = torch.mm(output_transform, products.view(n * n, -1)).view(m, m, images, rows, tiles_x, out_channels)
+        # to (images, rows, 4, tiles_x, 4, O), i.e. (images, H', W', O): the scatter and the bias in one pass
         blocks = blocks.permute(2, 3, 0, 4, 1, 5)
-        target = out[:, first:first + rows]
+        target = out[first_image:first_image + images, first_row:first_row + rows]
         if bias is None:
             target.copy_(blocks) if activation == "none" else torch.clamp_min(blocks, 0, out=target)
         elif activation == "none":
@@ -172,13 +177,22 @@ def conv3x3_winograd(x: torch.Tensor, transformed_weight: torch.Tensor, bias: to
 
 
 def chunk_tiles(in_channels: int, out_channels: int) -> int:
-    """Tiles transformed and multiplied together: `CHUNK_TILES` scaled by the GEMM work per tile.
+    """About how many tiles are transformed and multiplied together (`conv3x3_winograd` rounds it to whole
+    tile rows of one image, or to whole images, in chunks of equal size): `CHUNK_TILES` scaled by the GEMM
+    work per tile.
 
     Measured at 448x640 (docs/searaft.md, Speed): 128 -> 128 channels at 1/4 resolution is fastest in
     chunks of two tile rows (80 tiles: the chunk's tiles then stay in the 2.5 MB of L2 cache) and slower
-    than the direct kernel in one pass; 256 -> 256 at 1/8 resolution is fastest in one pass (280 tiles:
-    there the bigger GEMMs win)."""
+    than the direct kernel in one pass; 256 -> 256 at 1/8 resolution is fastest in large chunks (140-280
+    tiles: there the bigger GEMMs win)."""
     return max(1, CHUNK_TILES * in_channels * out_channels // (128 * 128))
+
+
+def _balanced(total: int, at_most: int) -> int:
+    """The chunk size that splits `total` into as few chunks of at most `at_most` (>= 1) as possible, all of
+    nearly equal size (no small last chunk with small GEMMs)."""
+    chunks = -(-total // max(1, at_most))
+    return -(-total // chunks)
 
 
 def _zero_padded_nhwc(x: torch.Tensor, bottom: int, right: int) -> torch.Tensor:
