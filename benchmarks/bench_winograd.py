@@ -39,14 +39,15 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=None, help="CPU intra-op threads (default: torch's)")
     parser.add_argument("--repeats", type=int, default=12)
+    parser.add_argument("--batch", type=int, default=1, help="images per call")
     parser.add_argument("--shapes", choices=["applied", "all"], default="all")
     parser.add_argument("--json", type=Path, default=None)
     return parser.parse_args(argv)
 
 
-def compare(in_channels, out_channels, height, width, repeats) -> dict:
+def compare(in_channels, out_channels, height, width, repeats, batch=1) -> dict:
     generator = torch.Generator().manual_seed(0)
-    x = torch.randn(1, in_channels, height, width, generator=generator).contiguous(memory_format=torch.channels_last)
+    x = torch.randn(batch, in_channels, height, width, generator=generator).contiguous(memory_format=torch.channels_last)
     weight = torch.randn(out_channels, in_channels, 3, 3, generator=generator) / (9 * in_channels) ** 0.5
     bias = torch.randn(out_channels, generator=generator)
     weight_cl = weight.contiguous(memory_format=torch.channels_last)
@@ -65,9 +66,10 @@ def compare(in_channels, out_channels, height, width, repeats) -> dict:
             start = time.perf_counter()
             run()
             times.append(time.perf_counter() - start)
-    flops = 2 * height * width * in_channels * 9 * out_channels
+    flops = 2 * batch * height * width * in_channels * 9 * out_channels
     return {
         "shape": [in_channels, out_channels, height, width],
+        "batch": batch,
         "applied": winograd_applies(x, weight, [1, 1], [1, 1], [1, 1], 1),
         "direct_ms": 1e3 * min(direct_times),
         "winograd_ms": 1e3 * min(winograd_times),
@@ -82,16 +84,16 @@ def main(argv=None) -> list[dict]:
         torch.set_num_threads(args.threads)
     shapes = APPLIED + (LEFT_DIRECT if args.shapes == "all" else [])
     results = []
-    print(f"{torch.get_num_threads()} threads, torch {torch.__version__}")
+    print(f"{torch.get_num_threads()} threads, batch {args.batch}, torch {torch.__version__}")
     with torch.inference_mode():
         for in_channels, out_channels, height, width, calls in shapes:
-            row = compare(in_channels, out_channels, height, width, args.repeats) | {"calls_per_pair": calls}
+            row = compare(in_channels, out_channels, height, width, args.repeats, args.batch) | {"calls_per_pair": calls}
             results.append(row)
             print(f"  {in_channels:3d} -> {out_channels:3d} at {height}x{width} (x{calls} per pair): direct "
                   f"{row['direct_ms']:6.2f} ms ({row['direct_gflops']:.0f} GFLOP/s), Winograd {row['winograd_ms']:6.2f} ms, "
                   f"speed-up {row['speedup_median']:.2f}x (median per call){'' if row['applied'] else '  [left direct]'}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"threads": torch.get_num_threads(), "torch": torch.__version__,
+        args.json.write_text(json.dumps({"threads": torch.get_num_threads(), "batch": args.batch, "torch": torch.__version__,
                                          "results": results}, indent=2))
     return results
 
