@@ -12,15 +12,16 @@ become 36 GEMMs of (tiles x C_in) @ (C_in x C_out):
 36 multiplies per 16 outputs and input channel instead of 144: the GEMMs do 4x fewer multiply-adds, and
 the transforms are small GEMMs and copies. On this machine that makes SEA-RAFT's wide 3x3 convolutions at
 1/8 and 1/4 resolution 1.0-1.8x faster than oneDNN's direct kernel (`benchmarks/bench_winograd.py`), and a
-whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the transformed tiles are 2.25x the input and the transforms are memory-bound
-(`winograd_applies`; docs/searaft.md, Speed).
+whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the
+transformed tiles are 2.25x the input and the transforms are memory-bound (`winograd_applies`;
+docs/searaft.md, Speed).
 
 The interpolation points are 0, +-1, +-1/2 and infinity instead of Lavin's 0, +-1, +-2: the transform
-coefficients stay small, and the float32 error is about half (Barabasz et al. 2020, "Error analysis and
-improving the accuracy of Winograd convolution for deep neural networks"). Measured here: about 1e-5 of
-the output's scale per convolution, against 1e-6 for the direct kernel; the official reference vectors
-still match within their 1e-4 tolerance (tests/models/flow/test_winograd.py). `direct_convolutions()`
-turns the path off.
+coefficients stay small, which Barabasz et al. 2020 ("Error analysis and improving the accuracy of Winograd
+convolution for deep neural networks") found to lower the float32 error; on SEA-RAFT's shapes the two sets
+measured alike here (0.9-1.3e-5 of the output's scale per convolution, against 1e-6 for the direct
+kernel). The official reference vectors still match within their 1e-4 tolerance
+(tests/models/flow/test_winograd.py). `direct_convolutions()` turns the path off.
 """
 
 from __future__ import annotations
@@ -146,30 +147,31 @@ def conv3x3_winograd(x: torch.Tensor, transformed_weight: torch.Tensor, bias: to
     out = torch.empty(batch, tiles_y, m, tiles_x, m, out_channels, dtype=x.dtype, device=x.device)
     # a few rows of tiles at a time (`chunk_tiles`): one pass over all of them at 1/4 resolution was slower
     # than the direct kernel. Chunks hold rows of one image, or whole images when one is smaller than a chunk.
-    target = chunk_tiles(channels, out_channels)
-    if tiles_y * tiles_x >= target:
-        images_per_chunk, rows_per_chunk = 1, _balanced(tiles_y, -(-target // tiles_x))
+    tiles_per_chunk = chunk_tiles(channels, out_channels)
+    if tiles_y * tiles_x >= tiles_per_chunk:
+        images_per_chunk, rows_per_chunk = 1, _balanced(tiles_y, -(-tiles_per_chunk // tiles_x))
     else:
-        images_per_chunk, rows_per_chunk = _balanced(batch, target // (tiles_y * tiles_x)), tiles_y
+        images_per_chunk, rows_per_chunk = _balanced(batch, tiles_per_chunk // (tiles_y * tiles_x)), tiles_y
     for first_image, first_row in product(range(0, batch, images_per_chunk), range(0, tiles_y, rows_per_chunk)):
         images, rows = min(images_per_chunk, batch - first_image), min(rows_per_chunk, tiles_y - first_row)
         pixels = images * rows * tiles_x
         # (6, 6, images, rows, tiles_x, C): the overlapping 6x6 tiles (stride 4), tile position outermost
+        offset = padded.storage_offset() + first_image * stride_b + first_row * m * stride_y
         tiles = padded.as_strided((n, n, images, rows, tiles_x, channels),
                                   (stride_y, stride_x, stride_b, m * stride_y, m * stride_x, stride_c),
-                                  padded.storage_offset() + first_image * stride_b + first_row * m * stride_y).contiguous()
+                                  offset).contiguous()
         transformed = torch.mm(input_transform, tiles.view(n * n, -1)).view(n * n, pixels, channels)
         products = torch.bmm(transformed, transformed_weight)
         blocks = torch.mm(output_transform, products.view(n * n, -1)).view(m, m, images, rows, tiles_x, out_channels)
         # to (images, rows, 4, tiles_x, 4, O), i.e. (images, H', W', O): the scatter and the bias in one pass
         blocks = blocks.permute(2, 3, 0, 4, 1, 5)
-        target = out[first_image:first_image + images, first_row:first_row + rows]
+        written = out[first_image:first_image + images, first_row:first_row + rows]
         if bias is None:
-            target.copy_(blocks) if activation == "none" else torch.clamp_min(blocks, 0, out=target)
+            written.copy_(blocks) if activation == "none" else torch.clamp_min(blocks, 0, out=written)
         elif activation == "none":
-            torch.add(blocks, bias, out=target)
+            torch.add(blocks, bias, out=written)
         else:  # the bias and the ReLU in one pass while the chunk is in cache
-            torch.ops.aten._add_relu.out(blocks, bias, out=target)
+            torch.ops.aten._add_relu.out(blocks, bias, out=written)
     out = out.view(batch, tiles_y * m, tiles_x * m, out_channels)
     if tiles_y * m != height or tiles_x * m != width:
         out = out[:, :height, :width].contiguous()
