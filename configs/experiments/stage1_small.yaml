@@ -1,4 +1,4 @@
-# The reduced stage-1 setting of the experiment report (docs/experiments.md, `python -m cuvo.experiments
+# The reduced stage-1 setting of the experiment report (docs/experiments.md, `cuvo experiment
 # stage1-augmentation`): the pose network (baseline, TartanVO widths x 0.25) on exact synthetic flow at 112x160
 # with TartanAir-like motion (every direction), a fixed budget of optimisation steps whatever the data size,
 # held-out pairs and sequences from other seeds. Everything else is the paper's stage 1 at a smaller scale.
@@ -39,6 +39,7 @@ trainer:
   epochs: 1000
   max_steps: 200
   batch_size: 16
+  threads: 1   # the published runs' setting: bit-identical reruns (two threads round differently)
   log_every: 50
   val_every: 100000
   ckpt_every: 100000

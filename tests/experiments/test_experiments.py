@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cuvo.cli.main import main
-from cuvo.experiments.grid import GridRun, run_grid
+from cuvo.experiments.grid import GridRun, merge_recorded, run_grid
 from cuvo.experiments.stage1_augmentation import ROWS, build_runs
 from cuvo.experiments.summary import aggregate, markdown_table, relative_change
 
@@ -70,6 +70,25 @@ def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
     assert [r["name"] for r in only] == ["a"] and calls == ["a", "b", "b"]
 
 
+def test_merge_recorded_fills_missing_runs_in_grid_order_and_rejects_other_settings():
+    runs = [GridRun("a", "cfg.yaml", ("x=1", "seed=0"), {"seed": 0}), GridRun("b", "cfg.yaml", ("x=1", "seed=1"), {"seed": 1}),
+            GridRun("c", "cfg.yaml", ("x=1", "seed=2"), {"seed": 2})]
+    own = [{"name": "a", "labels": {"seed": 0}, "overrides": ["x=1", "seed=0"], "val": {"loss": 1.0}}]
+    recorded = [{"name": "b", "labels": {"seed": 1}, "overrides": ["seed=1", "x=1"], "val": {"loss": 2.0}},
+                {"name": "a", "labels": {"seed": 0}, "overrides": ["x=1", "seed=0"], "val": {"loss": 9.0}},
+                {"name": "b", "labels": {"seed": 1}, "overrides": ["x=1", "seed=1"], "val": {"loss": 7.0}},
+                {"name": "z", "labels": {"seed": 5}, "overrides": [], "val": {"loss": 5.0}}]
+    said = []
+    merged = merge_recorded(runs, own, recorded, log=said.append)
+    # the run's own record wins, then the first recorded one; runs not in the grid and runs without any
+    # record are left out
+    assert [(r["name"], r["val"]["loss"]) for r in merged] == [("a", 1.0), ("b", 2.0)]
+    assert said == ["b: taken from the recorded results"]
+    other = [{"name": "c", "labels": {"seed": 2}, "overrides": ["x=2", "seed=2"], "val": {"loss": 3.0}}]
+    with pytest.raises(ValueError, match="recorded run c was made with .*'x=2 seed=2'.*'x=1 seed=2'"):
+        merge_recorded(runs, own, other, log=said.append)
+
+
 def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):
     out = tmp_path / "grid"
     rc = main(["experiment", "stage1-augmentation", "--sizes", "32", "--rows", "none,hmirror", "--seeds", "0",
@@ -82,6 +101,24 @@ def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):
     assert [r["name"] for r in results["records"]] == ["none_32_s0", "hmirror_32_s0"]
     assert all(r["step"] == 2 and np.isfinite(r["val"]["loss"]) for r in results["records"])
     assert (out / "loss.png").stat().st_size > 10_000 and "±" in (out / "table.md").read_text()
+
+    # the same cells recorded elsewhere: tabulated with --merge, nothing trained, the numbers unchanged
+    merged_out = tmp_path / "merged"
+    args = ["experiment", "stage1-augmentation", "--sizes", "32", "--rows", "none,hmirror", "--seeds", "0",
+            "--steps", "2", "--out", str(merged_out), "--set", "data.val.pairs=16", "--set", "validation.ate=false",
+            "--set", "trainer.batch_size=4", "--report-only"]
+    assert main([*args, "--merge", str(out / "results.json")]) == 0
+    assert "hmirror_32_s0: taken from the recorded results" in capsys.readouterr().out
+    merged = json.loads((merged_out / "results.json").read_text())
+    assert merged["records"] == results["records"]
+    assert not (merged_out / "none_32_s0").exists()
+    # another setting (here: other steps) is refused, in one line
+    assert main([*args, "--steps", "3", "--merge", str(out / "results.json")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "recorded run none_32_s0 was made with" in err[0]
+    assert main([*args, "--merge", str(tmp_path / "missing.json")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.json: cannot read it as JSON" in err[0]
 
 
 def test_stage1_augmentation_command_bad_row(tmp_path, capsys):

@@ -253,3 +253,23 @@ def test_stage2_pose_init_from_stage1_checkpoint_and_tartanvo_file(tmp_path):
     assert all(torch.equal(v, trained[k]) for k, v in baseline.state_dict().items())
     with pytest.raises(UserError, match="not found"):
         load_pose_init(baseline, str(tmp_path / "missing.pkl"))
+
+
+def test_fit_leaves_the_callers_torch_settings_as_they_were(tmp_path):
+    """`trainer.threads` and `trainer.deterministic` hold during the run only: a grid of runs, a notebook or
+    this test suite keeps its own thread count afterwards."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    try:
+        seen = []
+
+        class Watching(TinyTask):
+            def build_model(self):
+                seen.append((torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()))
+                return super().build_model()
+
+        tiny_train(_cfg(f"output_dir={tmp_path}", "trainer.deterministic=true"), task_cls=Watching)
+        assert seen and seen[0] == (1, True)  # the config's settings during the run
+        assert torch.get_num_threads() == 3 and not torch.are_deterministic_algorithms_enabled()
+    finally:
+        torch.set_num_threads(before)

@@ -127,6 +127,10 @@ def _add_grid_arguments(p, seeds: list[int], out: str) -> None:
     p.add_argument("--revalidate", action="store_true",
                    help="recompute each finished run's held-out metrics from its final checkpoint with the current "
                         "metric code (e.g. metrics added after it was trained); cached in <run>/revalidated.json")
+    p.add_argument("--merge", action="append", default=[], metavar="RESULTS_JSON",
+                   help="also tabulate the runs recorded in this results.json (e.g. cells trained on another "
+                        "machine) that have no finished run in --out; they must have this grid's overrides "
+                        "(repeatable)")
 
 
 def _writable(out: str) -> Path:
@@ -140,6 +144,27 @@ METRICS = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direc
            "trans_flipped_fraction": "held-out pairs with the translation pointing backwards (share)",
            "seq_trans_flipped_fraction": "held-out sequence steps with the translation pointing backwards (share)"}
 """Validation metrics tabulated by the training grids (keys of `summary.json` "val")."""
+
+
+def _with_recorded(paths: list[str], runs, records) -> list[dict]:
+    """`records` completed with those recorded in the `--merge` files (`grid.merge_recorded`)."""
+    from cuvo.experiments.grid import merge_recorded
+
+    if not paths:
+        return records
+    recorded = []
+    for path in paths:
+        try:
+            content = json.loads(Path(path).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UserError(f"--merge {path}: cannot read it as JSON ({exc})") from None
+        if not isinstance(content, dict) or not isinstance(content.get("records"), list):
+            raise UserError(f"--merge {path}: not a grid's results.json (no 'records' list)")
+        recorded += content["records"]
+    try:
+        return merge_recorded(runs, records, recorded, log=lambda m: print(m, flush=True))
+    except ValueError as exc:
+        raise UserError(f"--merge: {exc}") from None
 
 
 def _rows(text: str) -> list[str]:
@@ -181,6 +206,7 @@ def run_stage1_augmentation(args) -> int:
     out = _writable(args.out)
     records = run_grid(runs, out, log=lambda m: print(m, flush=True), train_missing=not args.report_only,
                        revalidate=args.revalidate)
+    records = _with_recorded(args.merge, runs, records)
     _report_grid(args, out, records, rows, args.sizes, PAPER_LABELS, "stage 1 (reduced) vs training pairs", True)
     return 0
 
@@ -223,6 +249,7 @@ def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = Non
     out = _writable(args.out)
     records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
                        train_missing=not args.report_only, revalidate=args.revalidate)
+    records = _with_recorded(args.merge, runs, records)
     if sizes is None:
         _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
                      columns={0: "mean ± std over seeds (n), change against the first row"})

@@ -107,3 +107,32 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
                         "val": val, "train": summary.get("train", {}), "seconds": seconds,
                         "step": summary.get("step")})
     return records
+
+
+def merge_recorded(runs: Sequence[GridRun], records: Sequence[dict], recorded: Sequence[dict],
+                   log: Callable[[str], None] = print) -> list[dict]:
+    """`records` (of `run_grid`) completed with `recorded` ones — the records of earlier `results.json`
+    files, e.g. cells trained on other machines — for the grid's runs that have no record yet; returns them
+    in the order of `runs`. A run's own record wins over a recorded one; among recorded ones the first wins.
+
+    A recorded run must be this grid's run: the same labels and the same overrides (in any order), else
+    ValueError naming it, so results of another config or setting are not mixed in."""
+    own = {r["name"]: r for r in records}
+    by_name: dict[str, dict] = {}
+    for r in recorded:
+        by_name.setdefault(r.get("name"), r)
+    merged = []
+    for run in runs:
+        if run.name in own:
+            merged.append(own[run.name])
+            continue
+        record = by_name.get(run.name)
+        if record is None:
+            continue
+        if record.get("labels") != dict(run.labels) or sorted(record.get("overrides", [])) != sorted(run.overrides):
+            raise ValueError(f"recorded run {run.name} was made with labels {record.get('labels')} and overrides "
+                             f"{' '.join(record.get('overrides', []))!r}, this grid runs {dict(run.labels)} with "
+                             f"{' '.join(run.overrides)!r}")
+        log(f"{run.name}: taken from the recorded results")
+        merged.append(record)
+    return merged

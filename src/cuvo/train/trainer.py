@@ -152,7 +152,18 @@ class Trainer:
     # ------------------------------------------------------------------------------------------- the run
 
     def fit(self) -> RunResult:
-        """Train until `trainer.epochs` / `trainer.max_steps` or a signal; returns the `RunResult`."""
+        """Train until `trainer.epochs` / `trainer.max_steps` or a signal; returns the `RunResult`. The torch
+        settings the config asks for (`trainer.threads`, `trainer.deterministic`) hold during the run only."""
+        threads = torch.get_num_threads()
+        deterministic = (torch.are_deterministic_algorithms_enabled(),
+                         torch.is_deterministic_algorithms_warn_only_enabled())
+        try:
+            return self._fit()
+        finally:  # a caller's process (a grid of runs, a notebook, the test suite) keeps its own settings
+            torch.set_num_threads(threads)
+            torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])
+
+    def _fit(self) -> RunResult:
         cfg, info = self.cfg, self.info
         if cfg.trainer.threads:
             torch.set_num_threads(cfg.trainer.threads)
