@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cuvo.cli.main import main
-from cuvo.experiments.grid import GridRun, merge_recorded, run_grid
+from cuvo.experiments.grid import GridRun, RecordMismatch, run_grid
 from cuvo.experiments.stage1_augmentation import ROWS, build_runs
 from cuvo.experiments.summary import aggregate, markdown_table, relative_change
 
@@ -70,23 +70,30 @@ def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
     assert [r["name"] for r in only] == ["a"] and calls == ["a", "b", "b"]
 
 
-def test_merge_recorded_fills_missing_runs_in_grid_order_and_rejects_other_settings():
+def test_run_grid_takes_recorded_runs_instead_of_training_them_and_rejects_other_settings(tmp_path):
+    trained = []
+
+    def fake_train(config, overrides, run_dir):
+        trained.append(run_dir.name)
+        run_dir.mkdir(parents=True)
+        (run_dir / "summary.json").write_text(json.dumps({"stopped": "max_steps", "step": 3, "val": {"loss": 0.5}}))
+
     runs = [GridRun("a", "cfg.yaml", ("x=1", "seed=0"), {"seed": 0}), GridRun("b", "cfg.yaml", ("x=1", "seed=1"), {"seed": 1}),
             GridRun("c", "cfg.yaml", ("x=1", "seed=2"), {"seed": 2})]
-    own = [{"name": "a", "labels": {"seed": 0}, "overrides": ["x=1", "seed=0"], "val": {"loss": 1.0}}]
+    fake_train("cfg.yaml", [], tmp_path / "a")  # a finished here
     recorded = [{"name": "b", "labels": {"seed": 1}, "overrides": ["seed=1", "x=1"], "val": {"loss": 2.0}},
                 {"name": "a", "labels": {"seed": 0}, "overrides": ["x=1", "seed=0"], "val": {"loss": 9.0}},
                 {"name": "b", "labels": {"seed": 1}, "overrides": ["x=1", "seed=1"], "val": {"loss": 7.0}},
                 {"name": "z", "labels": {"seed": 5}, "overrides": [], "val": {"loss": 5.0}}]
     said = []
-    merged = merge_recorded(runs, own, recorded, log=said.append)
-    # the run's own record wins, then the first recorded one; runs not in the grid and runs without any
-    # record are left out
-    assert [(r["name"], r["val"]["loss"]) for r in merged] == [("a", 1.0), ("b", 2.0)]
-    assert said == ["b: taken from the recorded results"]
-    other = [{"name": "c", "labels": {"seed": 2}, "overrides": ["x=2", "seed=2"], "val": {"loss": 3.0}}]
-    with pytest.raises(ValueError, match="recorded run c was made with .*'x=2 seed=2'.*'x=1 seed=2'"):
-        merge_recorded(runs, own, other, log=said.append)
+    records = run_grid(runs, tmp_path, train=fake_train, log=said.append, recorded=recorded)
+    # the finished folder wins over a record, then the first record; c (recorded nowhere) is trained; z is
+    # not this grid's and is left out
+    assert [(r["name"], r["val"]["loss"]) for r in records] == [("a", 0.5), ("b", 2.0), ("c", 0.5)]
+    assert trained == ["a", "c"] and "[2/3] b: recorded in a merged results file, taken from it" in said
+    other = [{"name": "b", "labels": {"seed": 1}, "overrides": ["x=2", "seed=1"], "val": {"loss": 3.0}}]
+    with pytest.raises(RecordMismatch, match="recorded run b was made with .*'x=2 seed=1'.*'x=1 seed=1'"):
+        run_grid(runs, tmp_path, train=fake_train, log=said.append, recorded=other)
 
 
 def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):
@@ -108,7 +115,7 @@ def test_stage1_augmentation_command_tiny_grid(tmp_path, capsys):
             "--steps", "2", "--out", str(merged_out), "--set", "data.val.pairs=16", "--set", "validation.ate=false",
             "--set", "trainer.batch_size=4", "--report-only"]
     assert main([*args, "--merge", str(out / "results.json")]) == 0
-    assert "hmirror_32_s0: taken from the recorded results" in capsys.readouterr().out
+    assert "hmirror_32_s0: recorded in a merged results file, taken from it" in capsys.readouterr().out
     merged = json.loads((merged_out / "results.json").read_text())
     assert merged["records"] == results["records"]
     assert not (merged_out / "none_32_s0").exists()

@@ -146,14 +146,12 @@ METRICS = {"loss": "held-out test loss", "trans_dir_err_deg": "translation direc
 """Validation metrics tabulated by the training grids (keys of `summary.json` "val")."""
 
 
-def _with_recorded(paths: list[str], runs, records) -> list[dict]:
-    """`records` completed with those recorded in the `--merge` files (`grid.merge_recorded`)."""
-    from cuvo.experiments.grid import merge_recorded
+def _grid(runs, out: Path, args, train=None) -> list[dict]:
+    """`run_grid` of `runs` in `out` as the options say (--report-only, --revalidate, --merge)."""
+    from cuvo.experiments.grid import RecordMismatch, run_grid
 
-    if not paths:
-        return records
     recorded = []
-    for path in paths:
+    for path in args.merge:
         try:
             content = json.loads(Path(path).read_text())
         except (OSError, json.JSONDecodeError) as exc:
@@ -162,8 +160,9 @@ def _with_recorded(paths: list[str], runs, records) -> list[dict]:
             raise UserError(f"--merge {path}: not a grid's results.json (no 'records' list)")
         recorded += content["records"]
     try:
-        return merge_recorded(runs, records, recorded, log=lambda m: print(m, flush=True))
-    except ValueError as exc:
+        return run_grid(runs, out, train=train, log=lambda m: print(m, flush=True), train_missing=not args.report_only,
+                        revalidate=args.revalidate, recorded=recorded)
+    except RecordMismatch as exc:
         raise UserError(f"--merge: {exc}") from None
 
 
@@ -193,7 +192,6 @@ def _report_grid(args, out: Path, records, rows, sizes, labels, title: str, plot
 
 
 def run_stage1_augmentation(args) -> int:
-    from cuvo.experiments.grid import run_grid
     from cuvo.experiments.stage1_augmentation import PAPER_LABELS, build_runs
 
     if not Path(args.config).is_file():
@@ -204,9 +202,7 @@ def run_stage1_augmentation(args) -> int:
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
-    records = run_grid(runs, out, log=lambda m: print(m, flush=True), train_missing=not args.report_only,
-                       revalidate=args.revalidate)
-    records = _with_recorded(args.merge, runs, records)
+    records = _grid(runs, out, args)
     _report_grid(args, out, records, rows, args.sizes, PAPER_LABELS, "stage 1 (reduced) vs training pairs", True)
     return 0
 
@@ -232,7 +228,6 @@ def run_stage2_augmentation(args) -> int:
 def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = None) -> int:
     """A stage-2 grid of `experiment` (a module with `build_runs` and `PAPER_LABELS`) from one stage-1 run;
     with `sizes`, one column per training-set size (and plots), else one column over seeds."""
-    from cuvo.experiments.grid import run_grid
     from cuvo.train.stage2 import train
 
     PAPER_LABELS, build_runs = experiment.PAPER_LABELS, experiment.build_runs
@@ -247,9 +242,7 @@ def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = Non
     except ValueError as exc:
         raise UserError(f"--rows: {exc}") from None
     out = _writable(args.out)
-    records = run_grid(runs, out, train=train, log=lambda m: print(m, flush=True),
-                       train_missing=not args.report_only, revalidate=args.revalidate)
-    records = _with_recorded(args.merge, runs, records)
+    records = _grid(runs, out, args, train=train)
     if sizes is None:
         _report_grid(args, out, records, rows, [0], PAPER_LABELS, title, False,
                      columns={0: "mean ± std over seeds (n), change against the first row"})

@@ -14,6 +14,10 @@ FINISHED = ("max_steps", "completed")
 """`summary.json` "stopped" values of a run that ran to its end."""
 
 
+class RecordMismatch(ValueError):
+    """A recorded run (`run_grid(recorded=...)`) that is not the grid's run of that name."""
+
+
 @dataclass(frozen=True)
 class GridRun:
     """One training run of a grid."""
@@ -66,12 +70,18 @@ def read_finished(run_dir: Path) -> dict | None:
 
 
 def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | None = None,
-             log: Callable[[str], None] = print, train_missing: bool = True, revalidate: bool = False) -> list[dict]:
+             log: Callable[[str], None] = print, train_missing: bool = True, revalidate: bool = False,
+             recorded: Sequence[dict] = ()) -> list[dict]:
     """Train every run not finished yet (`train_missing=False`: leave them out); returns one record per
     finished run: its labels, overrides, the final validation metrics ("val"), the final training metrics
     ("train") and the wall time of the training ("seconds", None for a run read back). With `revalidate`,
     "val" is recomputed from each run's final checkpoint with the current metric code
-    (`cuvo.train.revalidate.revalidate_run`, cached in the run folder)."""
+    (`cuvo.train.revalidate.revalidate_run`, cached in the run folder).
+
+    `recorded`: records of earlier `results.json` files (e.g. cells trained on other machines). A run with no
+    finished folder but a recorded record is taken from it, not trained (a finished folder wins; among
+    recorded records the first). It must be this grid's run — the same labels and overrides, in any order —
+    else `RecordMismatch` naming it, so that results of another setting are not mixed in."""
     if train is None:
         from cuvo.train.stage1 import train
     names = [r.name for r in runs]
@@ -79,11 +89,18 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
         raise ValueError("grid run names must be unique")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    by_name: dict[str, dict] = {}
+    for record in recorded:
+        by_name.setdefault(record.get("name"), record)
     records = []
     for k, run in enumerate(runs):
         run_dir = out_dir / run.name
         summary = read_finished(run_dir)
         seconds = None
+        if summary is None and run.name in by_name:
+            records.append(_checked_recorded(run, by_name[run.name]))
+            log(f"[{k + 1}/{len(runs)}] {run.name}: recorded in a merged results file, taken from it")
+            continue
         if summary is None and not train_missing:
             log(f"[{k + 1}/{len(runs)}] {run.name}: not run (left out)")
             continue
@@ -109,30 +126,11 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
     return records
 
 
-def merge_recorded(runs: Sequence[GridRun], records: Sequence[dict], recorded: Sequence[dict],
-                   log: Callable[[str], None] = print) -> list[dict]:
-    """`records` (of `run_grid`) completed with `recorded` ones — the records of earlier `results.json`
-    files, e.g. cells trained on other machines — for the grid's runs that have no record yet; returns them
-    in the order of `runs`. A run's own record wins over a recorded one; among recorded ones the first wins.
 
-    A recorded run must be this grid's run: the same labels and the same overrides (in any order), else
-    ValueError naming it, so results of another config or setting are not mixed in."""
-    own = {r["name"]: r for r in records}
-    by_name: dict[str, dict] = {}
-    for r in recorded:
-        by_name.setdefault(r.get("name"), r)
-    merged = []
-    for run in runs:
-        if run.name in own:
-            merged.append(own[run.name])
-            continue
-        record = by_name.get(run.name)
-        if record is None:
-            continue
-        if record.get("labels") != dict(run.labels) or sorted(record.get("overrides", [])) != sorted(run.overrides):
-            raise ValueError(f"recorded run {run.name} was made with labels {record.get('labels')} and overrides "
-                             f"{' '.join(record.get('overrides', []))!r}, this grid runs {dict(run.labels)} with "
-                             f"{' '.join(run.overrides)!r}")
-        log(f"{run.name}: taken from the recorded results")
-        merged.append(record)
-    return merged
+def _checked_recorded(run: GridRun, record: dict) -> dict:
+    """`record` if it is `run`'s (same labels, same overrides in any order), else `RecordMismatch`."""
+    overrides = record.get("overrides", [])
+    if record.get("labels") != dict(run.labels) or sorted(overrides) != sorted(run.overrides):
+        raise RecordMismatch(f"recorded run {run.name} was made with labels {record.get('labels')} and overrides "
+                         f"{' '.join(overrides)!r}, this grid runs {dict(run.labels)} with {' '.join(run.overrides)!r}")
+    return record
