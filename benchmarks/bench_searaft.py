@@ -18,7 +18,8 @@ Reported:
   pair's refinement) and time per produced flow over `--seq-frames` frames, each against the pairwise time;
   and the median over all pushes of each push against a pairwise call of the same pair timed just before
   it (`sequence_vs_adjacent_pairwise`: on a shared machine, whose speed drifts, the steadier figure);
-- with `--breakdown`: each encoder timed alone against its FLOPs, and the rest of the pair by difference;
+- with `--breakdown`: the feature encoder, the context encoder and the rest timed inside the same pairwise
+  calls, each against its FLOPs;
 - with `--compare-direct`: each repeat's pair also timed with the 3x3 convolutions on oneDNN's direct kernel
   instead of Winograd's algorithm (`cuvo.models.flow.winograd`), the baseline in the same minutes;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
@@ -70,8 +71,8 @@ def parse_args(argv=None):
                         help="all: every iteration upsampled (the official outputs); final: only the last "
                              "(`intermediate=False`, what CUVO and the runner use)")
     parser.add_argument("--breakdown", action="store_true",
-                        help="also time the feature and context encoders alone: their share of a pair and their "
-                             "fraction of the peak, the rest (correlation, refinement, heads) by difference")
+                        help="also time the feature encoder, the context encoder and the rest (correlation, "
+                             "refinement, heads) inside pairwise calls: their share of a pair and fraction of the peak")
     parser.add_argument("--compare-direct", action="store_true",
                         help="also time each repeat's pair with every 3x3 convolution on oneDNN's direct kernel "
                              "(`cuvo.models.flow.winograd.direct_convolutions`), interleaved: the baseline of "
@@ -119,24 +120,48 @@ def time_sequence(model, frames, iters, device, clock, intermediate=True) -> dic
             "push_vs_adjacent_pair": ratios}
 
 
-def time_breakdown(model, image1, image2, per_module, flops, pair_time, peak, repeats, device, clock) -> dict:
-    """Each encoder timed alone (best of `repeats`) with its official FLOPs; "rest" = the pair's best time minus
-    two feature-encoder passes and one context-encoder pass (correlation, refinement, heads, upsampling, image
-    preparation), with the remaining FLOPs. Fractions against `peak` (GFLOP/s)."""
-    padder = model.padder_for(image1.shape[-2:])
-    prepared1, prepared2 = model.prepare_image(image1, padder), model.prepare_image(image2, padder)
-    both = torch.cat([prepared1, prepared2], dim=1)
+def time_breakdown(model, image1, image2, per_module, flops, peak, repeats, device, clock, iters,
+                   intermediate) -> dict:
+    """The parts of `repeats` pairwise calls `model(image1, image2)`, timed inside each call (forward hooks on
+    `fnet` and `cnet`): the two feature-encoder passes, the context-encoder pass and the rest (image
+    preparation, `init_conv`, correlation, refinement, heads, upsampling), each with its official FLOPs, from
+    the fastest call. Parts of one call always add up to it, however the machine's speed drifts between calls
+    (encoders timed alone, minutes after the pairs, once gave a "rest" of 193 % of the peak)."""
+    spans: dict[str, list[float]] = {"fnet": [], "cnet": []}
+    started: dict[str, float] = {}
+
+    def enter(name):
+        def hook(module, args):
+            synchronize(device)
+            started[name] = clock()
+        return hook
+
+    def leave(name):
+        def hook(module, args, output):
+            synchronize(device)
+            spans[name].append(clock() - started[name])
+        return hook
+
+    handles = [getattr(model, name).register_forward_pre_hook(enter(name)) for name in spans]
+    handles += [getattr(model, name).register_forward_hook(leave(name)) for name in spans]
+    calls = []
+    try:
+        for _ in range(repeats):
+            for values in spans.values():
+                values.clear()
+            total = timed(lambda: model(image1, image2, iters=iters, intermediate=intermediate), device, clock)
+            calls.append((total, sum(spans["fnet"]), sum(spans["cnet"]), len(spans["fnet"])))
+    finally:
+        for handle in handles:
+            handle.remove()
+    total, fnet_seconds, cnet_seconds, fnet_passes = min(calls)
     parts = {
-        "feature_encoder": (min(timed(lambda: model.fnet(prepared1), device, clock) for _ in range(repeats)),
-                            per_module["fnet"] / 2, 2),
-        "context_encoder": (min(timed(lambda: model.cnet(both), device, clock) for _ in range(repeats)),
-                            per_module["cnet"], 1),
+        "feature_encoder": (fnet_seconds / fnet_passes, per_module["fnet"] / fnet_passes, fnet_passes),
+        "context_encoder": (cnet_seconds, per_module["cnet"], 1),
+        "rest": (total - fnet_seconds - cnet_seconds, flops - per_module["fnet"] - per_module["cnet"], 1),
     }
-    rest_seconds = pair_time - sum(seconds * count for seconds, _, count in parts.values())
-    rest_flops = flops - sum(part_flops * count for _, part_flops, count in parts.values())
-    parts["rest"] = (rest_seconds, rest_flops, 1)
     return {name: {"seconds": seconds, "passes_per_pair": count, "gflops": part_flops / 1e9,
-                   "share_of_pair": seconds * count / pair_time,
+                   "share_of_pair": seconds * count / total, "pair_seconds": total,
                    "fraction_of_peak": part_flops / seconds / 1e9 / peak if seconds > 0 else float("nan")}
             for name, (seconds, part_flops, count) in parts.items()}
 
@@ -279,8 +304,8 @@ def main(argv=None) -> dict:
 
         if args.breakdown:
             with autocast():
-                results["breakdown"] = time_breakdown(model, image1, image2, per_module, flops, pair_time, peak,
-                                                      args.repeats, device, clock)
+                results["breakdown"] = time_breakdown(model, image1, image2, per_module, flops, peak, args.repeats,
+                                                      device, clock, args.iters, intermediate)
 
         if device.type == "cuda":
             results["cuda"] = {}
