@@ -43,6 +43,10 @@ def test_aggregate_mean_std_and_table():
     table = markdown_table(stats, ["none", "hmirror"], [500, 4000], {"hmirror": "H-mirror"}, digits=2)
     assert "| H-mirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
     assert "| none | 2.00 ± 1.41 (2) | not run |" in table
+    # a cell with runs whose records lack the metric (the NaN run at 4000 pairs) is told apart from one not run
+    ran = {("none", 500), ("hmirror", 500), ("none", 4000)}
+    table = markdown_table(stats, ["none", "hmirror"], [500, 4000], digits=2, ran=ran)
+    assert "| none | 2.00 ± 1.41 (2) | not measured |" in table and "| hmirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
 
 
 def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):

@@ -175,12 +175,18 @@ def _report_grid(args, out: Path, records, rows, sizes, labels, title: str, plot
     from cuvo.experiments.summary import aggregate, markdown_table, plot_metric
 
     tables = []
+    ran = {(r["labels"].get("row"), r["labels"].get("pairs")) for r in records}
     for metric, what in METRICS.items():
         stats = aggregate(records, metric)
         if not stats:
             continue
-        tables.append(f"### {what}\n\n" + markdown_table(stats, rows, sizes, labels,
-                                                          reference=rows[0] if rows else None, columns=columns))
+        measured = sum(s["n"] for s in stats.values())
+        note = "" if measured == len(records) else (
+            f"measured in {measured} of the {len(records)} runs (the other records lack it, or hold no finite "
+            f"value; `--revalidate` recomputes the metrics of runs whose folders are kept)\n\n")
+        tables.append(f"### {what}\n\n" + note + markdown_table(stats, rows, sizes, labels,
+                                                                 reference=rows[0] if rows else None,
+                                                                 columns=columns, ran=ran))
         if plots:
             plot_metric(out / f"{metric}.png", stats, rows, sizes, what, labels, title=f"{title}: {what}")
     (out / "table.md").write_text("\n\n".join(tables) + "\n")

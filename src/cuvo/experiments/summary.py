@@ -38,9 +38,12 @@ def relative_change(stats: dict, row: str, reference: str = "none") -> dict:
 
 
 def markdown_table(stats: dict, rows: Sequence[str], sizes: Sequence[int], labels: dict | None = None,
-                   digits: int = 4, reference: str | None = "none", columns: dict | None = None) -> str:
+                   digits: int = 4, reference: str | None = "none", columns: dict | None = None,
+                   ran: set | None = None) -> str:
     """Rows = strategies, columns = training pairs (headers `columns[size]`, default "N pairs"), cells
-    `mean ± std (n)` and, with `reference`, the change of the mean against that row in the same column."""
+    `mean ± std (n)` and, with `reference`, the change of the mean against that row in the same column.
+    A cell without stats reads "not run", or "not measured" when it is in `ran` (the (row, pairs) cells that
+    have runs: their records lack this metric)."""
     labels = labels or {}
     columns = columns or {}
     head = "| strategy | " + " | ".join(columns.get(s, f"{int(s):,} pairs") for s in sizes) + " |"
@@ -50,7 +53,7 @@ def markdown_table(stats: dict, rows: Sequence[str], sizes: Sequence[int], label
         for pairs in sizes:
             s = stats.get((row, pairs))
             if s is None:
-                cells.append("not run")
+                cells.append("not measured" if ran and (row, pairs) in ran else "not run")
                 continue
             cell = f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f} ({s['n']})"
             ref = stats.get((reference, pairs)) if reference else None
