@@ -49,14 +49,19 @@ def test_aggregate_mean_std_and_table():
     assert "| none | 2.00 ± 1.41 (2) | not measured |" in table and "| hmirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
 
 
-def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
-    calls = []
-
+def _recording_train(calls: list):
+    """A stand-in for `train`: notes the run's name, writes a finished summary with val loss 0.5 (and fails,
+    as `mkdir` does, if the run folder exists)."""
     def fake_train(config, overrides, run_dir):
         calls.append(run_dir.name)
         run_dir.mkdir(parents=True)
         (run_dir / "summary.json").write_text(json.dumps({"stopped": "max_steps", "step": 3, "val": {"loss": 0.5}}))
+    return fake_train
 
+
+def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
+    calls = []
+    fake_train = _recording_train(calls)
     runs = [GridRun("a", "cfg.yaml", ("x=1",), {"row": "none"}), GridRun("b", "cfg.yaml", (), {"row": "hmirror"})]
     first = run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
     second = run_grid(runs, tmp_path, train=fake_train, log=lambda m: None)
@@ -76,12 +81,7 @@ def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
 
 def test_run_grid_takes_recorded_runs_instead_of_training_them_and_rejects_other_settings(tmp_path):
     trained = []
-
-    def fake_train(config, overrides, run_dir):
-        trained.append(run_dir.name)
-        run_dir.mkdir(parents=True)
-        (run_dir / "summary.json").write_text(json.dumps({"stopped": "max_steps", "step": 3, "val": {"loss": 0.5}}))
-
+    fake_train = _recording_train(trained)
     runs = [GridRun("a", "cfg.yaml", ("x=1", "seed=0"), {"seed": 0}), GridRun("b", "cfg.yaml", ("x=1", "seed=1"), {"seed": 1}),
             GridRun("c", "cfg.yaml", ("x=1", "seed=2"), {"seed": 2})]
     fake_train("cfg.yaml", [], tmp_path / "a")  # a finished here
