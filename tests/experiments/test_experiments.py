@@ -46,7 +46,8 @@ def test_aggregate_mean_std_and_table():
     # a cell with runs whose records lack the metric (the NaN run at 4000 pairs) is told apart from one not run
     ran = {("none", 500), ("hmirror", 500), ("none", 4000)}
     table = markdown_table(stats, ["none", "hmirror"], [500, 4000], digits=2, ran=ran)
-    assert "| none | 2.00 ± 1.41 (2) | not measured |" in table and "| hmirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
+    assert "| none | 2.00 ± 1.41 (2) | not measured |" in table
+    assert "| hmirror | 1.50 ± 0.00 (2), -25 % | not run |" in table
 
 
 def _recording_train(calls: list):
@@ -82,8 +83,7 @@ def test_run_grid_trains_once_and_reads_finished_runs_back(tmp_path):
 def test_run_grid_takes_recorded_runs_instead_of_training_them_and_rejects_other_settings(tmp_path):
     trained = []
     fake_train = _recording_train(trained)
-    runs = [GridRun("a", "cfg.yaml", ("x=1", "seed=0"), {"seed": 0}), GridRun("b", "cfg.yaml", ("x=1", "seed=1"), {"seed": 1}),
-            GridRun("c", "cfg.yaml", ("x=1", "seed=2"), {"seed": 2})]
+    runs = [GridRun(name, "cfg.yaml", ("x=1", f"seed={seed}"), {"seed": seed}) for seed, name in enumerate("abc")]
     fake_train("cfg.yaml", [], tmp_path / "a")  # a finished here
     recorded = [{"name": "b", "labels": {"seed": 1}, "overrides": ["seed=1", "x=1"], "val": {"loss": 2.0}},
                 {"name": "a", "labels": {"seed": 0}, "overrides": ["x=1", "seed=0"], "val": {"loss": 9.0}},

@@ -129,8 +129,8 @@ def _add_grid_arguments(p, seeds: list[int], out: str) -> None:
                         "metric code (e.g. metrics added after it was trained); cached in <run>/revalidated.json")
     p.add_argument("--merge", action="append", default=[], metavar="RESULTS_JSON",
                    help="also tabulate the runs recorded in this results.json (e.g. cells trained on another "
-                        "machine) that have no finished run in --out; they must have this grid's overrides "
-                        "(repeatable)")
+                        "machine) that have no finished run in --out, with their metrics as recorded (not "
+                        "revalidated); they must have this grid's overrides (repeatable)")
 
 
 def _writable(out: str) -> Path:

@@ -126,11 +126,11 @@ def run_grid(runs: Sequence[GridRun], out_dir: str | Path, train: Callable | Non
     return records
 
 
-
 def _checked_recorded(run: GridRun, record: dict) -> dict:
     """`record` if it is `run`'s (same labels, same overrides in any order), else `RecordMismatch`."""
     overrides = record.get("overrides", [])
     if record.get("labels") != dict(run.labels) or sorted(overrides) != sorted(run.overrides):
         raise RecordMismatch(f"recorded run {run.name} was made with labels {record.get('labels')} and overrides "
-                         f"{' '.join(overrides)!r}, this grid runs {dict(run.labels)} with {' '.join(run.overrides)!r}")
+                             f"{' '.join(overrides)!r}, this grid runs {dict(run.labels)} with "
+                             f"{' '.join(run.overrides)!r}")
     return record

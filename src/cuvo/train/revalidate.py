@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import torch
-
 from cuvo.errors import UserError
 
 CACHE_NAME = "revalidated.json"
@@ -22,7 +20,7 @@ def revalidate_run(run_dir: str | Path, use_cache: bool = True) -> dict[str, flo
     from cuvo.train.distributed import DistInfo
     from cuvo.train.stage1 import Stage1Task
     from cuvo.train.stage2 import Stage2Task
-    from cuvo.train.trainer import Trainer
+    from cuvo.train.trainer import Trainer, torch_settings
 
     run_dir = Path(run_dir)
     config_path = run_dir / "config.yaml"
@@ -36,12 +34,7 @@ def revalidate_run(run_dir: str | Path, use_cache: bool = True) -> dict[str, flo
             return cached["val"]
     cfg = config_from_yaml_text(config_path.read_text(encoding="utf-8"), where=str(config_path))
     task = Stage1Task(cfg) if cfg.stage == 1 else Stage2Task(cfg)
-    threads = torch.get_num_threads()
-    if cfg.trainer.threads:
-        torch.set_num_threads(cfg.trainer.threads)
-    try:
+    with torch_settings(cfg):
         metrics = Trainer(cfg, task, run_dir=run_dir, dist_info=DistInfo()).validate_checkpoint(checkpoint)
-    finally:
-        torch.set_num_threads(threads)
     atomic_write_text(cache, json.dumps({"checkpoint": checkpoint.name, "val": metrics}, indent=2, default=str) + "\n")
     return metrics

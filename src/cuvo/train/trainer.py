@@ -27,7 +27,8 @@ from __future__ import annotations
 import json
 import sys
 import time
-from contextlib import nullcontext
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -89,6 +90,24 @@ class _Run:
     config_yaml: str
     position: TrainPosition
     bad_log: Path
+
+
+@contextmanager
+def torch_settings(cfg: TrainConfig) -> Iterator[None]:
+    """The config's `trainer.threads` and `trainer.deterministic` within the block; the caller's own settings
+    afterwards (a grid of runs, a notebook or the test suite keeps its thread count)."""
+    threads = torch.get_num_threads()
+    deterministic = (torch.are_deterministic_algorithms_enabled(),
+                     torch.is_deterministic_algorithms_warn_only_enabled())
+    if cfg.trainer.threads:
+        torch.set_num_threads(cfg.trainer.threads)
+    if cfg.trainer.deterministic:
+        torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])
 
 
 class Trainer:
@@ -154,21 +173,11 @@ class Trainer:
     def fit(self) -> RunResult:
         """Train until `trainer.epochs` / `trainer.max_steps` or a signal; returns the `RunResult`. The torch
         settings the config asks for (`trainer.threads`, `trainer.deterministic`) hold during the run only."""
-        threads = torch.get_num_threads()
-        deterministic = (torch.are_deterministic_algorithms_enabled(),
-                         torch.is_deterministic_algorithms_warn_only_enabled())
-        try:
+        with torch_settings(self.cfg):
             return self._fit()
-        finally:  # a caller's process (a grid of runs, a notebook, the test suite) keeps its own settings
-            torch.set_num_threads(threads)
-            torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])
 
     def _fit(self) -> RunResult:
         cfg, info = self.cfg, self.info
-        if cfg.trainer.threads:
-            torch.set_num_threads(cfg.trainer.threads)
-        if cfg.trainer.deterministic:
-            torch.use_deterministic_algorithms(True)
         resume_ckpt = self._resume_checkpoint()
         run = self._start(resume_ckpt)
         position = run.position
