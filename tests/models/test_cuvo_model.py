@@ -12,7 +12,7 @@ from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
 
 
-POSE_PARAMS = {"baseline": 15_135_142, "context": 15_210_559, "uncertainty": 19_156_800, "full": 19_232_217}
+POSE_PARAMS = {"baseline": 15_135_142, "context": 15_210_559, "uncertainty": 19_848_128, "full": 19_923_545}
 
 
 def image_pair(height, width, seed=0):
@@ -138,7 +138,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
 
 # -- the small configuration: 224x320 flow input (downscale 2), widths x 0.5 ---------------------------------
 
-SMALL_POSE_PARAMS = 4_934_909
+SMALL_POSE_PARAMS = 5_107_773
 
 
 def small_config(**overrides):

@@ -1,7 +1,7 @@
 """Parameter counts and FLOPs of the CUVO variants (the paper's Tables V–VI), without running real compute.
 
     from cuvo.models.summary import model_summary
-    model_summary("full")["pose_params"]     # 19,232,217
+    model_summary("full")["pose_params"]     # 19,923,545
     model_summary("full", image_size=(224, 320), width_multiplier=0.5)   # the small bundled-size model
 
 FLOPs come from `torch.utils.flop_counter.FlopCounterMode` on the `meta` device (shapes only, no weights or

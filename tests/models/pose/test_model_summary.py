@@ -30,14 +30,14 @@ def test_baseline_flops_by_hand():
 def test_every_variant_within_ten_percent_of_the_paper():
     rows = {v: model_summary(v) for v in ("baseline", "context", "uncertainty", "full")}
     full = rows["full"]
-    assert full["pose_params"] == 19_232_217
-    assert abs(full["pose_params"] - 19.92e6) / 19.92e6 < 0.10
+    assert full["pose_params"] == 19_923_545
+    assert abs(full["pose_params"] - 19.92e6) <= 0.005e6  # the paper rounds to 0.01 M
     assert full["flow_params"] == 8_883_460
     assert abs(full["total_params"] - 28.72e6) / 28.72e6 < 0.10
     assert abs(full["pose_macs"] - 1.59e9) / 1.59e9 < 0.10  # the paper's "FLOPs" are MACs
     assert abs(full["flow_macs"] - 144.42e9) / 144.42e9 < 0.10
     assert sum(full["pose_parts"].values()) == full["pose_params"]
-    assert full["pose_parts"]["decoder"] == 4_021_598
+    assert full["pose_parts"]["decoder"] == 4_712_926
     # the extra modules only add
     assert rows["baseline"]["pose_macs"] < rows["context"]["pose_macs"] < rows["full"]["pose_macs"]
     assert rows["baseline"]["pose_macs"] < rows["uncertainty"]["pose_macs"] < rows["full"]["pose_macs"]
@@ -50,7 +50,7 @@ def test_param_counts_script_prints_all_variants():
     assert result.returncode == 0, result.stderr
     for variant in ("baseline", "context", "uncertainty", "full", "paper full"):
         assert variant in result.stdout
-    assert "19.232M" in result.stdout and "15.135M" in result.stdout
+    assert "19.924M" in result.stdout and "15.135M" in result.stdout
 
 
 def test_flow_flops_are_the_final_only_forward_cuvo_runs():

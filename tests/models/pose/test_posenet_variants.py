@@ -160,8 +160,8 @@ def test_parameter_counts_against_the_paper():
     counts = {v: sum(p.numel() for p in PoseNet(PoseNetConfig.for_variant(v)).parameters())
               for v in ("baseline", "context", "uncertainty", "full")}
     assert counts["baseline"] == 15_135_142  # TartanVO's VOFlowRes
-    assert abs(counts["full"] - 19.92e6) / 19.92e6 < 0.10
-    assert counts["full"] == 19_232_217
+    assert abs(counts["full"] - 19.92e6) <= 0.005e6  # the paper rounds to 0.01 M
+    assert counts["full"] == 19_923_545
     assert counts["context"] - counts["baseline"] == counts["full"] - counts["uncertainty"] == 75_417
 
 

@@ -15,7 +15,7 @@ from cuvo.models.summary import config_summary, model_summary
 from cuvo.weights.safe_load import WeightsError
 
 H, W = 112, 160
-SMALL_POSE_PARAMS = 4_934_909  # full variant, width multiplier 0.5
+SMALL_POSE_PARAMS = 5_107_773  # full variant, width multiplier 0.5
 
 
 def small_config(variant="full", **overrides):
@@ -27,16 +27,16 @@ def test_defaults_are_tartanvo_widths():
     assert config.firstconv_channels == 32
     assert config.stage_channels == (64, 128, 128, 256, 256)
     assert config.stage_blocks == (3, 4, 6, 7, 3)
-    assert config.decoder_channels == (256, 256, 128, 64, 32)
+    assert config.decoder_channels == (288, 288, 128, 64, 32)
     assert config.is_tartanvo_layout
     assert PoseNetConfig.for_variant("full", width_multiplier=1.0) == PoseNetConfig()
     assert scaled_widths(1.0) == {"firstconv_channels": 32, "stage_channels": (64, 128, 128, 256, 256),
-                                  "decoder_channels": (256, 256, 128, 64, 32)}
+                                  "decoder_channels": (288, 288, 128, 64, 32)}
 
 
 def test_scaled_widths_and_overrides():
     assert scaled_widths(0.5) == {"firstconv_channels": 16, "stage_channels": (32, 64, 64, 128, 128),
-                                  "decoder_channels": (128, 128, 64, 32, 16)}
+                                  "decoder_channels": (144, 144, 64, 32, 16)}
     assert scaled_widths(0.25)["firstconv_channels"] == 8 and scaled_widths(0.1)["stage_channels"][0] == 8
     config = small_config(decoder_channels=(64, 64, 32, 16, 8))
     assert config.stage_channels == (32, 64, 64, 128, 128) and config.decoder_channels == (64, 64, 32, 16, 8)
@@ -188,9 +188,9 @@ def test_model_summary_options():
     assert small["pose_params"] == SMALL_POSE_PARAMS and small["pose_input"] == (112, 160)
     assert small["downscale"] == 2 and small["widths"]["stage_channels"] == (32, 64, 64, 128, 128)
     assert sum(small["pose_parts"].values()) == SMALL_POSE_PARAMS
-    assert small["pose_macs"] == 455_669_568
+    assert small["pose_macs"] == 465_899_328
     paper = model_summary("full", include_flow=False)
-    assert paper["downscale"] == 4 and paper["pose_params"] == 19_232_217
+    assert paper["downscale"] == 4 and paper["pose_params"] == 19_923_545
     # other sizes keep TartanVO's 1/4
     assert model_summary("baseline", image_size=(288, 544), include_flow=False)["pose_input"] == (72, 136)
     with pytest.raises(UserError, match="not both"):

@@ -19,8 +19,10 @@ from cuvo.models.pose.encoder import (
 VARIANTS = ("baseline", "context", "uncertainty", "full")
 """Table VI: Baseline (TartanVO pose network), +C (context attention), +U (uncertainty selection), full."""
 
-DEFAULT_DECODER_CHANNELS = (256, 256, 128, 64, 32)
-"""The decoder widths of the paper-size model (mirroring the encoder)."""
+DEFAULT_DECODER_CHANNELS = (288, 288, 128, 64, 32)
+"""The decoder widths of the paper-size model. The paper gives only the pose network's total (19.92 M, Table V);
+these widths give 19,923,545 parameters for the full variant. Checkpoints store their widths, so models trained
+with other widths (e.g. the earlier guess 256, 256, 128, 64, 32) still load."""
 
 SWITCHES = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True), "full": (True, True)}
 """Variant -> (use_context, use_uncertainty)."""
@@ -34,7 +36,7 @@ def scaled_widths(multiplier: float, divisor: int = 8) -> dict[str, object]:
     """TartanVO's encoder widths and the default decoder widths times `multiplier`, each rounded to a multiple
     of `divisor` (at least `divisor`): the `firstconv_channels`, `stage_channels` and `decoder_channels`
     fields of a `PoseNetConfig`. `scaled_widths(1.0)` gives the defaults; `scaled_widths(0.5)` gives
-    16, (32, 64, 64, 128, 128) and (128, 128, 64, 32, 16). Block counts are not changed."""
+    16, (32, 64, 64, 128, 128) and (144, 144, 64, 32, 16). Block counts are not changed."""
     if isinstance(multiplier, bool) or not isinstance(multiplier, (int, float)) or not multiplier > 0:
         raise UserError(f"width_multiplier must be a positive number, got {multiplier!r}")
     if isinstance(divisor, bool) or not isinstance(divisor, int) or divisor < 1:

@@ -6,9 +6,9 @@ next-shallower encoder stage's size, concatenates that stage's features (skip co
 resolution, concatenates the pose input itself (flow and K^c: the pixel's motion and ray) and maps to 6
 linear channels `[T_P (3), R_P (3)]` in the network encoding with one 3x3 conv.
 
-Sizing (the paper gives only the total, 19.92 M for the pose network): the level widths mirror the encoder,
-`(256, 256, 128, 64, 32)` at the `layer4, layer3, layer2, layer1, firstconv` resolutions, giving 4.02 M
-decoder parameters and 0.67 GMAC at 112x160 (see docs/pose_network.md).
+Sizing (the paper gives only the total, 19.92 M for the pose network): `(288, 288, 128, 64, 32)` at the
+`layer4, layer3, layer2, layer1, firstconv` resolutions, the widths that give the paper's total (19,923,545
+for the full variant; 4.71 M decoder parameters, 0.79 GMAC at 112x160; see docs/pose_network.md).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class UNetDecoder(nn.Module):
     """
 
     def __init__(self, encoder_channels: tuple[int, ...] = (32, 64, 128, 128, 256, 256),
-                 channels: tuple[int, ...] = (256, 256, 128, 64, 32), input_channels: int = 4,
+                 channels: tuple[int, ...] = (288, 288, 128, 64, 32), input_channels: int = 4,
                  out_channels: int = 6):
         super().__init__()
         if len(channels) != len(encoder_channels) - 1:
