@@ -3,6 +3,8 @@
     cuvo experiment stage1-augmentation --sizes 500,4000 --rows none,hmirror,analogy_loss --seeds 0,1
     cuvo experiment kitti-baselines --clip ../shared/data/kitti_odom_06_clip --weights CUVO=cuvo_synthetic
     cuvo experiment synthetic-baselines --seeds 5004,5005,5006,5007,5008 --style driving
+    cuvo experiment error-sources --clip ../shared/data/kitti_odom_06_clip --seeds 5004,5005,5006,5007,5008
+    cuvo experiment flow-epe --middlebury ../shared/data/middlebury_flow_other
     cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
     cuvo experiment training-stages --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
     cuvo experiment stage2-augmentation --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
@@ -44,7 +46,7 @@ def register(subparsers) -> None:
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
     sub = p.add_subparsers(dest="experiment",
                            metavar="{stage1-augmentation,stage2-modules,training-stages,stage2-augmentation,"
-                                   "kitti-baselines,synthetic-baselines}")
+                                   "kitti-baselines,synthetic-baselines,error-sources,flow-epe}")
 
     a = sub.add_parser("stage1-augmentation", help="Table VIII / Fig. 10 analogue: strategies x data sizes x seeds",
                        description="Stage-1 test loss and held-out ATE for each augmentation strategy at several "
@@ -94,6 +96,30 @@ def register(subparsers) -> None:
         q.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
                        help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
         q.add_argument("--device", default="cpu")
+
+    e = sub.add_parser("error-sources", help="the pose network on exact, DIS and its own flow (which half to improve)",
+                       description="One CUVO model's pose network on three flows: the renderer's exact flow "
+                                   "(rendered clips), OpenCV's DIS flow and the model's own SEA-RAFT flow, on "
+                                   "held-out renders and a real KITTI clip, next to the classical and "
+                                   "constant-velocity baselines.")
+    e.add_argument("--clip", action="append", default=None,
+                   help="a KITTI clip folder (image_0/, calib.txt, poses.txt); repeatable")
+    e.add_argument("--seeds", type=_int_list, default=[5004, 5005, 5006, 5007, 5008],
+                   help="rendered driving worlds (default 5004-5008, as synthetic-baselines)")
+    e.add_argument("--frames", type=positive_int, default=24, help="frames per rendered world (default 24)")
+    e.add_argument("--weights", default="cuvo_synthetic", help="the CUVO model (bundled name or checkpoint)")
+    e.add_argument("--dis-preset", default="ultrafast", choices=("ultrafast", "fast", "medium"))
+    e.add_argument("--out", default="runs/experiments/error_sources", help="output folder (default: %(default)s)")
+    e.set_defaults(func=run_error_sources)
+
+    f = sub.add_parser("flow-epe", help="the model's flow network on real flow ground truth (Middlebury), next to "
+                                        "zero flow and DIS",
+                       description="End-point error of a CUVO model's SEA-RAFT (at the frames' own size and at the "
+                                   "model's network size), zero flow and OpenCV's DIS on Middlebury scenes.")
+    f.add_argument("--middlebury", required=True, help="folder of scene folders (frame10.png, frame11.png, flow10.flo)")
+    f.add_argument("--weights", default="cuvo_synthetic", help="the CUVO model (bundled name or checkpoint)")
+    f.add_argument("--out", default="runs/experiments/flow_epe", help="output folder (default: %(default)s)")
+    f.set_defaults(func=run_flow_epe)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -321,4 +347,70 @@ def run_synthetic_baselines(args) -> int:
         "sequences": per_sequence, "mean": mean}, indent=2, default=str) + "\n")
     print(f"mean over {len(per_sequence)} sequences:\n{markdown_table(mean)}")
     print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
+    return 0
+
+
+def run_error_sources(args) -> int:
+    from cuvo.experiments import error_sources as es
+    from cuvo.experiments.baselines import evaluate_methods, load_clip, mean_table, run_methods
+    from cuvo.weights.bundled import load_cuvo
+
+    out = _writable(args.out)
+    model = load_cuvo(args.weights)
+    size = tuple(model.config.image_size)
+    sections, results = [], {}
+
+    def one(clip, prepared):
+        table = es.evaluate_clip(model, prepared, args.dis_preset)
+        baselines = evaluate_methods(run_methods(clip, {}), clip.gt)
+        results[clip.name] = {"frames": len(clip.frames), "path_length_m": clip.gt.length_m, "sources": table,
+                              "baselines": baselines}
+        print(f"{clip.name} ({len(clip.frames)} frames, {clip.gt.length_m:.1f} m):\n"
+              f"{es.markdown_rows(table, baselines)}", flush=True)
+        return table, baselines
+
+    rendered = []
+    for seed in args.seeds:
+        clip, prepared = es.render_prepared(seed, size, frames=args.frames)
+        rendered.append(one(clip, prepared))
+    if rendered:
+        mean = es.mean_over_clips([t for t, _ in rendered])
+        mean_baselines = mean_table([b for _, b in rendered])
+        results["rendered_mean"] = {"seeds": args.seeds, "sources": mean, "baselines": mean_baselines}
+        sections.append(f"### Held-out rendered driving worlds {', '.join(map(str, args.seeds))} (mean)\n\n"
+                        + es.markdown_rows(mean, mean_baselines))
+    for folder in args.clip or []:
+        clip = load_clip(folder)
+        table, baselines = one(clip, es.prepare_clip(clip, size))
+        sections.append(f"### {clip.name} (real, {len(clip.frames)} frames)\n\n" + es.markdown_rows(table, baselines))
+    text = "\n".join(sections)
+    (out / "table.md").write_text(text)
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "weights": {"source": args.weights, **getattr(model, "weights_info", {})},
+        "network_size": list(size), "dis_preset": args.dis_preset, "results": results}, indent=2, default=str) + "\n")
+    print(text)
+    print(f"results -> {out / 'results.json'}, table -> {out / 'table.md'}")
+    return 0
+
+
+def run_flow_epe(args) -> int:
+    from cuvo.experiments import flow_epe
+    from cuvo.weights.bundled import load_cuvo
+
+    scenes = flow_epe.find_scenes(args.middlebury)
+    out = _writable(args.out)
+    model = load_cuvo(args.weights).eval()
+    per_scene = {}
+    for folder in scenes:
+        per_scene[folder.name] = flow_epe.evaluate_scene(model, folder)
+        print(f"{folder.name}: " + ", ".join(f"{k} {v['epe']:.3f}" for k, v in per_scene[folder.name].items()),
+              flush=True)
+    text = flow_epe.markdown_table(per_scene)
+    (out / "table.md").write_text(text)
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "weights": {"source": args.weights, **getattr(model, "weights_info", {})},
+        "network_size": list(model.config.image_size), "flow_iters": model.config.flow_iters,
+        "scenes": per_scene}, indent=2, default=str) + "\n")
+    print(text)
+    print(f"results -> {out / 'results.json'}, table -> {out / 'table.md'}")
     return 0

@@ -223,7 +223,9 @@ class TrainerConfig:
     device: str = "auto"
     """"auto" (CUDA when available), "cpu", "cuda" or "cuda:N" (torchrun uses cuda:LOCAL_RANK)."""
     amp: Literal["auto", "bf16", "off"] = "auto"
-    """Mixed precision: "auto" = bf16 autocast on CUDA, off on CPU; geometry and the loss stay float32."""
+    """Mixed precision: "bf16" = bf16 autocast on the run's device (CUDA, or a CPU; fast on CPUs with AMX /
+    AVX-512-BF16), "auto" = bf16 on CUDA and float32 on a CPU, "off" = float32. Weights, optimizer state, the loss
+    and the geometry stay float32 (bf16 has float32's exponent range, so no loss scaling is needed)."""
     threads: int | None = None
     """torch CPU threads (null = PyTorch's default)."""
     log_every: int = 20

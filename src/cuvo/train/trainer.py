@@ -7,8 +7,8 @@ does the rest:
 - data: `EpochBatchSampler` (seeded order, per-rank shards, mid-epoch resume) over a `KeyedViews` dataset
   (per-sample augmentation seeds), DataLoader workers seeded from (seed, epoch, rank, worker);
 - the step: views through the network (one batched forward, or chunked), the analogous loss
-  `λ0·L0 + Σ λn·L'_n` (or one step per view for loss mode "separate"), bf16 autocast on CUDA (the loss and
-  the geometry in float32), backward, a non-finite guard (a step whose loss or gradient norm is NaN/inf on
+  `λ0·L0 + Σ λn·L'_n` (or one step per view for loss mode "separate"), bf16 autocast (`trainer.amp`; the loss and
+  the geometry in float32, the master weights and AdamW state in float32), backward, a non-finite guard (a step whose loss or gradient norm is NaN/inf on
   any rank is skipped on every rank, counted, reported; `trainer.max_bad_steps` consecutive ones abort with
   an error), gradient clipping, AdamW, MultiStepLR;
 - validation every `trainer.val_every` steps on rank 0 (held-out loss, direction and rotation errors, ATE on
@@ -131,10 +131,9 @@ class Trainer:
         self.device = resolve_device(cfg.trainer.device, self.info)
         self.run_dir = Path(run_dir) if run_dir is not None else Path(cfg.output_dir) / cfg.name
         self.resume = resume
-        amp = cfg.trainer.amp
-        self.amp = self.device.type == "cuda" and amp in ("auto", "bf16")
-        if amp == "bf16" and self.device.type != "cuda":
-            self.amp = False  # bf16 autocast is for GPUs; CPU runs stay float32 (documented)
+        # "auto" keeps CPU runs in float32, so CPU results stay comparable with earlier runs; "bf16" asks for
+        # autocast on either device (on CPUs with AMX / AVX-512-BF16 the matrix work runs in bf16 units)
+        self.amp = cfg.trainer.amp == "bf16" or (cfg.trainer.amp == "auto" and self.device.type == "cuda")
         self.weights = view_weights(cfg.augment)
         self.loss_mode = cfg.augment.loss_mode if augment_names(cfg.augment.strategy) else "analogous"
 
@@ -142,7 +141,7 @@ class Trainer:
 
     def _autocast(self):
         if self.amp:
-            return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
+            return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
         return nullcontext()
 
     def _make_loader(self, dataset: Dataset, sampler, epoch: int, workers: int) -> DataLoader:
