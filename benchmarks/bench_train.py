@@ -3,6 +3,8 @@
     .venv/bin/python benchmarks/bench_train.py                       # both stages on the CPU, quick
     .venv/bin/python benchmarks/bench_train.py --device cuda --stage1-batch 200 --stage2-batch 32
     .venv/bin/python benchmarks/bench_train.py --json out.json
+    .venv/bin/python benchmarks/bench_train.py --stage 1 --amp off,bf16 --rounds 2 --stage1-size 112,160 \
+        --stage1-variant full --stage1-batch 8 --threads 1      # float32 vs bf16 autocast, interleaved
 
 It runs the real training loop (`cuvo.train.stage1.train` / `stage2.train`, DataLoader workers, views,
 batched forward, AdamW) on synthetic data at the paper's sizes (stage 1: 448x640 flow from the flow sampler
@@ -13,6 +15,10 @@ reads the loop's own metrics of the second half of the steps (the first half war
   augmented view);
 - data wait: the share of the step time spent blocked on the DataLoader;
 - peak memory: max resident set size of the process (CPU) or `torch.cuda.max_memory_allocated` (GPU).
+
+`--amp off,bf16` measures each precision (`trainer.amp`) in the same run, interleaved over `--rounds`, and
+prints the bf16 : float32 ratio of samples/s next to the matmul peaks of both precisions measured in the same
+run and whether the CPU has native bf16 matrix units (AMX or AVX-512-BF16 in /proc/cpuinfo).
 
 The numbers in docs/training.md come from this script; say which machine they were measured on.
 """
@@ -34,6 +40,15 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # Linux: KiB
+
+
+def _cpu_bf16_flags() -> list[str]:
+    """The CPU's native bf16 matrix features named in /proc/cpuinfo (empty when none, or not Linux)."""
+    try:
+        flags = next((line.split(":", 1)[1].split() for line in open("/proc/cpuinfo") if line.startswith("flags")), [])
+    except OSError:
+        return []
+    return sorted(f for f in set(flags) if f in ("amx_bf16", "amx_tile", "avx512_bf16"))
 
 
 def _run(stage: int, overrides: list[str], steps: int, device: str) -> dict:
@@ -86,42 +101,71 @@ def main(argv=None) -> int:
                         "(resized to --stage2-size in the workers; rendering at full size is slow)")
     parser.add_argument("--workers", type=int, default=2, help="DataLoader workers")
     parser.add_argument("--threads", type=int, default=None, help="torch threads of the training process")
+    parser.add_argument("--stage1-variant", default=None, choices=("baseline", "context", "uncertainty", "full"),
+                        help="pose-network variant of stage 1 (default: the smoke preset's)")
+    parser.add_argument("--amp", default="auto", help="trainer.amp values to compare, comma-separated (off,bf16)")
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved repetitions of each --amp value")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args(argv)
     stages = args.stage or [1, 2]
     threads = [f"trainer.threads={args.threads}"] if args.threads else []
+    amps = [a.strip() for a in args.amp.split(",") if a.strip()]
+    variant = []
+    if args.stage1_variant:
+        use_c, use_u = args.stage1_variant in ("context", "full"), args.stage1_variant in ("uncertainty", "full")
+        variant = [f"model.pose.use_context={str(use_c).lower()}", f"model.pose.use_uncertainty={str(use_u).lower()}"]
     results = []
-    if 1 in stages:
-        h, w = (int(v) for v in args.stage1_size.split(","))
-        results.append(_run(1, [f"trainer.batch_size={args.stage1_batch}", f"augment.strategy={args.stage1_strategy}",
-                                f"data.train.size=[{h},{w}]", f"data.val.size=[{h},{w}]",
-                                "data.val.pairs=8", f"data.train.pairs={args.stage1_batch * args.stage1_steps * 2}",
-                                f"data.num_workers={args.workers}", *threads], args.stage1_steps, args.device))
-    if 2 in stages:
-        h, w = (int(v) for v in args.stage2_size.split(","))
-        rh, rw = (int(v) for v in args.stage2_render.split(","))
-        results.append(_run(2, [f"trainer.batch_size={args.stage2_batch}", f"augment.strategy={args.stage2_strategy}",
-                                f"data.train.size=[{rh},{rw}]", f"model.cuvo.image_size=[{h},{w}]",
-                                f"data.train.sequence_length={args.stage2_batch * args.stage2_steps + 1}",
-                                "data.val.sequence_length=2", f"data.val.size=[{rh},{rw}]",
-                                f"model.cuvo.flow_iters={args.stage2_iters}", f"data.num_workers={args.workers}",
-                                *threads], args.stage2_steps, args.device))
+    for _ in range(max(args.rounds, 1)):
+        for amp in amps:
+            if 1 in stages:
+                h, w = (int(v) for v in args.stage1_size.split(","))
+                r = _run(1, [f"trainer.batch_size={args.stage1_batch}", f"augment.strategy={args.stage1_strategy}",
+                             f"data.train.size=[{h},{w}]", f"data.val.size=[{h},{w}]", f"model.network_size=[{h},{w}]",
+                             "data.val.pairs=8", f"data.train.pairs={args.stage1_batch * args.stage1_steps * 2}",
+                             f"data.num_workers={args.workers}", f"trainer.amp={amp}", *variant, *threads],
+                         args.stage1_steps, args.device)
+                results.append({**r, "amp": amp})
+            if 2 in stages:
+                h, w = (int(v) for v in args.stage2_size.split(","))
+                rh, rw = (int(v) for v in args.stage2_render.split(","))
+                r = _run(2, [f"trainer.batch_size={args.stage2_batch}", f"augment.strategy={args.stage2_strategy}",
+                             f"data.train.size=[{rh},{rw}]", f"model.cuvo.image_size=[{h},{w}]",
+                             f"data.train.sequence_length={args.stage2_batch * args.stage2_steps + 1}",
+                             "data.val.sequence_length=2", f"data.val.size=[{rh},{rw}]",
+                             f"model.cuvo.flow_iters={args.stage2_iters}", f"data.num_workers={args.workers}",
+                             f"trainer.amp={amp}", *threads], args.stage2_steps, args.device)
+                results.append({**r, "amp": amp})
     import torch
 
+    from cuvo.report.peak import measure_matmul_peak_gflops
+
     machine = {"platform": platform.platform(), "cpu_count": os.cpu_count(), "torch": torch.__version__,
-               "threads": torch.get_num_threads(),
+               "threads": args.threads or torch.get_num_threads(), "cpu_bf16_units": _cpu_bf16_flags(),
                "gpu": torch.cuda.get_device_name() if args.device.startswith("cuda") else None}
+    peaks = {}
+    if len(amps) > 1 and not args.device.startswith("cuda"):
+        peaks = {str(dt).removeprefix("torch."): measure_matmul_peak_gflops(dt, threads=args.threads)
+                 for dt in (torch.float32, torch.bfloat16)}
+        machine["matmul_peak_gflops"] = peaks
     print(f"machine: {machine}")
-    print("| stage | batch | samples/s | data wait | peak memory | steps |")
-    print("|---|---|---|---|---|---|")
+    print("| stage | amp | batch | samples/s | data wait | peak memory | steps |")
+    print("|---|---|---|---|---|---|---|")
     for r in results:
         batch = next(o.split("=")[1] for o in r["overrides"] if o.startswith("trainer.batch_size="))
         sps = r["samples_per_s"]
         wait = r["data_wait_fraction"]
-        print(f"| {r['stage']} | {batch} | {sps:.2f} | {100 * wait:.1f} % | {r['peak_memory_gb']:.2f} GB "
+        print(f"| {r['stage']} | {r['amp']} | {batch} | {sps:.2f} | {100 * wait:.1f} % | {r['peak_memory_gb']:.2f} GB "
               f"({r['memory_kind']}) | {r['steps']} |")
+    summary = {}
+    if len(amps) > 1:
+        for stage in sorted({r["stage"] for r in results}):
+            best = {a: max(r["samples_per_s"] for r in results if r["stage"] == stage and r["amp"] == a) for a in amps}
+            summary[f"stage{stage}"] = {"best_samples_per_s": best,
+                                        "ratio_to_first": {a: best[a] / best[amps[0]] for a in amps}}
+            print(f"stage {stage}: best samples/s " + ", ".join(f"{a} {v:.2f}" for a, v in best.items())
+                  + f"; {amps[-1]} / {amps[0]} = {best[amps[-1]] / best[amps[0]]:.2f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"machine": machine, "results": results}, indent=2))
+        Path(args.json).write_text(json.dumps({"machine": machine, "results": results, "summary": summary}, indent=2))
     return 0
 
 

@@ -146,3 +146,12 @@ def test_experiment_presets_cover_the_tables():
         assert load_config(CONFIGS / "table6" / f"{variant}.yaml").model.cuvo.variant == variant
     assert load_config(CONFIGS / "table7/single_stage.yaml").init.checkpoint is None
     assert load_config(CONFIGS / "table7/two_stage.yaml").init.checkpoint
+
+
+def test_a_bare_off_reads_as_the_choice_off():
+    # YAML 1.1 turns a bare `off` into False: a Literal field with an "off" choice (and no "on") takes it back
+    from cuvo.train.config import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "smoke" / "stage1.yaml",
+                      ["trainer.amp=off", "trainer.progress=off"])
+    assert cfg.trainer.amp == "off" and cfg.trainer.progress == "off"

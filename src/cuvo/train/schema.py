@@ -94,7 +94,7 @@ def _convert(tp, value, key: str):
         raise ConfigError(f"{key}: expected {_type_name(tp)}, got {_describe(value)}")
     if origin is Literal:
         choices = get_args(tp)
-        if isinstance(value, bool) and "on" in choices and "off" in choices:
+        if isinstance(value, bool) and ("on" if value else "off") in choices:
             value = "on" if value else "off"  # YAML 1.1 reads a bare on/off as a boolean
         if value in choices and not (isinstance(value, bool) and not any(isinstance(c, bool) for c in choices)):
             return value
