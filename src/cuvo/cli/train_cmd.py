@@ -1,6 +1,6 @@
 """`cuvo train`: two-stage training (paper §IV-A) from a YAML config, resumable, single- or multi-process.
 
-    cuvo train --config configs/smoke/stage1.yaml
+    cuvo train --config smoke/stage1                      # a shipped preset by name (--list-presets)
     cuvo train --config configs/stage1.yaml data.train.root=/data/tartanair trainer.batch_size=64
     cuvo train --resume runs/stage1                       # continue where it stopped (its saved config)
     torchrun --nproc_per_node 4 -m cuvo train --config configs/stage2.yaml init.checkpoint=runs/stage1
@@ -19,7 +19,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train", help="train the pose network (stage 1) or CUVO (stage 2) from a YAML config",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", "-c", help="YAML config (see configs/; `extends:` chains presets)")
+    p.add_argument("--config", "-c", help="YAML config file or preset name (`--list-presets`; `extends:` chains presets)")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
                    help="config overrides with dotted keys and YAML values, e.g. trainer.batch_size=32")
     p.add_argument("--resume", nargs="?", const="auto", default=None, metavar="PATH",
@@ -31,32 +31,31 @@ def register(subparsers) -> None:
     p.add_argument("--run-dir", help="the run folder itself (instead of OUTPUT_DIR/NAME)")
     p.add_argument("--print-config", action="store_true",
                    help="print the resolved config with each field's documentation and exit")
-    p.add_argument("--list-presets", action="store_true", help="list the presets in configs/ and exit")
+    p.add_argument("--list-presets", action="store_true", help="list the shipped presets (paper and ours side by side) and exit")
     p.set_defaults(func=run)
 
 
-def _presets_dir() -> Path | None:
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "configs"
-        if candidate.is_dir() and (candidate / "stage1.yaml").is_file():
-            return candidate
-    candidate = Path.cwd() / "configs"
-    return candidate if candidate.is_dir() else None
-
-
 def _list_presets() -> int:
-    import yaml
+    """Paper presets beside ours (`exact/...`), then the presets without a paper twin."""
+    from cuvo.train.config import PRESETS_DIR, list_presets
 
-    folder = _presets_dir()
-    if folder is None:
-        raise UserError("no configs/ folder found (presets live in the repository's configs/)")
-    for path in sorted(folder.rglob("*.yaml")):
-        try:
-            first = (yaml.safe_load(path.read_text()) or {}).get("description", "")
-        except yaml.YAMLError:
-            first = ""
-        print(f"{path.relative_to(folder.parent)}" + (f"  - {first}" if first else ""))
+    rows = list_presets()
+    paired = [r for r in rows if r[0] is not None and r[1] is not None]
+    single = [r for r in rows if r[0] is None or r[1] is None]
+    print(f"presets shipped in {PRESETS_DIR} (pass a name, e.g. `--config stage1`, or any YAML file)")
+    print()
+    head = ("paper (the paper's settings)", "ours (exact reversal, additions)")
+    width = max([len(head[0])] + [len(r[0]) for r in paired])
+    width2 = max([len(head[1])] + [len(r[1]) for r in paired])
+    print(f"{head[0]:<{width}}  {head[1]:<{width2}}  description")
+    for paper, ours, description in paired:
+        print(f"{paper:<{width}}  {ours:<{width2}}  {description}")
+    if single:
+        print()
+        print("other presets (ours, no paper twin):")
+        width3 = max(len(r[0] or r[1]) for r in single)
+        for paper, ours, description in single:
+            print(f"{(paper or ours):<{width3}}  {description}")
     return 0
 
 

@@ -1,7 +1,8 @@
 # Stage 2 of the paper (§IV-A, Fig. 8): CUVO (frozen SEA-RAFT-S + the full pose network) on TartanAir images,
 # initialised from the stage-1 pose network, with the image-level analogy augmentation and the analogous
 # loss. AdamW (0.9, 0.999), lr 1e-5, batch 32, 100 epochs, MultiStepLR x0.2 at epochs 30 and 50.
-# Flow network input 448x640, pose network 112x160.
+# Flow network input 448x640, pose network 112x160. The paper's definitions come from ../stage1.yaml (reversal -I_6,
+# AdamW without weight decay or clipping); configs/exact/stage2.yaml is ours.
 # Usage: cuvo train --config configs/stage2.yaml model.flow_weights=Tartan-C-T-TSKH-spring540x960-S.pth
 #        (init.checkpoint: the stage-1 run folder, or TartanVO's tartanvo_1914.pkl)
 description: "paper stage 2: CUVO on TartanAir images from the stage-1 weights, full augmentation + analogous loss"

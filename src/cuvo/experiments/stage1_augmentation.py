@@ -36,6 +36,10 @@ ROWS: dict[str, tuple[str, ...]] = {
 }
 """Row name -> the config overrides that make it."""
 
+TABLE8_ROWS = ("none", "reversal", "hmirror", "vmirror", "rotation", "analogy", "analogy_loss")
+"""The rows of the paper's Table VIII, in its order (the `configs/table8` presets are generated from these rows
+of `ROWS` by `python -m cuvo.experiments.table_presets`)."""
+
 PAPER_LABELS = {
     "none": "No augmentation", "reversal": "Temporal reversal", "hmirror": "Horizontal mirroring",
     "vmirror": "Vertical mirroring", "rotation": "Random rotation", "analogy": "Analogy augmentation",

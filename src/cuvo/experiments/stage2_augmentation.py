@@ -22,6 +22,10 @@ CONFIG = "configs/experiments/stage2_small.yaml"
 ROWS: dict[str, tuple[str, ...]] = {**{row: stage1.ROWS[row] for row in ("none", "reversal", "hmirror", "rotation")},
                                     "full": stage1.ROWS["analogy_loss"], "analogy": stage1.ROWS["analogy"]}
 """Row name -> the config overrides that make it (the stage-1 experiment's rows of the same strategies)."""
+TABLE9_ROWS = ("none", "reversal", "hmirror", "rotation", "full")
+"""The rows of the paper's Table IX, in its order (the `configs/table9` presets are generated from these rows
+of `ROWS`). Open choice: the single-strategy rows use "separate" as in Table VIII; the paper says only that
+"Full" combines the three strategies with the analogous loss."""
 PAPER_LABELS = {**{row: stage1.PAPER_LABELS[row] for row in ("none", "reversal", "hmirror", "rotation")},
                 "full": "Full (analogous loss)", "analogy": "Full, separate gradients"}
 

@@ -455,11 +455,68 @@ def _fill_cuvo_switches(data: dict) -> None:
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """Load a YAML config (resolving `extends`) and apply `key=value` overrides; None = the defaults."""
+    """Load a YAML config (resolving `extends`) and apply `key=value` overrides; None = the defaults. `path` is
+    a file, or the name of a shipped preset (`stage1`, `exact/table8/none_27k`; see `list_presets`)."""
     if path is None:
         return config_from_dict({}, "defaults", overrides)
-    path = Path(path)
+    path = resolve_preset(path)
     return config_from_dict(_resolve_extends(path), str(path), overrides)
+
+
+# ----------------------------------------------------------------------------------------------- presets
+
+PRESETS_DIR = Path(__file__).resolve().parents[1] / "configs"
+"""The shipped presets (package data; `configs/` in the repository links here)."""
+
+OURS_PREFIX = "exact/"
+"""Our variant of paper preset NAME is OURS_PREFIX + NAME (exact reversal and additions, docs/training.md)."""
+
+
+def preset_names() -> list[str]:
+    """Every shipped preset, as the name `--config` takes (path under `PRESETS_DIR` without `.yaml`)."""
+    return sorted(str(p.relative_to(PRESETS_DIR).with_suffix("")) for p in PRESETS_DIR.rglob("*.yaml"))
+
+
+def resolve_preset(name: str | Path) -> Path:
+    """A config argument -> its file: an existing file as it is, else the shipped preset of that name
+    (`stage1`, `stage1.yaml`, `configs/stage1.yaml`, `exact/table9/full_27k`); unknown names raise
+    `ConfigError` with the closest preset names."""
+    path = Path(name)
+    if path.is_file() or path.is_absolute():
+        return path
+    text = str(name).replace("\\", "/").removeprefix("./").removeprefix("configs/").removesuffix(".yaml")
+    candidate = PRESETS_DIR / f"{text}.yaml"
+    if text and candidate.is_file():
+        return candidate
+    import difflib
+
+    close = difflib.get_close_matches(text, preset_names(), n=3)
+    hint = f" (did you mean {', '.join(close)}?)" if close else " (`cuvo train --list-presets` lists the presets)"
+    raise ConfigError(f"{name}: config file not found, and not a preset name{hint}")
+
+
+def list_presets() -> list[tuple[str, str | None, str]]:
+    """(paper preset, our variant or None, description) for every shipped preset: a paper preset NAME pairs
+    with OURS_PREFIX + NAME; presets without a paper twin (bundled, smoke, experiments) come with None."""
+    names = preset_names()
+    ours = {n for n in names if n.startswith(OURS_PREFIX)}
+    rows = []
+    for name in names:
+        if name in ours:
+            continue
+        twin = OURS_PREFIX + name
+        rows.append((name, twin if twin in ours else None, _preset_description(name)))
+    paired = {twin for _, twin, _ in rows if twin}
+    rows += [(None, n, _preset_description(n)) for n in sorted(ours - paired)]
+    return rows
+
+
+def _preset_description(name: str) -> str:
+    try:
+        data = yaml.safe_load((PRESETS_DIR / f"{name}.yaml").read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return ""
+    return str(data.get("description", "")) if isinstance(data, dict) else ""
 
 
 def dump_yaml(cfg: TrainConfig) -> str:
@@ -514,4 +571,5 @@ __all__ = [
     "AugmentConfig", "LossConfig", "OptimConfig", "TrainerConfig", "ValidationConfig", "DistributedConfig",
     "STRATEGY_TRANSFORMS", "VIEW_NAMES", "augment_names", "view_weights", "load_config", "save_config", "dump_yaml",
     "config_from_dict", "config_from_yaml_text", "parse_override", "explain", "undocumented_fields", "UserError",
+    "PRESETS_DIR", "OURS_PREFIX", "preset_names", "resolve_preset", "list_presets",
 ]
