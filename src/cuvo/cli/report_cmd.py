@@ -2,6 +2,7 @@
 
     cuvo report tables --results CUVO=runs/kitti --results TartanVO=other/kitti \\
         --gt-dir data/kitti/poses --layout kitti --protocol sim3 --out report/
+    cuvo report tables --preset table1 --root data        # after `cuvo run --preset table1 --root data`
     cuvo report figures --run runs/kitti/08 --run runs/kitti/02 --frame 100 --out report/
 
 See docs/runner.md.
@@ -16,7 +17,8 @@ from pathlib import Path
 
 from cuvo.errors import UserError
 
-DATASET_LAYOUT = {"kitti": "kitti", "tartanair_test": "tartanair", "tartanair-test": "tartanair", "tum": "tum"}
+DATASET_LAYOUT = {"kitti": "kitti", "tartanair_test": "tartanair", "tartanair-test": "tartanair", "tum": "tum",
+                  "eth3d": "eth3d", "euroc": "euroc"}
 
 
 def _method_dir(text: str) -> tuple[str, Path]:
@@ -43,9 +45,13 @@ def register(subparsers) -> None:
                                     "`cuvo run --out DIR/<seq>` writes) against ground truth, in the layout of the "
                                     "paper's Tables I (kitti), II (tartanair) and IV (tum), with averages and the "
                                     "protocol named."))
-    t.add_argument("--results", action="append", type=_method_dir, required=True, metavar="[NAME=]DIR",
-                   help="a method's results folder (repeat for several methods; rows in this order)")
-    src = t.add_mutually_exclusive_group(required=True)
+    t.add_argument("--results", action="append", type=_method_dir, default=None, metavar="[NAME=]DIR",
+                   help="a method's results folder (repeat for several methods; rows in this order; with --preset "
+                        "default cuvo-out/<preset>, what `cuvo run --preset` writes)")
+    t.add_argument("--preset", default=None, metavar="tableN",
+                   help="a paper table (table1 ... table4): its datasets, sequences, metrics and both protocols "
+                        "(sim3; TartanVO's with per-frame ground-truth scale), printed beside the paper's numbers")
+    src = t.add_mutually_exclusive_group()
     src.add_argument("--gt-dir", metavar="DIR", help="folder of ground-truth files named by sequence (e.g. KITTI poses/)")
     src.add_argument("--dataset", metavar="NAME", help="ground truth from a dataset adapter (kitti, tartanair_test, tum, eth3d, ...)")
     t.add_argument("--root", metavar="DIR", default=None, help="dataset root (default: config / CUVO_DATA_ROOT)")
@@ -92,6 +98,12 @@ def _usage(parser) -> int:
 def run_tables(args) -> int:
     from cuvo.report import tables as T
 
+    if args.preset:
+        return run_preset_tables(args)
+    if not args.results:
+        raise UserError("give --results [NAME=]DIR (repeat for several methods), or --preset tableN")
+    if not (args.gt_dir or args.dataset):
+        raise UserError("give the ground truth: --gt-dir DIR or --dataset NAME (or use --preset tableN)")
     layout_name = args.layout or DATASET_LAYOUT.get((args.dataset or "").lower())
     sequences = [s for s in (args.sequences or "").split(",") if s] or None
     if layout_name == "custom" or layout_name is None:
@@ -147,6 +159,53 @@ def run_tables(args) -> int:
         print(f"tables -> {out}/ ({', '.join(f'{layout.name}_{m}.md/.csv' for m in args.metric or ['ate'])}, results.json)")
     if all(r.error for r in results):
         raise UserError("no sequence could be evaluated (see the list above)")
+    return 0
+
+
+def run_preset_tables(args) -> int:
+    """`report tables --preset tableN`: every protocol of `cuvo.report.presets.PROTOCOLS` x every metric of the
+    table, in the paper's layout with its numbers; ground truth from the dataset adapters under --root."""
+    from cuvo.cli.run_cmd import DEFAULT_OUT
+    from cuvo.report import tables as T
+    from cuvo.report.presets import PROTOCOLS, get_preset, part_root, preset_markdown
+
+    preset = get_preset(args.preset)
+    if args.gt_dir or args.dataset or args.layout or args.sequences:
+        raise UserError("--preset names its datasets and sequences; leave out --gt-dir/--dataset/--layout/--sequences")
+    methods = dict(args.results) if args.results else {"CUVO (this run)": Path(DEFAULT_OUT) / preset.name}
+    if args.results and len(methods) != len(args.results):
+        raise UserError("two --results have the same method name; name them NAME=DIR")
+    ground_truth = []
+    for part in preset.parts:
+        root = part_root(part, args.root, len(preset.parts) == 1)
+        ground_truth.append(T.ground_truth_from_dataset(part.dataset, root, part.layout))
+    if not any(ground_truth):
+        raise UserError(f"{preset.name}: no ground truth found under {args.root or 'the data root'} for any of its "
+                        "sequences")
+    out = None
+    if args.out:
+        from cuvo.vo.writer import check_output_dir
+
+        out = check_output_dir(args.out)
+    records, evaluated = [], False
+    for protocol, gt_scale in PROTOCOLS:
+        results = [T.evaluate_methods(methods, gt, part.layout, protocol=protocol, gt_scale=gt_scale,
+                                      est_format=args.format, max_diff=args.max_diff)
+                   for part, gt in zip(preset.parts, ground_truth)]
+        evaluated = evaluated or any(not r.error for part in results for r in part)
+        records += [dict(vars(r)) | {"dataset": part.dataset} for part, rs in zip(preset.parts, results) for r in rs]
+        for metric in preset.metrics:
+            tables = [T.build_table(rs, part.layout, metric) for part, rs in zip(preset.parts, results)]
+            text = preset_markdown(preset, metric, tables)
+            print(text)
+            print()
+            if out is not None:
+                (out / f"{preset.name}_{metric}_{protocol}_{gt_scale}.md").write_text(text + "\n")
+    if out is not None:
+        (out / "results.json").write_text(json.dumps({"preset": preset.name, "results": records}, indent=2) + "\n")
+        print(f"tables -> {out}/")
+    if not evaluated:
+        raise UserError(f"no sequence of {preset.name} could be evaluated (see the lists above)")
     return 0
 
 

@@ -2,6 +2,11 @@
 
 Writes into `--out`: `trajectory.txt` (TUM or KITTI, one line per frame, flushed as it goes, so an interrupted
 run keeps what it did), `uncertainty.txt`, `run.json` and `trajectory.png`. See docs/runner.md.
+
+Many inputs in one call (the model loads once): `--input` repeated or a quoted glob, `--dataset kitti --root R
+--sequences 00-10`, or `--preset table1 --root R` (a paper table, `cuvo.report.presets`). Each sequence then
+writes `OUT/<sequence>/` (OUT = `--out`, default `cuvo-out`, `cuvo-out/<preset>` for a preset), the layout
+`cuvo report tables` and `cuvo eval --est-dir` read, and a summary table follows when ground truth is known.
 """
 
 from __future__ import annotations
@@ -70,15 +75,21 @@ def register(subparsers) -> None:
             "keeps every pose it computed. Monocular translation is up to scale: see --scale."
         ),
     )
-    p.add_argument("--input", required=True, metavar="DIR|VIDEO|DATASET:SEQUENCE",
+    p.add_argument("--input", action="append", default=None, metavar="DIR|VIDEO|DATASET:SEQUENCE",
                    help="an image folder, a video file, or e.g. kitti:06 / tum:rgbd_dataset_freiburg1_desk "
-                        "(dataset root from --root, the config or CUVO_DATA_ROOT)")
+                        "(dataset root from --root, the config or CUVO_DATA_ROOT); repeat it, or give a quoted "
+                        "glob, for many inputs")
+    from cuvo.cli import run_many
+
+    run_many.add_arguments(p)
     cam = p.add_mutually_exclusive_group()
     cam.add_argument("--intrinsics", metavar="FX,FY,CX,CY", default=None,
                      help="pinhole intrinsics of the input frames, in pixels (optionally followed by k1,k2,p1,p2[,k3])")
     cam.add_argument("--camera", metavar="FILE", default=None, help="intrinsics file (YAML/JSON/text, EuRoC sensor.yaml)")
     add_model_arguments(p)
-    p.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT}/<sequence>)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"output folder (default: {DEFAULT_OUT}/<sequence>); with many inputs, the folder that gets "
+                        "one <sequence>/ folder per input")
     p.add_argument("--format", choices=("tum", "kitti"), default="tum", help="trajectory file format (default: tum)")
     p.add_argument("--scale", default="unit", metavar="unit|raw|fixed:S|gt",
                    help="scale of each monocular step: unit length (default), as predicted (raw), S metres "
@@ -186,6 +197,17 @@ def _frame_aligned_gt(sequence, gt, n_frames: int):
 
 
 def run(args) -> int:
+    from cuvo.cli import run_many
+
+    if run_many.is_multi(args):
+        return run_many.run_many(args, run_single)
+    args.input = run_many.single_input(args)
+    return run_single(args)
+
+
+def run_single(args) -> int:
+    """One input (`args.input` a string) -> its output folder; `args.loaded_model` (when set) is used instead of
+    loading the weights again."""
     from cuvo.vo.runner import VORunner
     from cuvo.vo.scale import parse_scale
     from cuvo.vo.writer import RunWriter, check_output_dir
@@ -194,14 +216,14 @@ def run(args) -> int:
     n_frames = len(sequence) if args.max_frames is None else min(len(sequence), args.max_frames)
     if n_frames < 2:
         raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
-    out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / _safe_name(sequence.name)
+    out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / sequence_folder_name(sequence, args.input)
     check_output_dir(out_dir)  # fail before loading the model
     gt = _ground_truth(args, sequence)
     scale_spec = args.scale
     scale = parse_scale(scale_spec, _frame_aligned_gt(sequence, gt, n_frames)
                         if str(scale_spec).strip().lower() in ("gt", "ground-truth", "gt-scale") else None)
 
-    model = build_model(args)
+    model = args.loaded_model if getattr(args, "loaded_model", None) is not None else build_model(args)
     size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
                       batch_size=args.batch_size, flow_iters=args.flow_iters)
@@ -274,6 +296,24 @@ def _absolute(value):
 def _safe_name(name: str) -> str:
     keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))
     return keep or "sequence"
+
+
+CAMERA_FOLDERS = frozenset({"image_0", "image_1", "image_2", "image_3", "image_left", "image_right", "rgb", "images",
+                            "image", "color", "colour", "left", "right", "cam0", "cam1", "data", "mav0", "frames"})
+"""Folder names that name a camera or a frame list, not a sequence (KITTI's image_0, EuRoC's mav0/cam0/data)."""
+
+
+def sequence_folder_name(sequence, spec) -> str:
+    """The output folder name of a sequence: its name, or, when that is a camera folder such as KITTI's
+    `image_0`, the first folder above the input that is not one (`sequences/06/image_0` -> `06`)."""
+    name = str(sequence.name)
+    path = Path(str(spec))
+    if name.lower() in CAMERA_FOLDERS and path.exists():
+        for parent in (path.resolve(), *path.resolve().parents):
+            if parent.name and parent.name.lower() not in CAMERA_FOLDERS:
+                name = parent.name
+                break
+    return _safe_name(name)
 
 
 class _NoProgress:

@@ -68,9 +68,34 @@ def _tum() -> TableLayout:
                              for s in TUM_FR1), "TUM-RGBD")
 
 
-LAYOUTS = {"kitti": _kitti(), "tartanair": _tartanair(), "tum": _tum()}
-"""Built-in layouts: `kitti` (Table I), `tartanair` (Table II), `tum` (Table IV, TUM part). `custom_layout`
-makes one from any sequence list (e.g. ETH3D-SLAM's, Table IV's last column)."""
+ETH3D_SET1 = ("cables_1", "camera_shake_1", "ceiling_1", "desk_changing_1", "einstein_1",
+              "einstein_global_light_changes_1", "kidnap_1", "large_loop_1", "mannequin_1", "mannequin_face_1",
+              "motion_1", "plant_1", "plant_scene_1", "reflective_1", "sfm_lab_room_1", "sofa_1", "vicon_light_1")
+"""Table IV's ETH3D-SLAM "training sequences from set 1". Open choice: the paper lists none; we read "set 1" as
+the training sequences whose name ends in `_1` (the first recording of each scene), dark ones included."""
+
+EUROC = ("MH_01_easy", "MH_02_easy", "MH_03_medium", "MH_04_difficult", "MH_05_difficult", "V1_01_easy",
+         "V1_02_medium", "V1_03_difficult", "V2_01_easy", "V2_02_medium", "V2_03_difficult")
+"""The EuRoC MAV sequences (Tables VIII and IX report one EuRoC number, the mean over the sequences evaluated)."""
+
+
+def _eth3d() -> TableLayout:
+    return TableLayout("eth3d", "ETH3D-SLAM training set 1 (Table IV layout)", "eth3d",
+                       tuple((s, (s,)) for s in ETH3D_SET1), "ETH3D-SLAM")
+
+
+def _euroc() -> TableLayout:
+    return TableLayout("euroc", "EuRoC MAV (Tables VIII / IX column)", "euroc",
+                       tuple((s, (s, s.rsplit("_", 1)[0], s.replace("_", "")[:4])) for s in EUROC), "EuRoC")
+
+
+LAYOUTS = {"kitti": _kitti(), "tartanair": _tartanair(), "tum": _tum(), "eth3d": _eth3d(), "euroc": _euroc()}
+"""Built-in layouts: `kitti` (Table I), `tartanair` (Table II), `tum` and `eth3d` (Table IV), `euroc` (the
+EuRoC column of Tables VIII / IX). `custom_layout` makes one from any sequence list."""
+
+PARTIAL_FRACTION = 0.9
+"""A result whose matched poses cover less than this share of the ground truth is marked partial (†): a clip
+is not the sequence the column stands for."""
 
 METRICS = {
     "ate": ("ATE [m]", lambda r: r.ate_rmse),
@@ -106,8 +131,14 @@ class SequenceResult:
     r_rel: float | None = None
     matched: int = 0
     num_poses: int = 0
+    gt_poses: int = 0
     match: str = ""
     error: str | None = None
+
+    @property
+    def partial(self) -> bool:
+        """The estimate covers less than `PARTIAL_FRACTION` of the ground truth's poses."""
+        return self.error is None and self.gt_poses > 0 and self.matched < PARTIAL_FRACTION * self.gt_poses
 
 
 # -- finding files ---------------------------------------------------------------------------------
@@ -211,7 +242,14 @@ def evaluate_sequence(est_path: Path, gt, *, method: str, column: str, protocol:
         result.t_rel = float(ev.kitti.t_rel_pct)
         result.r_rel = float(ev.kitti.r_rel_deg_per_100m)
     result.matched, result.num_poses, result.match = int(ev.matched), int(ev.num_poses), match
+    result.gt_poses = int(gt_traj.num_poses)
     return result
+
+
+def pair_estimates(results_dir: Path, layout: TableLayout) -> dict[str, Path | None]:
+    """{column label: estimate file or None} of a results folder, paired by sequence name (`find_estimate`):
+    the one place results are matched to sequences."""
+    return {column[0]: find_estimate(Path(results_dir), _names(column)) for column in layout.columns}
 
 
 def evaluate_methods(methods: dict, ground_truth: dict, layout: TableLayout, protocol: str = "sim3",
@@ -226,9 +264,7 @@ def evaluate_methods(methods: dict, ground_truth: dict, layout: TableLayout, pro
         folder = Path(folder)
         if not folder.is_dir():
             raise UserError(f"{folder}: results folder not found (method {method})")
-        for column in layout.columns:
-            label = column[0]
-            est_path = find_estimate(folder, _names(column))
+        for label, est_path in pair_estimates(folder, layout).items():
             if label not in ground_truth:
                 results.append(SequenceResult(method, label, None, None if est_path is None else str(est_path),
                                               protocol, gt_scale, error="no ground truth"))
@@ -257,6 +293,7 @@ class Table:
     columns: list[str]
     rows: dict = field(default_factory=dict)  # method -> {column: value or None}
     errors: dict = field(default_factory=dict)  # (method, column) -> reason
+    partial: dict = field(default_factory=dict)  # (method, column) -> "51 of 1101 ground-truth poses"
 
     def average(self, method: str, complete_only: bool = True) -> float | None:
         values = [self.rows[method].get(c) for c in self.columns]
@@ -284,6 +321,8 @@ def build_table(results: list[SequenceResult], layout: TableLayout, metric: str 
     getter = METRICS[metric][1]
     table = Table(layout, metric, results[0].protocol, results[0].gt_scale, layout.labels)
     for r in results:
+        if r.partial:
+            table.partial[(r.method, r.column)] = f"{r.matched} of {r.gt_poses} ground-truth poses"
         row = table.rows.setdefault(r.method, {c: None for c in table.columns})
         value = None if r.error else getter(r)
         row[r.column] = value if value is not None and math.isfinite(value) else None
@@ -313,15 +352,26 @@ def to_markdown(table: Table, digits: int | None = None) -> str:
     lines = [f"**{table.caption}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for method, row in table.rows.items():
         avg = table.average(method)
-        cells = [_cell(row[c], d) for c in table.columns] + ["-" if avg is None else f"{avg:.{d}f}"]
+        cells = [_cell(row[c], d) + ("†" if (method, c) in table.partial else "") for c in table.columns]
+        cells += ["-" if avg is None else f"{avg:.{d}f}"]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     if group:
         lines.insert(1, f"{group}")
+    lines += notes(table)
+    return "\n".join(lines)
+
+
+def notes(table: Table) -> list[str]:
+    """The lines under a table: partial results (†) and missing / failed cells with their reasons."""
+    lines = []
+    if table.partial:
+        lines += ["", "† partial: the estimate covers only part of the sequence, so it is not the column's number:"]
+        lines += [f"- {method} / {column}: {what}" for (method, column), what in table.partial.items()]
     if table.errors:
         lines += ["", "Missing / failed:"]
         for (method, column), reason in table.errors.items():
             lines.append(f"- {method} / {column}: {reason.splitlines()[0] if reason else ''}")
-    return "\n".join(lines)
+    return lines
 
 
 def to_csv(table: Table) -> str:
