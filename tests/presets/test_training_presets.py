@@ -162,3 +162,17 @@ def test_wheel_outside_the_repository_lists_and_opens_presets(tmp_path):
     printed = subprocess.run([sys.executable, "-m", "cuvo", "train", "--config", "exact/table9/full_27k",
                               "--print-config"], cwd=away, env=env, capture_output=True, text=True, check=True).stdout
     assert "pairs: 27000" in printed and "reversal_mode: exact" in printed
+
+
+def test_readme_reproducing_the_paper_names_real_presets():
+    from cuvo.report.presets import PRESETS
+
+    text = (REPO / "README.md").read_text()
+    section = text.split("## Reproducing the paper")[1].split("\n## ")[0]
+    configs = re.findall(r"--config (\S+)", section)
+    assert {"stage1", "stage2", "exact/stage1"} <= set(configs)
+    for name in configs:
+        assert resolve_preset(name).is_file(), name
+    tables = set(re.findall(r"cuvo run --preset (table\d)", section))
+    assert tables == set(PRESETS)
+    assert "cuvo report tables --preset table1" in section
