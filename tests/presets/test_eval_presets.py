@@ -118,3 +118,26 @@ def test_table3_reports_drift_with_a_reason_when_the_sequence_is_short(data, tmp
     assert "t_rel [%]" in report and "r_rel [deg/100m]" in report
     assert report.count("| TartanVO [paper] |") == 4  # 2 metrics x 2 protocols
     assert "t_rel not available" in report  # a 3-frame clip is shorter than KITTI's 100 m segments
+
+
+def test_a_clip_in_the_column_of_a_whole_sequence_is_marked_partial(shared_dir, tmp_path, capsys):
+    """The real 51-frame KITTI 06 clip (TUM file, frame-index times) against the 1101 poses of sequence 06."""
+    from cuvo.trajectory.io import read_kitti, write_tum
+
+    clip = read_kitti(shared_dir / "data" / "kitti_odom_06_clip" / "poses.txt")
+    (tmp_path / "clip" / "06").mkdir(parents=True)
+    write_tum(tmp_path / "clip" / "06" / "trajectory.txt", clip)
+    gt_dir = shared_dir / "data" / "kitti_odom_gt_poses"
+    assert main(["report", "tables", "--results", f"clip={tmp_path / 'clip'}", "--gt-dir", str(gt_dir),
+                 "--layout", "kitti", "--sequences", "06"]) == 0
+    out = capsys.readouterr().out
+    row = next(x for x in out.splitlines() if x.startswith("| clip |"))
+    assert row.split("|")[2].strip().endswith("†")
+    assert "clip / 06: 51 of 1101 ground-truth poses" in out
+    # a whole-sequence estimate gets no mark
+    (tmp_path / "full" / "06").mkdir(parents=True)
+    write_tum(tmp_path / "full" / "06" / "trajectory.txt", read_kitti(gt_dir / "06.txt"))
+    assert main(["report", "tables", "--results", f"full={tmp_path / 'full'}", "--gt-dir", str(gt_dir),
+                 "--layout", "kitti", "--sequences", "06"]) == 0
+    out = capsys.readouterr().out
+    assert "†" not in out and "| full | 0.000 |" in out
