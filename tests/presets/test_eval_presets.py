@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from cuvo.cli.main import main
+from cuvo.data import registry
 from cuvo.report.presets import PRESETS, get_preset, paper_rows
 from cuvo.report.tables import LAYOUTS, evaluate_sequence
 
@@ -141,3 +142,30 @@ def test_a_clip_in_the_column_of_a_whole_sequence_is_marked_partial(shared_dir, 
                  "--layout", "kitti", "--sequences", "06"]) == 0
     out = capsys.readouterr().out
     assert "†" not in out and "| full | 0.000 |" in out
+
+
+@pytest.mark.parametrize("dataset", ["euroc", "eth3d"])
+def test_report_reads_euroc_and_eth3d_trees_in_their_layouts(dataset, tmp_path, capsys):
+    """A Sim(3)-moved copy of the ground truth has ATE 0 under sim3 in the column of its sequence."""
+    from cuvo.trajectory.io import write_tum
+    from cuvo.trajectory.trajectory import Trajectory
+
+    root = tmp_path / dataset
+    name = {"euroc": "MH_01_easy", "eth3d": "sofa_1"}[dataset]
+    (trees.euroc_tree if dataset == "euroc" else trees.eth3d_tree)(root, (name,))
+    gt = registry.open_sequence(dataset, root, name).ground_truth
+    S = np.eye(4)
+    S[:3, :3] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]) * 2.5
+    S[:3, 3] = [1.0, -2.0, 0.5]
+    moved = np.einsum("ij,njk->nik", S, np.asarray(gt.T_w_c))
+    moved[:, :3, :3] /= 2.5  # rotations stay rotations: the positions carry the scale
+    (tmp_path / "est" / name).mkdir(parents=True)
+    write_tum(tmp_path / "est" / name / "trajectory.txt", Trajectory(np.asarray(gt.timestamps), moved))
+    assert main(["report", "tables", "--results", f"est={tmp_path / 'est'}", "--dataset", dataset,
+                 "--root", str(root)]) == 0
+    out = capsys.readouterr().out
+    header = [c.strip() for c in next(x for x in out.splitlines() if x.startswith("| Method |")).split("|")]
+    assert header[2:-2] == LAYOUTS[dataset].labels  # the layout's columns, then Avg
+    cells = [c.strip() for c in next(x for x in out.splitlines() if x.startswith("| est |")).split("|")]
+    assert float(cells[header.index(name)]) == pytest.approx(0.0, abs=1e-3)
+    assert sum(c == "×" for c in cells) == len(LAYOUTS[dataset].labels) - 1  # no estimate for the others

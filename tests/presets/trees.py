@@ -65,3 +65,62 @@ def eth3d_tree(root: Path, names=("sofa_1",)) -> Path:
             path = folder / extra
             shutil.rmtree(path) if path.is_dir() else path.unlink()
     return root
+
+
+EUROC_SENSOR = """sensor_type: camera
+comment: synthetic (cuvo.data.synthetic), camera = body
+T_BS:
+  cols: 4
+  rows: 4
+  data: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+rate_hz: {fps}
+resolution: [{width}, {height}]
+camera_model: pinhole
+intrinsics: [{fx}, {fy}, {cx}, {cy}]
+distortion_model: radial-tangential
+distortion_coefficients: [0.0, 0.0, 0.0, 0.0]
+"""
+
+
+def euroc_tree(root: Path, names=("MH_01_easy",), frames: int = 4) -> Path:
+    """ROOT/NAME/mav0/{cam0/data.csv, cam0/data/<ns>.png, cam0/sensor.yaml, state_groundtruth_estimate0/data.csv}
+    from the TUM layout's files (30 Hz; T_BS = identity, so the body ground truth is the camera's)."""
+    import cv2
+    import numpy as np
+
+    from cuvo.trajectory.io import read_tum
+
+    for i, name in enumerate(names):
+        tmp = root.parent / f"_euroc_{name}"
+        config = _config(50 + i, "hover", frames)
+        config.fps = 30.0
+        generate_sequence(tmp, config, layout="tum")
+        camera = yaml.safe_load((tmp / "camera.yaml").read_text())
+        cam = root / name / "mav0" / "cam0"
+        (cam / "data").mkdir(parents=True)
+        rows = ["#timestamp [ns],filename"]
+        for line in (tmp / "rgb.txt").read_text().splitlines():
+            if not line.strip() or line.startswith("#"):
+                continue
+            t, rel = line.split()
+            ns = int(round(float(t) * 1e9))
+            grey = cv2.cvtColor(cv2.imread(str(tmp / rel)), cv2.COLOR_BGR2GRAY)
+            cv2.imwrite(str(cam / "data" / f"{ns}.png"), grey)
+            rows.append(f"{ns},{ns}.png")
+        (cam / "data.csv").write_text("\n".join(rows) + "\n")
+        (cam / "sensor.yaml").write_text(EUROC_SENSOR.format(fps=30, width=camera["width"], height=camera["height"],
+                                                             fx=camera["fx"], fy=camera["fy"], cx=camera["cx"],
+                                                             cy=camera["cy"]))
+        gt = read_tum(tmp / "groundtruth.txt")
+        from scipy.spatial.transform import Rotation
+
+        lines = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []"]
+        for t, T in zip(np.asarray(gt.timestamps), np.asarray(gt.T_w_c)):
+            qx, qy, qz, qw = Rotation.from_matrix(T[:3, :3]).as_quat()
+            p = T[:3, 3]
+            lines.append(f"{int(round(t * 1e9))},{p[0]:.9f},{p[1]:.9f},{p[2]:.9f},{qw:.12f},{qx:.12f},{qy:.12f},"
+                         f"{qz:.12f}")
+        (root / name / "mav0" / "state_groundtruth_estimate0").mkdir(parents=True)
+        (root / name / "mav0" / "state_groundtruth_estimate0" / "data.csv").write_text("\n".join(lines) + "\n")
+        shutil.rmtree(tmp)
+    return root

@@ -148,8 +148,8 @@ TABLE4 = EvalPreset(
         "CUVO": [0.206, 0.078, 0.106, 0.34, 0.207, 0.331, 0.075, 0.334, 0.061, 0.193, 0.375],
         "CUVO-Full": [0.186, 0.139, 0.092, 0.319, 0.126, 0.309, 0.046, 0.502, 0.071, 0.199, 0.215],
     }},
-    "TUM: the fr1 sequences with the fr1 camera. ETH3D: \"training sequences from set 1\", read as the training "
-    "sequences named *_1 (cuvo.report.tables.ETH3D_SET1); the paper prints only their average.")
+    "TUM: the fr1 sequences with the fr1 camera. ETH3D: \"training sequences from set 1\", read as the non-dark "
+    "training sequences named *_1 (cuvo.report.tables.ETH3D_SET1); the paper prints only their average.")
 
 PRESETS = {p.name: p for p in (TABLE1, TABLE2, TABLE3, TABLE4)}
 """The evaluation presets by name."""

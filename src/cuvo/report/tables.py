@@ -72,7 +72,8 @@ ETH3D_SET1 = ("cables_1", "camera_shake_1", "ceiling_1", "desk_changing_1", "ein
               "einstein_global_light_changes_1", "kidnap_1", "large_loop_1", "mannequin_1", "mannequin_face_1",
               "motion_1", "plant_1", "plant_scene_1", "reflective_1", "sfm_lab_room_1", "sofa_1", "vicon_light_1")
 """Table IV's ETH3D-SLAM "training sequences from set 1". Open choice: the paper lists none; we read "set 1" as
-the training sequences whose name ends in `_1` (the first recording of each scene), dark ones included."""
+the training sequences whose name ends in `_1` (the first recording of each scene), without the dark one
+(`sofa_dark_1`), as DROID-SLAM's ETH3D evaluation leaves out the dark scenes."""
 
 EUROC = ("MH_01_easy", "MH_02_easy", "MH_03_medium", "MH_04_difficult", "MH_05_difficult", "V1_01_easy",
          "V1_02_medium", "V1_03_difficult", "V2_01_easy", "V2_02_medium", "V2_03_difficult")
