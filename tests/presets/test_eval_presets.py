@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +17,6 @@ from cuvo.report.tables import LAYOUTS, evaluate_sequence
 
 from . import trees
 
-PAPER = Path(__file__).resolve().parents[2].parent / "shared" / "paper" / "cuvo-paper.txt"
 FAST = ["--no-progress", "--no-plot"]
 
 
@@ -49,11 +47,9 @@ def test_every_preset_has_the_papers_numbers_in_its_layout():
     assert paper_rows(get_preset("table4"), "ate")["CUVO-Full"]["ETH3D-SLAM Avg"] == 0.215
 
 
-def test_paper_numbers_are_the_papers_text():
-    """Every number of the paper's rows of Tables I-IV occurs in that table's text in the paper, in order."""
-    if not PAPER.is_file():
-        pytest.skip("paper text not available")
-    text = PAPER.read_text()
+def test_paper_numbers_are_the_papers_text(shared_dir):
+    """Every number of the paper's rows of Tables I-IV occurs in that table's text in the paper."""
+    text = (shared_dir / "paper" / "cuvo-paper.txt").read_text()
     spans = {"table1": ("TABLE I\n", "TABLE II\n"), "table2": ("TABLE II\n", "TABLE III\n"),
              "table3": ("TABLE III\n", "t_{rel} (%)"), "table4": ("TABLE IV\n", "eralization")}
     for name, (start, stop) in spans.items():
