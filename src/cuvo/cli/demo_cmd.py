@@ -20,6 +20,9 @@ FULL = {"frames": 24, "render": (448, 640), "flow_iters": None}
 QUICK = {"frames": 6, "render": (224, 320), "flow_iters": 2}
 """Rendered frame sizes; the network runs at the size the weights were trained at (the runner crops the paper's
 field of view and resizes, see `cuvo.vo.frames.paper_view`)."""
+OWNED = ("sequence", "cuvo", "constant_velocity.txt", "classical.txt", "trajectory.png", "uncertainty.png",
+         "uncertainty_series.png")
+"""What the demo writes at the top of --out (`--overwrite` replaces these and keeps everything else)."""
 
 
 def register(subparsers) -> None:
@@ -33,7 +36,10 @@ def register(subparsers) -> None:
                      "sim3 and tartanvo protocols next to a constant-velocity baseline and a classical VO, and "
                      "write the trajectory, a plot and an uncertainty figure."),
     )
-    p.add_argument("--out", default="cuvo-demo", metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--out", default="cuvo-demo", metavar="DIR",
+                   help="output folder (default: %(default)s); refused when it holds anything, unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty --out: replace the files of an earlier demo, keep all others")
     p.add_argument("--quick", action="store_true", help="reduced mode for CI: 6 frames of 224x320, 2 flow iterations")
     p.add_argument("--frames", type=positive_int, default=None, help="number of frames (default 24, quick 6)")
     p.add_argument("--seed", type=int, default=5006,
@@ -59,14 +65,15 @@ def run(args) -> int:
     from cuvo.trajectory.trajectory import Trajectory
     from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
     from cuvo.vo.runner import VORunner, check_network_size
-    from cuvo.vo.writer import RunWriter, check_output_dir, read_uncertainty
+    from cuvo.output_folder import prepare_output_dir
+    from cuvo.vo.writer import RunWriter, read_uncertainty
 
     start = time.perf_counter()
     mode = QUICK if args.quick else FULL
     frames = args.frames or mode["frames"]
     if frames < 3:
         raise UserError(f"--frames {frames}: the demo needs at least 3 frames")
-    out = check_output_dir(args.out)
+    out = prepare_output_dir(args.out, OWNED, args.overwrite, "cuvo demo")
     model = build_model(args)  # refuses clearly when the bundled weights are missing or altered
     size = tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     check_network_size(model, size)

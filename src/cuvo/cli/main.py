@@ -1,14 +1,20 @@
 """The `cuvo` command: a thin dispatcher over one module per subcommand.
 
 Each subcommand module in `cuvo.cli` defines `register(subparsers)` and a `run(args) -> int`. User mistakes
-(`cuvo.errors.UserError`) print one line and exit 1; anything else is a bug and keeps its traceback.
+(`cuvo.errors.UserError`) print one line and exit 1; so do the input problems that surface as Python errors
+wherever a file is read or written (`user_error_line`: a file that is not UTF-8 text, a path under a regular
+file, a folder where a file is expected, no permission). A closed stdout (`cuvo data list | head -1`) ends the
+command quietly with status 141, as SIGPIPE would. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import io
+import os
 import sys
+from pathlib import PurePath
 
 # subcommand name -> module under cuvo.cli; a module that is not there yet is simply not offered.
 SUBCOMMANDS = {
@@ -41,6 +47,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+BROKEN_PIPE_STATUS = 141
+"""Exit status when stdout closes early (128 + SIGPIPE, what a shell reports for a command killed by it)."""
+_PATH_ERRORS = (NotADirectoryError, IsADirectoryError, FileExistsError, PermissionError)
+
+
+def _decoded_file(tb) -> str | None:
+    """The file being decoded when a `UnicodeDecodeError` was raised: the innermost frame's open text file
+    (`open(...).read()`, `Path.read_text`, a YAML reader's stream), else its `path` variable."""
+    frames = []
+    while tb is not None:
+        frames.append(tb.tb_frame)
+        tb = tb.tb_next
+    for frame in reversed(frames):
+        for value in frame.f_locals.values():
+            stream = getattr(value, "stream", value)  # yaml's Reader keeps the file as .stream
+            if isinstance(stream, io.TextIOWrapper) and isinstance(stream.name, str):
+                return stream.name
+    for frame in reversed(frames):
+        value = frame.f_locals.get("path")
+        if isinstance(value, (str, PurePath)):
+            return str(value)
+    return None
+
+
+def user_error_line(exc: BaseException) -> str | None:
+    """One line for a Python error that is the user's input, not a bug; None for anything else."""
+    if isinstance(exc, UnicodeDecodeError):
+        where = _decoded_file(exc.__traceback__) or "a file"
+        return (f"{where}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                f"expected a text file")
+    if isinstance(exc, _PATH_ERRORS) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    return None
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush does not fail on the closed pipe."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, io.UnsupportedOperation):
+        pass  # stdout is not a file descriptor (captured in-process): nothing to flush later
+
+
 def main(argv: list[str] | None = None) -> int:
     from cuvo.errors import UserError
 
@@ -53,9 +103,20 @@ def main(argv: list[str] | None = None) -> int:
 
     keep_freed_memory()  # reuse freed tensor memory: CPU inference without per-tensor page faults
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe is reported here, not at exit
+        return status
     except UserError as exc:
         print(f"cuvo {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:
+        _quiet_stdout()
+        return BROKEN_PIPE_STATUS
+    except (UnicodeDecodeError, *_PATH_ERRORS) as exc:
+        line = user_error_line(exc)
+        if line is None:
+            raise
+        print(f"cuvo {args.command}: error: {line}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"cuvo {args.command}: interrupted", file=sys.stderr)

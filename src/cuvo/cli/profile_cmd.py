@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cuvo.cli.argtypes import nonneg_int
+from cuvo.cli.argtypes import nonneg_int, positive_int
 from cuvo.errors import UserError
 
 
@@ -26,15 +26,15 @@ def register(subparsers) -> None:
     p.add_argument("--flow-variant", choices=("S", "M"), default="S", help="SEA-RAFT variant (default S)")
     p.add_argument("--weights", default=None, metavar="NAME|PATH", help="profile this checkpoint instead of a random model")
     p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW", help="flow-network input (default 448x640)")
-    p.add_argument("--batch", type=int, default=1, help="pairs per forward (default 1; latency is per pair)")
+    p.add_argument("--batch", type=positive_int, default=1, help="pairs per forward (default 1; latency is per pair)")
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
     p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
-    p.add_argument("--repeats", type=nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
+    p.add_argument("--repeats", type=positive_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amp", dest="amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
     amp.add_argument("--no-amp", dest="amp", action="store_false", help="float32")
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for PyTorch")
+    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
     p.set_defaults(func=run)
 
@@ -45,8 +45,6 @@ def run(args) -> int:
     from cuvo.report.profile import format_table, profile_model
     from cuvo.weights.bundled import load_cuvo
 
-    if args.batch < 1:
-        raise UserError(f"--batch must be >= 1, got {args.batch}")
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.weights:

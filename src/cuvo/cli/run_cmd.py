@@ -14,6 +14,7 @@ from cuvo.cli.argtypes import nonneg_int, positive_float, positive_int
 from cuvo.errors import UserError
 
 DEFAULT_OUT = "cuvo-out"
+PLOT_NAME = "trajectory.png"
 OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
 
@@ -78,7 +79,10 @@ def register(subparsers) -> None:
                      help="pinhole intrinsics of the input frames, in pixels (optionally followed by k1,k2,p1,p2[,k3])")
     cam.add_argument("--camera", metavar="FILE", default=None, help="intrinsics file (YAML/JSON/text, EuRoC sensor.yaml)")
     add_model_arguments(p)
-    p.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT}/<sequence>)")
+    p.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT}/<sequence>); "
+                                                              "refused when it holds anything, unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty --out: replace the files of an earlier run, keep all others")
     p.add_argument("--format", choices=("tum", "kitti"), default="tum", help="trajectory file format (default: tum)")
     p.add_argument("--scale", default="unit", metavar="unit|raw|fixed:S|gt",
                    help="scale of each monocular step: unit length (default), as predicted (raw), S metres "
@@ -185,17 +189,24 @@ def _frame_aligned_gt(sequence, gt, n_frames: int):
 # -- run -------------------------------------------------------------------------------------------
 
 
+def _run_owned() -> tuple[str, ...]:
+    from cuvo.vo.writer import RUN_FILES
+
+    return (*RUN_FILES, PLOT_NAME)
+
+
 def run(args) -> int:
     from cuvo.vo.runner import VORunner
     from cuvo.vo.scale import parse_scale
-    from cuvo.vo.writer import RunWriter, check_output_dir
+    from cuvo.output_folder import prepare_output_dir
+    from cuvo.vo.writer import RunWriter
 
     sequence = open_input(args)
     n_frames = len(sequence) if args.max_frames is None else min(len(sequence), args.max_frames)
     if n_frames < 2:
         raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
     out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / _safe_name(sequence.name)
-    check_output_dir(out_dir)  # fail before loading the model
+    prepare_output_dir(out_dir, _run_owned(), args.overwrite, "cuvo run")  # fail before loading the model
     gt = _ground_truth(args, sequence)
     scale_spec = args.scale
     scale = parse_scale(scale_spec, _frame_aligned_gt(sequence, gt, n_frames)
@@ -249,7 +260,7 @@ def run(args) -> int:
     if not args.no_plot:
         from cuvo.report.figures import plot_trajectories
 
-        plot_path = out_dir / "trajectory.png"
+        plot_path = out_dir / PLOT_NAME
         try:
             plot_trajectories(plot_path, {"CUVO": est}, gt, protocol="sim3",
                               title=f"{sequence.name}: {len(est)} poses, scale {scale.describe()}"

@@ -95,11 +95,13 @@ def run(args) -> int:
     if intr is not None:
         config.fx, config.fy, config.cx, config.cy = intr
     config.validate()
+    from cuvo.output_folder import refuse_non_empty
+
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        raise UserError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
-        raise UserError(f"{out}: output folder exists and is not empty (use --overwrite to replace it)")
+        raise UserError(f"{out}: output path exists and is not a folder")
+    if not args.overwrite:
+        refuse_non_empty(out, "cuvo synth")  # before the world is built
     tune_allocator()
     start = time.perf_counter()
     seq_dir = generate_sequence(out, config, layout=args.layout, overwrite=args.overwrite, sequence=args.sequence,

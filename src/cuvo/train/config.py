@@ -15,6 +15,7 @@ objects; loading it again gives the same config.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -317,8 +318,13 @@ class TrainConfig:
             problems.append(f"trainer.batch_size must be >= 1, got {self.trainer.batch_size}")
         if self.trainer.epochs < 1:
             problems.append(f"trainer.epochs must be >= 1, got {self.trainer.epochs}")
-        if self.optim.lr <= 0:
-            problems.append(f"optim.lr must be positive, got {self.optim.lr}")
+        if not (math.isfinite(self.optim.lr) and self.optim.lr > 0):
+            problems.append(f"optim.lr must be a finite positive number, got {self.optim.lr}")
+        clip = self.optim.grad_clip
+        if clip is not None and not (math.isfinite(clip) and clip > 0):
+            problems.append(f"optim.grad_clip must be a finite positive norm or null (no clipping), got {clip}")
+        if self.trainer.threads is not None and self.trainer.threads < 1:
+            problems.append(f"trainer.threads must be >= 1 or null (PyTorch's default), got {self.trainer.threads}")
         unknown = sorted(set(self.augment.weights) - set(VIEW_NAMES))
         if unknown:
             problems.append(f"augment.weights: unknown view {unknown[0]!r}; the views are {', '.join(VIEW_NAMES)}")
@@ -419,18 +425,23 @@ def config_from_dict(data: dict, where: str = "config", overrides: list[str] | t
     """A `TrainConfig` from a plain mapping (+ overrides); errors name `where` (the file) and the key."""
     data = dict(data)
     data.pop("extends", None)
+    keys = {}
     for text in overrides:
         key, value = parse_override(text)
         try:
             resolve_dotted_key(TrainConfig, key)
         except ConfigError as exc:
-            raise ConfigError(f"{exc}") from None
+            raise ConfigError(f"{exc}") from None  # it names the override
         set_dotted(data, key, value)
+        keys[key] = text
     _fill_cuvo_switches(data)
     try:
         return from_dict(TrainConfig, data)
     except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        # the error names its key: an override's value is the override's fault, anything else the file's
+        culprit = next((text for key, text in reversed(keys.items()) if str(exc).startswith(key)
+                        or f" {key} " in f" {exc} "), None)
+        raise ConfigError(f"override {culprit!r}: {exc}" if culprit else f"{where}: {exc}") from None
 
 
 _SWITCHES = ("use_context", "use_uncertainty")

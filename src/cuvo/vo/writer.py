@@ -25,8 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.output_folder import check_output_dir  # noqa: F401  (re-exported: the writers' folder check)
 
 FORMATS = ("tum", "kitti")
+RUN_FILES = ("trajectory.txt", "times.txt", "uncertainty.txt", "run.json", "run.json.tmp")
+"""What `RunWriter` writes into its folder (all of them, whatever the format: `--overwrite` removes them all)."""
 UNCERTAINTY_COLUMNS = ("timestamp", "u_tx", "u_ty", "u_tz", "u_rx", "u_ry", "u_rz", "flow_u")
 
 
@@ -59,28 +62,6 @@ def _open_for_writing(path: Path):
         return open(path, "w", encoding="utf-8")
     except OSError as exc:
         raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
-
-
-def check_output_dir(out_dir: str | Path) -> Path:
-    """Create `out_dir` (and parents) if needed and check that files can be written in it.
-
-    Raises `UserError` (one line) when it exists as a file, cannot be created, or is not writable.
-    """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"{out}: output path exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{out}: cannot create the output folder ({exc.strerror or exc})") from None
-    probe = out / f".cuvo-write-test-{os.getpid()}"
-    try:
-        with open(probe, "w") as handle:
-            handle.write("ok")
-        probe.unlink()
-    except OSError as exc:
-        raise UserError(f"{out}: output folder is not writable ({exc.strerror or exc})") from None
-    return out
 
 
 class TrajectoryWriter:

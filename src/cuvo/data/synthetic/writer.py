@@ -25,7 +25,6 @@ camera from the folder name; pass it the one in camera.yaml.)
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -46,21 +45,9 @@ _OWNED = {
 
 
 def _prepare(out_dir: Path, layout: str, overwrite: bool) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"{out_dir}: exists and is not a folder")
-    if out_dir.is_dir() and any(out_dir.iterdir()):
-        if not overwrite:
-            raise UserError(f"{out_dir}: output folder exists and is not empty (use --overwrite to replace it)")
-        for name in _OWNED[layout]:
-            p = out_dir / name
-            if p.is_dir() and not p.is_symlink():
-                shutil.rmtree(p)
-            elif p.exists() or p.is_symlink():
-                p.unlink()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{out_dir}: cannot create output folder: {exc.strerror or exc}") from None
+    from cuvo.output_folder import prepare_output_dir
+
+    prepare_output_dir(out_dir, _OWNED[layout], overwrite, "cuvo synth")
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
