@@ -10,10 +10,12 @@ command quietly with status 141, as SIGPIPE would. Anything else is a bug and ke
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import io
 import os
 import sys
+import warnings
 from pathlib import PurePath
 
 # subcommand name -> module under cuvo.cli; a module that is not there yet is simply not offered.
@@ -91,6 +93,20 @@ def _quiet_stdout() -> None:
         pass  # stdout is not a file descriptor (captured in-process): nothing to flush later
 
 
+@contextlib.contextmanager
+def _one_line_warnings(command: str):
+    """Show each warning as one line `cuvo COMMAND: warning: ...` (not Python's file:line and source line)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"cuvo {command}: warning: {message}", file=sys.stderr if file is None else file)
+
+    saved = warnings.showwarning
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = saved
+
+
 def main(argv: list[str] | None = None) -> int:
     from cuvo.errors import UserError
 
@@ -103,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
 
     keep_freed_memory()  # reuse freed tensor memory: CPU inference without per-tensor page faults
     try:
-        status = int(args.func(args) or 0)
+        with _one_line_warnings(args.command):
+            status = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe is reported here, not at exit
         return status
     except UserError as exc:

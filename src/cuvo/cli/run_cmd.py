@@ -238,6 +238,7 @@ def run(args) -> int:
     }
     progress = _progress(n_frames, args.no_progress)
     with RunWriter(out_dir, fmt=args.format, metadata=metadata, fsync=args.fsync) as writer:
+        writer.incomplete = sequence.meta.get("incomplete")
         try:
             result = runner.run(sequence.frames(), writer=writer, progress=progress.update,
                                 max_frames=args.max_frames)

@@ -43,6 +43,11 @@ CAMERA_MODELS = ("pinhole",)
 """Projection models we read; anything else (omni, double sphere, ...) is refused with an error."""
 
 
+FIELD_OF_VIEW_DEG = (1.0, 170.0)
+"""The fields of view (degrees, across the image width and height) a pinhole calibration may give: a longer
+telephoto or a wider lens than this is a mistake in the intrinsics, not a camera cuvo can use."""
+
+
 @dataclass(frozen=True)
 class Camera:
     """A pinhole camera with optional lens distortion.
@@ -64,6 +69,23 @@ class Camera:
             raise UserError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
         if self.distortion_model not in ("none", "radtan", "equidistant"):
             raise UserError(f"unknown distortion model '{self.distortion_model}'")
+        if self.size is not None:
+            self._check_fits_size()
+
+    def _check_fits_size(self) -> None:
+        """Intrinsics that cannot belong to an image of this size (a typo, pixels vs normalised units, the
+        calibration of another camera) are refused: the principal point must lie in the image and the field of
+        view in `FIELD_OF_VIEW_DEG`."""
+        h, w = self.size
+        if not (0 <= self.cx <= w and 0 <= self.cy <= h):
+            raise UserError(f"principal point (cx={self.cx:g}, cy={self.cy:g}) lies outside the {w}x{h} image; "
+                            f"intrinsics are in pixels of the frames (cx in 0..{w}, cy in 0..{h})")
+        lo, hi = FIELD_OF_VIEW_DEG
+        for name, f, extent in (("fx", self.fx, w), ("fy", self.fy, h)):
+            fov = float(np.degrees(2 * np.arctan2(extent / 2, f)))
+            if not lo <= fov <= hi:
+                raise UserError(f"focal length {name}={f:g} px gives a {fov:.3g}-degree field of view across "
+                                f"{extent} px; expected {lo:g}..{hi:g} degrees (intrinsics are in pixels of the frames)")
 
     @property
     def intrinsics(self) -> np.ndarray:

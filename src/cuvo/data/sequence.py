@@ -122,6 +122,13 @@ class FrameSequence:
         if not -len(self) <= index < len(self):
             raise IndexError(f"frame {index} out of range for {len(self)} frames")
         image = self.source.read(index)
+        size = tuple(image.shape[:2])
+        if self.camera.size is None:
+            self.camera = self.camera.with_size(*size)
+        elif size != self.camera.size:  # one camera per sequence: a frame of another size is another camera
+            (h, w), (h0, w0) = size, self.camera.size
+            raise DataFormatError(self.source.describe(index), f"frame is {h}x{w} (HxW) but the sequence's frames "
+                                                               f"and intrinsics are {h0}x{w0}")
         if self.undistorter is not None:
             try:
                 image = self.undistorter(image)

@@ -4,13 +4,15 @@ Opening a video scans it once (frames are grabbed, not converted) to count the f
 each frame's presentation time (`CAP_PROP_POS_MSEC`), so timestamps are the container's; when the container
 gives none (or they do not increase) they are `index / fps`. Frames are then decoded on demand: reading in
 order is sequential decoding, going back reopens the file. The capture is opened lazily in each process,
-so a `VideoFrames` can be sent to DataLoader workers. Intrinsics as for image folders
+so a `VideoFrames` can be sent to DataLoader workers. A video that decodes fewer frames than its container
+promises gives those frames, a warning and `meta["incomplete"]` (so a run over it is not called complete). Intrinsics as for image folders
 (`folder.resolve_camera`); distorted cameras are undistorted.
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import cv2
@@ -80,8 +82,9 @@ class VideoFrames:
             self._cap = None
 
 
-def scan_video(path: str | os.PathLike, max_frames: int | None = None) -> tuple[np.ndarray, float, tuple[int, int]]:
-    """(timestamps (N,) s, fps, (H, W)) of a video, counting its frames by grabbing them all."""
+def scan_video(path: str | os.PathLike, max_frames: int | None = None) -> tuple[np.ndarray, float, tuple[int, int], int]:
+    """(timestamps (N,) s, fps, (H, W), frames the container promises (0 = unknown)) of a video, counting its
+    frames by grabbing them all."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: video file not found")
@@ -89,6 +92,7 @@ def scan_video(path: str | os.PathLike, max_frames: int | None = None) -> tuple[
     try:
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         size = (int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
+        promised = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0), 0)
         stamps = []
         while max_frames is None or len(stamps) < max_frames:
             if not cap.grab():
@@ -103,7 +107,7 @@ def scan_video(path: str | os.PathLike, max_frames: int | None = None) -> tuple[
         if fps <= 0:
             raise DataFormatError(path, "video has neither frame times nor a frame rate; pass fps")
         t = np.arange(len(t), dtype=np.float64) / fps
-    return t - t[0], fps, size
+    return t - t[0], fps, size, promised
 
 
 def list_sequences(root: str | os.PathLike) -> list[str]:
@@ -121,7 +125,12 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
                   skip_bad: bool = False, cache=None) -> FrameSequence:
     """The video `root` (or `root/sequence`) as a `FrameSequence`; `fps` overrides the container's times."""
     path = Path(root) if sequence in (None, ".") else Path(root) / sequence
-    times, container_fps, (h, w) = scan_video(path, max_frames)
+    times, container_fps, (h, w), promised = scan_video(path, max_frames)
+    meta = {}
+    if len(times) < promised and (max_frames is None or len(times) < max_frames):
+        # a truncated file: what decodes is used, but the result must not claim to be the whole video
+        meta["incomplete"] = f"{path}: the container promises {promised} frames but only {len(times)} decode"
+        warnings.warn(f"{meta['incomplete']} (truncated or corrupt file); using those", stacklevel=2)
     if fps is not None:
         if not fps > 0:
             raise UserError(f"fps must be positive, got {fps}")
@@ -137,4 +146,4 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
     undistorter = cam.undistorter() if undistort else None
     return FrameSequence(NAME, path.stem, times, VideoFrames(path, len(times)),
                          cam.undistorted() if undistorter is not None else cam, undistorter=undistorter,
-                         meta={"fps": fps or container_fps, "timestamps": "fps" if fps else "container"})
+                         meta={"fps": fps or container_fps, "timestamps": "fps" if fps else "container", **meta})

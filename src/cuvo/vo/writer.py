@@ -188,6 +188,9 @@ class RunWriter:
         self.trajectory_path = self.out_dir / "trajectory.txt"
         self.uncertainty_path = self.out_dir / "uncertainty.txt"
         self.meta_path = self.out_dir / "run.json"
+        self.incomplete: str | None = None
+        """Why the result is not the whole input even when the run finishes (e.g. a video that decodes short);
+        run.json then says `"complete": false` and gives the reason as `"incomplete"`."""
         self.trajectory = TrajectoryWriter(self.trajectory_path, fmt=fmt, fsync=fsync)
         self.uncertainty = UncertaintyWriter(self.uncertainty_path, fsync=fsync)
         self.write_metadata(complete=False)
@@ -230,7 +233,8 @@ class RunWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(complete=exc_type is None)
+        extra = {"incomplete": self.incomplete} if self.incomplete else {}
+        self.close(complete=exc_type is None and not self.incomplete, **extra)
 
 
 def _json_default(value):

@@ -257,7 +257,8 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
         source: a registry name (`cuvo_synthetic`), a path to a CUVO checkpoint (.safetensors, or a .pt/.pth
             holding plain containers), or "random" (seeded random initialisation, for tests only).
         flow_weights: official SEA-RAFT weights (.pth / HF model.safetensors) replacing the checkpoint's flow net.
-        expected_sha256: checked against a checkpoint path (a `<path>.sha256` file next to it is used when given).
+        expected_sha256: checked against the file of any source, bundled or a path (for a path without it, a
+            `<path>.sha256` file next to it is used when present); refused for "random", which has no file.
         config: `CUVOConfig` for "random" (default: the full model), or to override a checkpoint's stored one.
         seed: seed for "random".
 
@@ -267,6 +268,8 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
     from cuvo.models.cuvo import CUVO, CUVOConfig
 
     text = str(source)
+    if expected_sha256 is not None and text == RANDOM:
+        raise WeightsError("--weights-sha256: random weights have no file to check")
     if text == RANDOM:
         with torch.random.fork_rng():
             torch.manual_seed(seed)
@@ -276,6 +279,8 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
         if text in REGISTRY:
             path = resolve_bundled(text)
             sha = REGISTRY[text].sha256
+            if expected_sha256 is not None:  # the user's pin holds for a bundled file too
+                verify_file(path, expected_sha256)
         else:
             path = Path(text)
             if path.is_dir():  # a training run or checkpoint folder (cuvo.train.checkpoint layout)

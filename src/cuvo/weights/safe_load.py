@@ -4,7 +4,7 @@ Shared by every weight loader (SEA-RAFT, TartanVO, our checkpoints):
 - pickles are read with `torch.load(weights_only=True)`, so a file that carries code is refused;
 - safetensors files are read with `safetensors.torch.load_file`;
 - loading into a module is strict: missing and unexpected keys and shape mismatches raise `WeightsError`
-  listing them (never `strict=False`).
+  listing them (never `strict=False`), and so are NaN or infinite values.
 """
 
 from __future__ import annotations
@@ -32,6 +32,10 @@ def sha256_file(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+_TORCH_MAGIC = (b"PK\x03\x04", b"\x80")
+"""How a `torch.save` file starts: a zip archive (PyTorch >= 1.6) or a pickle (protocol 2+ opcode)."""
+
+
 def read_tensor_file(path: str | Path) -> dict:
     """Read a `.safetensors`, `.pth`, `.pt`, `.pkl` or `.ckpt` file without executing any code in it.
 
@@ -48,10 +52,19 @@ def read_tensor_file(path: str | Path) -> dict:
             return dict(load_file(str(path), device="cpu"))
         except Exception as exc:  # safetensors raises several types for bad headers
             raise WeightsError(f"{path}: not a readable safetensors file ({exc})") from None
+    with open(path, "rb") as handle:
+        head = handle.read(4)
+    if not head.startswith(_TORCH_MAGIC):
+        raise WeightsError(f"{path}: not a weights file (neither .safetensors nor a PyTorch zip archive or pickle; "
+                           f"it starts with bytes {head.hex()})")
     try:
         return torch.load(str(path), map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unsafe content"
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        first = next((ln for ln in lines if "GLOBAL" in ln or "global" in ln), None)
+        if first is None:  # not a forbidden object: a pickle that is simply broken
+            detail = lines[-2] if len(lines) >= 2 else (lines[0] if lines else "corrupt pickle")
+            raise WeightsError(f"{path}: cannot read weights file (corrupt pickle: {detail})") from None
         raise WeightsError(
             f"{path}: refused to load: the pickle holds objects other than tensors and plain containers "
             f"(loading it would run code). {first}"
@@ -97,4 +110,8 @@ def load_strict(module: torch.nn.Module, state_dict: Mapping[str, torch.Tensor],
             problems.append(f"{len(names)} {label}: {shown}")
     if problems:
         raise WeightsError(f"weights do not fit the {what}: " + "; ".join(problems))
+    bad = sorted(k for k, v in state_dict.items() if v.is_floating_point() and not torch.isfinite(v).all())
+    if bad:
+        shown = ", ".join(bad[:5]) + (f", ... ({len(bad) - 5} more)" if len(bad) > 5 else "")
+        raise WeightsError(f"weights for the {what} hold NaN or infinite values in {len(bad)} tensor(s): {shown}")
     module.load_state_dict(dict(state_dict), strict=True)
