@@ -14,6 +14,7 @@ import contextlib
 import importlib
 import io
 import os
+import re
 import sys
 import warnings
 from pathlib import PurePath
@@ -32,10 +33,18 @@ SUBCOMMANDS = {
 }
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a usage error as one line, `cuvo CMD: error: ... (see cuvo CMD --help)`, exit 2 (the usage
+    text itself is one `--help` away; subparsers inherit the class)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from cuvo import __version__
 
-    parser = argparse.ArgumentParser(prog="cuvo", description="CUVO learned monocular visual odometry")
+    parser = OneLineParser(prog="cuvo", description="CUVO learned monocular visual odometry")
     parser.add_argument("--version", action="version", version=f"cuvo {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in SUBCOMMANDS.items():
@@ -93,6 +102,22 @@ def _quiet_stdout() -> None:
         pass  # stdout is not a file descriptor (captured in-process): nothing to flush later
 
 
+_NEGATIVE_VALUE = re.compile(r"^-[0-9.]")
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """`--intrinsics -707,707,...` -> `--intrinsics=-707,707,...`: argparse takes a value that starts with '-'
+    for an option unless it is a plain negative number, so the option would lack its value."""
+    joined = []
+    for token in argv:
+        previous = joined[-1] if joined else ""
+        if _NEGATIVE_VALUE.match(token) and previous.startswith("--") and "=" not in previous and previous != "--":
+            joined[-1] = f"{previous}={token}"
+        else:
+            joined.append(token)
+    return joined
+
+
 @contextlib.contextmanager
 def _one_line_warnings(command: str):
     """Show each warning as one line `cuvo COMMAND: warning: ...` (not Python's file:line and source line)."""
@@ -111,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     from cuvo.errors import UserError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if not getattr(args, "func", None):
         parser.print_help()
         return 1

@@ -3,6 +3,7 @@ the whole CUVO model, in the layout of the paper's Table V (markdown table + JSO
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from cuvo.cli.argtypes import nonneg_int, positive_int
@@ -10,7 +11,7 @@ from cuvo.errors import UserError
 
 
 def register(subparsers) -> None:
-    from cuvo.cli.run_cmd import parse_size
+    from cuvo.cli.argtypes import parse_size
     from cuvo.models.pose.config import VARIANTS
 
     p = subparsers.add_parser(
@@ -36,6 +37,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
     p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
 
 
@@ -58,7 +60,9 @@ def run(args) -> int:
     check_network_size(model, args.size)
     report = profile_model(model, device=args.device, size=args.size, batch=args.batch, warmup=args.warmup,
                            repeats=args.repeats, flow_iters=args.flow_iters, amp=args.amp,
-                           measure_memory=not args.no_memory)
+                           measure_memory=not args.no_memory,
+                           progress=None if args.quiet else lambda line: print(f"cuvo profile: {line}",
+                                                                              file=sys.stderr, flush=True))
     print(format_table(report))
     if args.json:
         path = Path(args.json)

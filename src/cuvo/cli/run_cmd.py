@@ -10,25 +10,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from cuvo.cli.argtypes import nonneg_int, positive_float, positive_int
+from cuvo.cli.argtypes import nonneg_int, parse_size, positive_float, positive_int
 from cuvo.errors import UserError
 
 DEFAULT_OUT = "cuvo-out"
 PLOT_NAME = "trajectory.png"
 OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """"448x640" -> (448, 640)."""
-    parts = str(text).lower().replace("*", "x").split("x")
-    try:
-        h, w = (int(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HxW such as 448x640, got {text!r}") from None
-    if h < 1 or w < 1:
-        raise argparse.ArgumentTypeError(f"expected positive HxW, got {text!r}")
-    return h, w
 
 
 def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None = "cuvo_synthetic") -> None:

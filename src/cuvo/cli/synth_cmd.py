@@ -1,7 +1,7 @@
 """`cuvo synth`: generate a synthetic sequence with exact ground truth (TartanAir layout by default).
 
     cuvo synth --out DIR [--frames N] [--seed S] [--style driving|handheld|rotation|hover]
-               [--scene auto|room|corridor|street|open] [--size WxH] [--intrinsics FX,FY,CX,CY]
+               [--scene auto|room|corridor|street|open] [--size HxW] [--intrinsics FX,FY,CX,CY]
                [--moving-objects K] [--layout tartanair|kitti|tum] [--overwrite] [--contact-sheet PNG]
 
 The logic lives in `cuvo.data.synthetic` (`SynthConfig`, `generate_sequence`, `make_contact_sheet`); this
@@ -13,20 +13,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from cuvo.cli.argtypes import parse_size
 from cuvo.errors import UserError
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    parts = text.lower().replace("*", "x").split("x")
-    if len(parts) != 2:
-        raise UserError(f"--size must be WIDTHxHEIGHT like 640x480, got {text!r}")
-    try:
-        w, h = (int(p) for p in parts)
-    except ValueError:
-        raise UserError(f"--size must be two integers WIDTHxHEIGHT like 640x480, got {text!r}") from None
-    if w < 1 or h < 1:
-        raise UserError(f"--size must be positive, got {w}x{h}")
-    return w, h
 
 
 def _parse_intrinsics(text: str | None):
@@ -62,7 +50,8 @@ def register(subparsers) -> None:
     p.add_argument("--scene", default="auto", metavar="SCENE",
                    help="scene preset: auto | room | corridor | street | open (default auto: drawn from the seed "
                         "among the presets that suit the style)")
-    p.add_argument("--size", default="640x480", metavar="WxH", help="image size (default 640x480)")
+    p.add_argument("--size", type=parse_size, default=(480, 640), metavar="HxW",
+                   help="image size, height x width as in every cuvo command (default 480x640)")
     p.add_argument("--intrinsics", default=None, metavar="FX,FY,CX,CY",
                    help="pinhole intrinsics (default TartanAir's: fx = fy = W/2, cx = W/2, cy = H/2)")
     p.add_argument("--moving-objects", type=int, default=0, metavar="K",
@@ -84,7 +73,7 @@ def run(args) -> int:
     from cuvo.data.synthetic import SynthConfig, generate_sequence, make_contact_sheet, tune_allocator
     from cuvo.data.synthetic.writer import LAYOUTS
 
-    width, height = _parse_size(args.size)
+    height, width = args.size
     intr = _parse_intrinsics(args.intrinsics)
     if args.layout not in LAYOUTS:
         raise UserError(f"unknown layout {args.layout!r}; expected one of {', '.join(LAYOUTS)}")

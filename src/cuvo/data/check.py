@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from cuvo.data.registry import get_adapter
+from cuvo.data.sequence import FrameSizeError
 from cuvo.errors import UserError
 
 
@@ -66,6 +67,9 @@ def _check_frames(seq, deep: bool, problems: list[str]) -> None:
     for i in indices:
         try:
             image = seq.image(i)
+        except FrameSizeError as exc:
+            problems.append(f"{seq.name}: {exc}")
+            return
         except UserError as exc:
             bad.append(str(exc))
             continue

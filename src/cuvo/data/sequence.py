@@ -62,6 +62,10 @@ class ImageFiles:
         return ImageFiles([p for p, k in zip(self.paths, keep) if k], self.cache)
 
 
+class FrameSizeError(DataFormatError):
+    """A frame whose size is not the size of the sequence's camera (the intrinsics would not hold for it)."""
+
+
 @dataclass
 class FrameSequence:
     """One recording ready for inference; see the module docstring for the conventions."""
@@ -127,8 +131,8 @@ class FrameSequence:
             self.camera = self.camera.with_size(*size)
         elif size != self.camera.size:  # one camera per sequence: a frame of another size is another camera
             (h, w), (h0, w0) = size, self.camera.size
-            raise DataFormatError(self.source.describe(index), f"frame is {h}x{w} (HxW) but the sequence's frames "
-                                                               f"and intrinsics are {h0}x{w0}")
+            raise FrameSizeError(self.source.describe(index), f"is {w}x{h} but the camera is {w0}x{h0} (width x "
+                                                              f"height; every frame of a sequence has its camera's size)")
         if self.undistorter is not None:
             try:
                 image = self.undistorter(image)

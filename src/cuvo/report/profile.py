@@ -28,6 +28,7 @@ import platform
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import torch
@@ -195,11 +196,13 @@ def _count(module: torch.nn.Module) -> int:
 def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, int] = (448, 640), batch: int = 1,
                   warmup: int | None = None, repeats: int | None = None, flow_iters: int | None = None,
                   amp: bool | None = None, measure_memory: bool = True, peak_gflops: float | None = None,
-                  seed: int = 0) -> ProfileReport:
+                  seed: int = 0, progress: Callable[[str], None] | None = None) -> ProfileReport:
     """Profile a `CUVO` model (weights do not matter; random ones are fine) -> `ProfileReport`.
 
     Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `amp` (bf16 autocast) on for CUDA.
+    `progress`, when given, receives one line as each phase starts (a CPU profile takes tens of seconds).
     """
+    say = progress or (lambda message: None)
     from cuvo.models.summary import model_summary
     from cuvo.vo.runner import resolve_device
 
@@ -208,6 +211,8 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
         raise UserError(f"batch must be at least 1, got {batch}")
     warmup = (10 if device.type == "cuda" else 1) if warmup is None else int(warmup)
     repeats = (50 if device.type == "cuda" else 3) if repeats is None else int(repeats)
+    if repeats < 1 or warmup < 0:
+        raise UserError(f"repeats must be >= 1 and warmup >= 0, got {repeats} and {warmup}")
     amp = (device.type == "cuda") if amp is None else bool(amp)
     iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
     H, W = size
@@ -217,6 +222,8 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     summary = model_summary(model.config.variant, flow_variant=model.config.flow_variant, image_size=(H, W),
                             flow_iters=iters, pose_config=pose_net.config)
 
+    say(f"{model.config.variant} model at {H}x{W}, batch {batch}, {iters} flow iterations on {device}: "
+        f"first forward pass")
     generator = torch.Generator().manual_seed(seed)
     image0 = (torch.rand(batch, 3, H, W, generator=generator) * 255).to(device)
     image1 = (torch.rand(batch, 3, H, W, generator=generator) * 255).to(device)
@@ -259,7 +266,9 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
         ("Total", run_total, flow_params + pose_params, summary["total_flops"] * batch, _param_bytes(model)),
     ]
     rows = []
-    for name, fn, params, flops, weight_bytes in specs:
+    for k, (name, fn, params, flops, weight_bytes) in enumerate(specs, 1):
+        say(f"[{k}/{len(specs)}] {name}: {warmup} warm-up + {repeats} timed runs"
+            + (", then peak memory" if measure_memory else ""))
         times = time_call(fn, device, warmup, repeats)
         memory = weight_bytes + peak_extra_memory(fn, device) if measure_memory else None
         rows.append(ComponentProfile(name, params, flops, statistics.median(times) / batch,

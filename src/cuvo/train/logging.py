@@ -157,12 +157,20 @@ def metric_series(run_dir: str | Path, split: str, name: str) -> list[tuple[int,
 class Progress:
     """A tqdm progress bar over optimizer steps with samples/s, data-wait share and ETA (tqdm's own).
 
-    `mode`: "auto" (shown when stderr is a terminal), "on", "off"; disabled on ranks other than 0.
+    `mode`: "auto" (a bar when stderr is a terminal, else plain lines), "on" (a bar), "off"; disabled on ranks
+    other than 0. The plain lines (`desc: step N/TOTAL (P%), loss ..., ETA ...`) come at the first step, then
+    at most every `interval` seconds, and at the last step, so a job without a terminal shows it is alive.
     """
 
-    def __init__(self, total: int, initial: int = 0, mode: str = "auto", enabled: bool = True, desc: str = "train"):
+    def __init__(self, total: int, initial: int = 0, mode: str = "auto", enabled: bool = True, desc: str = "train",
+                 interval: float = 10.0):
         show = enabled and (mode == "on" or (mode == "auto" and sys.stderr.isatty()))
         self._bar = None
+        self._lines = enabled and mode == "auto" and not show
+        self.total, self.count, self.desc, self.interval = int(total), int(initial), desc, float(interval)
+        self._start = time.perf_counter()
+        self._initial = self.count
+        self._last_line: float | None = None
         if show:
             from tqdm import tqdm
 
@@ -170,12 +178,27 @@ class Progress:
                              smoothing=0.1, file=sys.stderr)
 
     def update(self, n: int = 1, **postfix) -> None:
+        self.count += n
+        if self._lines:
+            self._plain_line(postfix)
         if self._bar is None:
             return
         self._bar.update(n)
         if postfix:
             self._bar.set_postfix({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in postfix.items()},
                                   refresh=False)
+
+    def _plain_line(self, postfix: dict) -> None:
+        now = time.perf_counter()
+        due = self._last_line is None or now - self._last_line >= self.interval or self.count >= self.total
+        if not due:
+            return
+        self._last_line = now
+        rate = (self.count - self._initial) / max(now - self._start, 1e-9)
+        eta = (self.total - self.count) / rate if rate > 0 else float("nan")
+        extra = "".join(f", {k} {v:.4g}" if isinstance(v, float) else f", {k} {v}" for k, v in postfix.items())
+        print(f"{self.desc}: step {self.count}/{self.total} ({100 * self.count / max(self.total, 1):.0f}%)"
+              f"{extra}, {rate:.3g} steps/s, ETA {_duration(eta)}", file=sys.stderr, flush=True)
 
     def write(self, message: str) -> None:
         """Print a line without breaking the bar."""
@@ -188,3 +211,15 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+
+def _duration(seconds: float) -> str:
+    """12.3 -> "12 s", 754 -> "12 min 34 s", 7384 -> "2 h 03 min"; "?" when unknown."""
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds} s"
+    if seconds < 3600:
+        return f"{seconds // 60} min {seconds % 60:02d} s"
+    return f"{seconds // 3600} h {seconds % 3600 // 60:02d} min"

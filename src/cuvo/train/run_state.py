@@ -73,6 +73,18 @@ class ThroughputWindow:
             self.loss_sum += loss
             self.losses += 1
 
+    def loss_state(self) -> dict:
+        """The part a checkpoint keeps, so that the first logged loss after a resume averages the same steps as
+        an uninterrupted run (the throughput restarts: it measures this process)."""
+        return {"loss_sum": self.loss_sum, "losses": self.losses}
+
+    @classmethod
+    def from_loss_state(cls, state: dict | None) -> "ThroughputWindow":
+        """A window holding a checkpoint's `loss_state` (empty for None: checkpoints written before it existed)."""
+        if not state:
+            return cls()
+        return cls(loss_sum=float(state["loss_sum"]), losses=int(state["losses"]))
+
     @property
     def samples_per_s(self) -> float:
         return self.samples / max(self.seconds, 1e-9)

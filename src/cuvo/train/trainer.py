@@ -90,6 +90,8 @@ class _Run:
     config_yaml: str
     position: TrainPosition
     bad_log: Path
+    window: ThroughputWindow
+    """Throughput and mean loss since the last logged step (a checkpoint keeps its loss part)."""
 
 
 @contextmanager
@@ -183,7 +185,6 @@ class Trainer:
         position = run.position
         if resume_ckpt is None and cfg.trainer.val_every > 0:
             self._validate_and_log(run)  # the starting point of the held-out curves
-        window = ThroughputWindow()
         stop_reason = "completed"
         with StopSignal() as stopper:
             while position.epoch < cfg.trainer.epochs and position.step < run.total_steps:
@@ -205,13 +206,14 @@ class Trainer:
                     position.count_step()
                     self._count_skipped(run, skipped, view_terms)
                     run.result.losses.append(loss_value)
+                    window = run.window
                     window.add(batch.size * info.world_size, time.perf_counter() - t0, t_data, loss_value)
                     if info.is_main:
                         run.progress.update(1, loss=loss_value, sps=f"{window.samples_per_s:.1f}",
                                             wait=f"{100 * window.wait_fraction:.0f}%")
                     if position.step % max(cfg.trainer.log_every, 1) == 0 or position.step == run.total_steps:
                         self._log_train(run, window, grad_norm, view_terms)
-                        window = ThroughputWindow()
+                        run.window = ThroughputWindow()
                     end_of_epoch = position.close_epoch(run.steps_per_epoch)
                     if end_of_epoch and cfg.optim.milestone_unit == "epoch":
                         run.scheduler.step()
@@ -292,8 +294,10 @@ class Trainer:
         optimizer, scheduler = self._build_optimizer(params)
 
         position = TrainPosition()
+        window = ThroughputWindow()
         if resume_ckpt is not None:
             st = resume_ckpt.state
+            window = ThroughputWindow.from_loss_state(st.get("loss_window"))
             optimizer.load_state_dict(st["optimizer"])
             scheduler.load_state_dict(st["scheduler"])
             position = TrainPosition.from_state(st)
@@ -327,19 +331,23 @@ class Trainer:
                 logger.log_text("config", f"```\n{config_yaml}\n```")
         progress = Progress(total_steps, initial=position.step, mode=cfg.trainer.progress, enabled=info.is_main,
                             desc=f"stage {self.task.stage}")
+        if resume_ckpt is not None:
+            progress.write(f"resumed from {resume_ckpt.path} at step {position.step} of {total_steps} "
+                           f"(epoch {position.epoch}, batch {position.batch_in_epoch} of {sampler.batches_per_epoch})")
         result = RunResult(run_dir=self.run_dir, final_checkpoint=resume_ckpt.path if resume_ckpt else None,
                            step=position.step, epoch=position.epoch)
         return _Run(model=model, train_module=train_module, params=params, optimizer=optimizer, scheduler=scheduler,
                     dataset=dataset, sampler=sampler, steps_per_epoch=sampler.batches_per_epoch,
                     total_steps=total_steps, val_items=val_items, val_seqs=val_seqs, logger=logger,
                     progress=progress, result=result, config_yaml=config_yaml, position=position,
-                    bad_log=self.run_dir / "bad_samples.jsonl")
+                    bad_log=self.run_dir / "bad_samples.jsonl", window=window)
 
     def _save(self, run: _Run, reason: str) -> None:
         """A checkpoint of the run at its position (rank 0 writes it; every rank takes part)."""
         info, position = self.info, run.position
         state = {"optimizer": run.optimizer.state_dict(), "scheduler": run.scheduler.state_dict(),
-                 **position.state(), "reason": reason, "world_size": info.world_size}
+                 **position.state(), "reason": reason, "world_size": info.world_size,
+                 "loss_window": run.window.loss_state()}
         rngs = _gather_rng(info)
         if info.is_main:
             state["rng"] = rngs["0"]
