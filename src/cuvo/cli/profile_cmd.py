@@ -27,7 +27,7 @@ def register(subparsers) -> None:
     p.add_argument("--flow-variant", choices=("S", "M"), default="S", help="SEA-RAFT variant (default S)")
     p.add_argument("--weights", default=None, metavar="NAME|PATH", help="profile this checkpoint instead of a random model")
     p.add_argument("--size", type=parse_size, default=(448, 640), metavar="HxW", help="flow-network input (default 448x640)")
-    p.add_argument("--batch", type=positive_int, default=1, help="pairs per forward (default 1; latency is per pair)")
+    p.add_argument("--batch", type=int, default=1, help="pairs per forward (default 1; latency is per pair)")
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
     p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
     p.add_argument("--repeats", type=positive_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
@@ -47,6 +47,8 @@ def run(args) -> int:
     from cuvo.report.profile import format_table, profile_model
     from cuvo.weights.bundled import load_cuvo
 
+    if args.batch < 1:
+        raise UserError(f"--batch must be >= 1, got {args.batch}")
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.weights:
