@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from cuvo.cli.main import main
-from cuvo.output_folder import prepare_output_dir
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -66,6 +65,8 @@ def test_demo_refuses_a_non_empty_folder_before_any_work(tmp_path, capsys):
 
 
 def test_one_policy_for_every_command(tmp_path):
+    from cuvo.output_folder import prepare_output_dir
+
     out = tmp_path / "o"
     out.mkdir()
     (out / "mine.txt").write_text("x")

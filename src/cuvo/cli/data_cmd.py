@@ -70,7 +70,10 @@ def run_check(args) -> int:
     root = dataset_root(args.dataset.lower(), args.root, config)
     report = check_dataset(args.dataset, root, deep=args.deep, **_options(args))
     print(report.to_json() if args.json else report.format())
-    return 0 if report.ok else 1
+    if not report.ok:  # the report says what; stderr gets the one line every failed command gives
+        why = f"{len(report.problems)} problem(s), listed above" if report.problems else "no sequences found"
+        raise UserError(f"{args.dataset} tree at {root}: {why}")
+    return 0
 
 
 def run_list(args) -> int:

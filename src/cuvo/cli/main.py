@@ -82,6 +82,11 @@ def _decoded_file(tb) -> str | None:
     return None
 
 
+def one_line(message: str) -> str:
+    """A message as one line: a multi-line one (a YAML parser's report, an expected layout) joined with spaces."""
+    return " ".join(line.strip() for line in message.splitlines() if line.strip())
+
+
 def user_error_line(exc: BaseException) -> str | None:
     """One line for a Python error that is the user's input, not a bug; None for anything else."""
     if isinstance(exc, UnicodeDecodeError):
@@ -136,7 +141,10 @@ def main(argv: list[str] | None = None) -> int:
     from cuvo.errors import UserError
 
     parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    args, extras = parser.parse_known_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    if extras:  # said by the subcommand, whose --help lists what it takes
+        prog = f"cuvo {args.command}" if getattr(args, "command", None) else "cuvo"
+        parser.exit(2, f"{prog}: error: unrecognized arguments: {' '.join(extras)} (see {prog} --help)\n")
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
@@ -149,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe is reported here, not at exit
         return status
     except UserError as exc:
-        print(f"cuvo {args.command}: error: {exc}", file=sys.stderr)
+        print(f"cuvo {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         _quiet_stdout()
