@@ -77,7 +77,7 @@ def test_mixed_frame_sizes_are_refused_by_run_and_data_check(clip, tmp_path, cap
 def test_intrinsics_that_cannot_fit_the_frames_are_refused(clip, tmp_path, capsys, intrinsics, message):
     out = tmp_path / "out"
     rc = main(["run", "--input", str(clip / "image_0"), "--intrinsics", intrinsics, "--out", str(out),
-               "--weights", "random", "--no-progress"])
+               "--weights", "random", "--size", "288x544", "--flow-iters", "1", "--max-frames", "2", "--no-progress"])
     assert re.search(message, _one_error_line(capsys, rc, "run"))
     assert not out.exists()
 
@@ -205,7 +205,7 @@ def test_output_paths_under_a_regular_file(tmp_path, capsys):
     blocker.write_text("x")
     rc = main(["train", "--config", str(REPO / "configs" / "smoke" / "stage1.yaml"), "--run-dir",
                str(blocker / "run"), "trainer.max_steps=1"])
-    assert "file" in _one_error_line(capsys, rc, "train")
+    assert _one_error_line(capsys, rc, "train").endswith(f"{blocker / 'run'}: Not a directory")
     rc = main(["synth", "--out", str(blocker / "seq"), "--frames", "2", "--quiet"])
     assert "is a file" in _one_error_line(capsys, rc, "synth")
     assert blocker.read_text() == "x"
