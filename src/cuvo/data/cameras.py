@@ -85,7 +85,8 @@ class Camera:
             fov = float(np.degrees(2 * np.arctan2(extent / 2, f)))
             if not lo <= fov <= hi:
                 raise UserError(f"focal length {name}={f:g} px gives a {fov:.3g}-degree field of view across "
-                                f"{extent} px; expected {lo:g}..{hi:g} degrees (intrinsics are in pixels of the frames)")
+                                f"{extent} px; expected {lo:g}..{hi:g} degrees (intrinsics are in pixels of the "
+                                f"frames)")
 
     @property
     def intrinsics(self) -> np.ndarray:

@@ -5,8 +5,8 @@ each frame's presentation time (`CAP_PROP_POS_MSEC`), so timestamps are the cont
 gives none (or they do not increase) they are `index / fps`. Frames are then decoded on demand: reading in
 order is sequential decoding, going back reopens the file. The capture is opened lazily in each process,
 so a `VideoFrames` can be sent to DataLoader workers. A video that decodes fewer frames than its container
-promises gives those frames, a warning and `meta["incomplete"]` (so a run over it is not called complete). Intrinsics as for image folders
-(`folder.resolve_camera`); distorted cameras are undistorted.
+promises gives those frames, a warning and `meta["incomplete"]` (so a run over it is not called complete).
+Intrinsics as for image folders (`folder.resolve_camera`); distorted cameras are undistorted.
 """
 
 from __future__ import annotations
@@ -82,7 +82,8 @@ class VideoFrames:
             self._cap = None
 
 
-def scan_video(path: str | os.PathLike, max_frames: int | None = None) -> tuple[np.ndarray, float, tuple[int, int], int]:
+def scan_video(path: str | os.PathLike,
+               max_frames: int | None = None) -> tuple[np.ndarray, float, tuple[int, int], int]:
     """(timestamps (N,) s, fps, (H, W), frames the container promises (0 = unknown)) of a video, counting its
     frames by grabbing them all."""
     path = Path(path)
