@@ -23,7 +23,7 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider -m slow; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 demo: $(STAMP)
-	$(VENV)/bin/cuvo demo
+	$(VENV)/bin/cuvo demo --overwrite
 
 # The reduced demo CI runs (6 small frames, 2 flow iterations), into a temporary folder.
 demo-quick: $(STAMP)

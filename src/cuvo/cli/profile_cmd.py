@@ -3,14 +3,15 @@ the whole CUVO model, in the layout of the paper's Table V (markdown table + JSO
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-from cuvo.cli.argtypes import nonneg_int
+from cuvo.cli.argtypes import nonneg_int, positive_int
 from cuvo.errors import UserError
 
 
 def register(subparsers) -> None:
-    from cuvo.cli.run_cmd import parse_size
+    from cuvo.cli.argtypes import parse_size
     from cuvo.models.pose.config import VARIANTS
 
     p = subparsers.add_parser(
@@ -29,13 +30,14 @@ def register(subparsers) -> None:
     p.add_argument("--batch", type=int, default=1, help="pairs per forward (default 1; latency is per pair)")
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
     p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
-    p.add_argument("--repeats", type=nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
+    p.add_argument("--repeats", type=positive_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amp", dest="amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
     amp.add_argument("--no-amp", dest="amp", action="store_false", help="float32")
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for PyTorch")
+    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
 
 
@@ -60,7 +62,9 @@ def run(args) -> int:
     check_network_size(model, args.size)
     report = profile_model(model, device=args.device, size=args.size, batch=args.batch, warmup=args.warmup,
                            repeats=args.repeats, flow_iters=args.flow_iters, amp=args.amp,
-                           measure_memory=not args.no_memory)
+                           measure_memory=not args.no_memory,
+                           progress=None if args.quiet else lambda line: print(f"cuvo profile: {line}",
+                                                                              file=sys.stderr, flush=True))
     print(format_table(report))
     if args.json:
         path = Path(args.json)

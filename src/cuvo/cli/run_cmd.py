@@ -15,24 +15,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from cuvo.cli.argtypes import nonneg_int, positive_float, positive_int
+from cuvo.cli.argtypes import nonneg_int, parse_size, positive_float, positive_int
 from cuvo.errors import UserError
 
 DEFAULT_OUT = "cuvo-out"
+PLOT_NAME = "trajectory.png"
 OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """"448x640" -> (448, 640)."""
-    parts = str(text).lower().replace("*", "x").split("x")
-    try:
-        h, w = (int(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HxW such as 448x640, got {text!r}") from None
-    if h < 1 or w < 1:
-        raise argparse.ArgumentTypeError(f"expected positive HxW, got {text!r}")
-    return h, w
 
 
 def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None = "cuvo_synthetic") -> None:
@@ -89,7 +78,9 @@ def register(subparsers) -> None:
     add_model_arguments(p)
     p.add_argument("--out", default=None, metavar="DIR",
                    help=f"output folder (default: {DEFAULT_OUT}/<sequence>); with many inputs, the folder that gets "
-                        "one <sequence>/ folder per input")
+                        "one <sequence>/ folder per input. A non-empty folder is refused unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty --out: replace the files of an earlier run, keep all others")
     p.add_argument("--format", choices=("tum", "kitti"), default="tum", help="trajectory file format (default: tum)")
     p.add_argument("--scale", default="unit", metavar="unit|raw|fixed:S|gt",
                    help="scale of each monocular step: unit length (default), as predicted (raw), S metres "
@@ -196,6 +187,12 @@ def _frame_aligned_gt(sequence, gt, n_frames: int):
 # -- run -------------------------------------------------------------------------------------------
 
 
+def _run_owned() -> tuple[str, ...]:
+    from cuvo.vo.writer import RUN_FILES
+
+    return (*RUN_FILES, PLOT_NAME)
+
+
 def run(args) -> int:
     from cuvo.cli import run_many
 
@@ -210,14 +207,15 @@ def run_single(args) -> int:
     loading the weights again."""
     from cuvo.vo.runner import VORunner
     from cuvo.vo.scale import parse_scale
-    from cuvo.vo.writer import RunWriter, check_output_dir
+    from cuvo.output_folder import prepare_output_dir
+    from cuvo.vo.writer import RunWriter
 
     sequence = open_input(args)
     n_frames = len(sequence) if args.max_frames is None else min(len(sequence), args.max_frames)
     if n_frames < 2:
         raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
     out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / sequence_folder_name(sequence, args.input)
-    check_output_dir(out_dir)  # fail before loading the model
+    prepare_output_dir(out_dir, _run_owned(), args.overwrite, "cuvo run")  # fail before loading the model
     gt = _ground_truth(args, sequence)
     scale_spec = args.scale
     scale = parse_scale(scale_spec, _frame_aligned_gt(sequence, gt, n_frames)
@@ -249,6 +247,7 @@ def run_single(args) -> int:
     }
     progress = _progress(n_frames, args.no_progress)
     with RunWriter(out_dir, fmt=args.format, metadata=metadata, fsync=args.fsync) as writer:
+        writer.incomplete = sequence.meta.get("incomplete")
         try:
             result = runner.run(sequence.frames(), writer=writer, progress=progress.update,
                                 max_frames=args.max_frames)
@@ -271,7 +270,7 @@ def run_single(args) -> int:
     if not args.no_plot:
         from cuvo.report.figures import plot_trajectories
 
-        plot_path = out_dir / "trajectory.png"
+        plot_path = out_dir / PLOT_NAME
         try:
             plot_trajectories(plot_path, {"CUVO": est}, gt, protocol="sim3",
                               title=f"{sequence.name}: {len(est)} poses, scale {scale.describe()}"

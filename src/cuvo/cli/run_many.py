@@ -120,8 +120,8 @@ def plan(args) -> tuple[list[tuple[str, str | None]], Path, list[str]]:
 
 def run_many(args, run_single) -> int:
     """Open every input, check every output folder, load the model once, run each, print the summary."""
-    from cuvo.cli.run_cmd import build_model, open_input, sequence_folder_name
-    from cuvo.vo.writer import check_output_dir
+    from cuvo.cli.run_cmd import _run_owned, build_model, open_input, sequence_folder_name
+    from cuvo.output_folder import prepare_output_dir
 
     if args.gt is not None or args.timestamps is not None:
         raise UserError("--gt and --timestamps apply to one input; with many inputs each sequence brings its own")
@@ -140,7 +140,7 @@ def run_many(args, run_single) -> int:
                             "collide; run them separately with --out")
         seen[name] = spec
         one.out = str(parent / name)
-        check_output_dir(one.out)
+        prepare_output_dir(one.out, _run_owned(), args.overwrite, "cuvo run")  # every folder before the model loads
         jobs.append((one, sequence))
     print(f"{len(jobs)} sequences -> {parent}/<sequence>/", file=sys.stderr)
     model = build_model(args)
