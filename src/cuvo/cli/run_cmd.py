@@ -99,6 +99,14 @@ def register(subparsers) -> None:
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
     p.add_argument("--fsync", action="store_true", help="fsync the files after every frame (survives power loss)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    viz = p.add_argument_group("live viewer (needs cuvo[viz]; see docs/viewer.md)")
+    viz.add_argument("--viz", action="store_true",
+                     help="serve a web page showing the path, frusta, frame, flow and uncertainty as they are estimated")
+    viz.add_argument("--viz-port", type=positive_int, default=8080, metavar="PORT",
+                     help="port of the page on 127.0.0.1 (default: %(default)s; the next free one if busy)")
+    viz.add_argument("--viz-record", default=None, metavar="FILE.html|FILE.viser",
+                     help="also record the 3D view: .html plays back in any browser, .viser is viser's file")
+    viz.add_argument("--viz-wait", action="store_true", help="keep serving the page after the run until Ctrl+C")
     p.set_defaults(func=run)
 
 
@@ -196,6 +204,10 @@ def run(args) -> int:
         raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
     out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / _safe_name(sequence.name)
     check_output_dir(out_dir)  # fail before loading the model
+    if args.viz_record is not None:
+        from cuvo.viz.viewer import check_record_path
+
+        check_record_path(args.viz_record)
     gt = _ground_truth(args, sequence)
     scale_spec = args.scale
     scale = parse_scale(scale_spec, _frame_aligned_gt(sequence, gt, n_frames)
@@ -225,13 +237,22 @@ def run(args) -> int:
                                                       if getattr(sequence, "ground_truth_path", None) else None),
         "open_args": {k: _absolute(getattr(args, k)) for k in OPEN_ARGS},
     }
+    feed = _viz_feed(args, sequence, gt) if args.viz or args.viz_record or args.viz_wait else None
     progress = _progress(n_frames, args.no_progress)
     with RunWriter(out_dir, fmt=args.format, metadata=metadata, fsync=args.fsync) as writer:
         try:
-            result = runner.run(sequence.frames(), writer=writer, progress=progress.update,
-                                max_frames=args.max_frames)
+            if feed is None:
+                result = runner.run(sequence.frames(), writer=writer, progress=progress.update,
+                                    max_frames=args.max_frames)
+            else:
+                result = runner.run(feed.frames(sequence.frames()), writer=feed.writer(writer),
+                                    progress=progress.update, max_frames=args.max_frames, on_output=feed.on_output)
         finally:
             progress.close()
+            if feed is not None:
+                recording = feed.close(wait=args.viz_wait)
+                if recording is not None:
+                    print(f"viewer recording -> {recording}")
         writer.metadata.update(seconds=round(result.seconds, 3), model_seconds=round(result.model_seconds, 3),
                                fps=round(result.frames / result.seconds, 4) if result.seconds > 0 else None)
 
@@ -261,6 +282,17 @@ def run(args) -> int:
             plot_trajectories(plot_path, {"CUVO": est}, None)
         print(f"plot -> {plot_path}")
     return 0
+
+
+def _viz_feed(args, sequence, gt):
+    """The live viewer for --viz (imported only then: viser is an optional extra)."""
+    from cuvo.viz.feed import RunFeed
+    from cuvo.viz.viewer import LiveViewer
+
+    viewer = LiveViewer(port=args.viz_port, record=args.viz_record, title=f"cuvo run: {sequence.name}")
+    viewer.set_camera(sequence.intrinsics, sequence.image_size)  # the frusta show whole frames
+    print(f"viewer: {viewer.url}", file=sys.stderr, flush=True)
+    return RunFeed(viewer, gt, sequence.poses)
 
 
 def _absolute(value):

@@ -62,7 +62,7 @@ def viewing_camera(points: np.ndarray, up: np.ndarray = np.array([0.0, -1.0, 0.0
     extent = max(float((hi - lo).max()), 1.0)
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     behind = np.array([0.0, 0.0, -1.0]) - up * (np.array([0.0, 0.0, -1.0]) @ up)
-    direction = 0.9 * up + 0.45 * behind / max(np.linalg.norm(behind), 1e-12)
+    direction = 0.75 * up + 0.65 * behind / max(np.linalg.norm(behind), 1e-12)
     return centre + 1.6 * extent * direction / np.linalg.norm(direction), centre
 
 
@@ -109,15 +109,26 @@ def shrink(rgb: np.ndarray, max_width: int) -> np.ndarray:
     return cv2.resize(rgb, (max_width, max(1, round(h * max_width / w))), interpolation=cv2.INTER_AREA)
 
 
-def flow_image(flow: np.ndarray, max_width: int = 480) -> np.ndarray:
-    """(2,H,W) flow (pixels) -> (h,w,3) uint8 in the Middlebury colour code (`cuvo.report.flow_viz`)."""
+def fit_width(rgb: np.ndarray, width: int) -> np.ndarray:
+    """(H,W,3) uint8 -> exactly `width` wide, aspect kept: shrunk by area, enlarged by whole-pixel repeats (a
+    network-size map stays legible next to the frame)."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if w >= width:
+        return shrink(rgb, width)
+    return cv2.resize(rgb, (width, max(1, round(h * width / w))), interpolation=cv2.INTER_NEAREST)
+
+
+def flow_image(flow: np.ndarray, width: int = 480) -> np.ndarray:
+    """(2,H,W) flow (pixels) -> (h,width,3) uint8 in the Middlebury colour code (`cuvo.report.flow_viz`)."""
     from cuvo.report.flow_viz import flow_to_rgb
 
-    return shrink(flow_to_rgb(flow), max_width)
+    return fit_width(flow_to_rgb(flow), width)
 
 
-def uncertainty_image(uncertainty: np.ndarray, max_width: int = 480) -> tuple[np.ndarray, tuple[float, float]]:
-    """(H,W) per-pixel uncertainty -> ((h,w,3) uint8 magma image of log U between its 2nd and 98th percentiles,
+def uncertainty_image(uncertainty: np.ndarray, width: int = 480) -> tuple[np.ndarray, tuple[float, float]]:
+    """(H,W) per-pixel uncertainty -> ((h,width,3) uint8 magma image of log U between its 2nd and 98th percentiles,
     (low, high) those percentiles of U)."""
     from matplotlib import colormaps
 
@@ -129,4 +140,4 @@ def uncertainty_image(uncertainty: np.ndarray, max_width: int = 480) -> tuple[np
     lo, hi = (np.percentile(finite, [2.0, 98.0]) if finite.size else (0.0, 1.0))
     scaled = np.clip((log_u - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
     rgb = (colormaps["magma"](np.nan_to_num(scaled))[..., :3] * 255).astype(np.uint8)
-    return shrink(rgb, max_width), (float(np.exp(lo)), float(np.exp(hi)))
+    return fit_width(rgb, width), (float(np.exp(lo)), float(np.exp(hi)))

@@ -17,6 +17,8 @@ panel is live only (viser records the scene, not the panel).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import time
 from pathlib import Path
 
@@ -54,6 +56,12 @@ def check_record_path(record: str | Path) -> Path:
     return path
 
 
+@contextlib.contextmanager
+def _quiet():
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
+
+
 class LiveViewer:
     """A local web page (viser) that shows the run as frames arrive.
 
@@ -74,7 +82,8 @@ class LiveViewer:
         self.frustum_every = int(frustum_every)
         self.image_width = int(image_width)
         try:
-            self.server = viser.ViserServer(host=host, port=int(port), label=title, verbose=False)
+            with _quiet():  # viser prints a banner whatever `verbose` says; we print the address ourselves
+                self.server = viser.ViserServer(host=host, port=int(port), label=title, verbose=False)
         except OSError as exc:
             raise UserError(f"--viz-port {port}: cannot serve on {host}: {exc.strerror or exc}") from None
         self.host = host
@@ -139,7 +148,7 @@ class LiveViewer:
         self._gt_at_est.append(np.full(3, np.nan) if gt_position is None else np.asarray(gt_position, float).reshape(3))
         if self._frustum_scale is None and len(self._est) >= 2:
             step = float(np.linalg.norm(self._est[1] - self._est[0]))
-            self._frustum_scale = 0.5 * step if step > 0 else 0.1
+            self._frustum_scale = step if step > 0 else 0.1
             self._draw_frustum(0)  # drawn before the size was known
         if gt_position is not None and self._align():
             self._redraw()
@@ -260,7 +269,8 @@ class LiveViewer:
                 tmp.write_bytes(serializer.serialize())
             tmp.replace(path)
             written = path
-        self.server.stop()
+        with _quiet():
+            self.server.stop()
         return written
 
     def __enter__(self) -> "LiveViewer":
