@@ -6,7 +6,9 @@ Files in the run folder:
 - `metrics.csv`: long format `step,epoch,split,name,value,wall_time` (one row per value, so new metrics never
   break the header);
 - `metrics.jsonl`: one JSON object per logging event `{"step", "epoch", "split", "time", <name>: value, ...}`;
-- `tensorboard/`: event files (tags `<split>/<name>`), when the `tensorboard` package is installed.
+- `tensorboard/`: event files (tags `<split>/<name>`), when the `tensorboard` package is installed: the
+  scalars, images at validation (`log_images`, see `cuvo.train.visuals`) and the run's hyperparameters with
+  the validation metrics they are judged by (`log_hparams`, TensorBoard's HPARAMS tab).
 
 On resume (`resume_step`), rows logged after the checkpoint's step are dropped from both files first, so a run
 that was killed and resumed has one row per (step, metric) — the same rows as an uninterrupted run.
@@ -23,6 +25,23 @@ from collections.abc import Mapping
 from pathlib import Path
 
 CSV_HEADER = ("step", "epoch", "split", "name", "value", "wall_time")
+HPARAM_METRICS = ("val/loss", "val/trans_dir_err_deg", "val/rot_err_deg", "val/ate")
+"""The scalar tags TensorBoard's HPARAMS tab shows against the hyperparameters."""
+
+
+def flatten_hparams(config: Mapping, prefix: str = "") -> dict[str, bool | int | float | str]:
+    """A nested config dict -> {"trainer.batch_size": 8, ...}: numbers, booleans and strings as they are,
+    anything else (lists, None) as its text, so TensorBoard can show every key."""
+    flat: dict[str, bool | int | float | str] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_hparams(value, f"{name}."))
+        elif isinstance(value, (bool, int, float, str)):
+            flat[name] = value
+        else:
+            flat[name] = str(value)
+    return flat
 
 
 def _truncate_csv(path: Path, max_step: int) -> None:
@@ -107,6 +126,32 @@ class MetricsLogger:
                 self._writer.add_scalar(f"{split}/{name}", plain, int(step))
         self._jsonl.write(json.dumps(record) + "\n")
         self.flush()
+
+    @property
+    def writes_tensorboard(self) -> bool:
+        """True when TensorBoard event files are written (images are only made then)."""
+        return self.enabled and self._writer is not None
+
+    def log_images(self, step: int, images: Mapping, split: str = "val") -> None:
+        """(H,W,3) uint8 images ({name: image}) in TensorBoard under `<split>/<name>` at `step`."""
+        if not self.writes_tensorboard or not images:
+            return
+        for name, image in images.items():
+            self._writer.add_image(f"{split}/{name}", image, int(step), dataformats="HWC")
+        self._writer.flush()
+
+    def log_hparams(self, hparams: Mapping, metrics: tuple[str, ...] = HPARAM_METRICS) -> None:
+        """The run's hyperparameters (flat {name: bool|int|float|str}, see `flatten_hparams`) for TensorBoard's
+        HPARAMS tab, judged by the scalar tags `metrics`. Written into the run's own event files (not a
+        sub-run as `SummaryWriter.add_hparams` does), once per fresh run."""
+        if not self.writes_tensorboard:
+            return
+        from torch.utils.tensorboard.summary import hparams as hparams_summaries
+
+        writer = self._writer._get_file_writer()
+        for summary in hparams_summaries(dict(hparams), {tag: 0.0 for tag in metrics}):
+            writer.add_summary(summary)
+        self._writer.flush()
 
     def log_text(self, tag: str, text: str, step: int = 0) -> None:
         """A text note (the resolved config, a warning) in TensorBoard."""

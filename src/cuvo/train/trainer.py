@@ -54,12 +54,13 @@ from cuvo.train.distributed import (
     unwrap,
     wrap_ddp,
 )
-from cuvo.train.logging import MetricsLogger, Progress
+from cuvo.train.logging import MetricsLogger, Progress, flatten_hparams
 from cuvo.train.run_state import StopSignal, ThroughputWindow, TrainPosition
 from cuvo.train.sampling import EpochBatchSampler
 from cuvo.train.task import RunResult, Task
 from cuvo.train.validation import HeldOutSequence, batched, evaluate_pairs, evaluate_sequences
 from cuvo.train.views import forward_views
+from cuvo.train.visuals import validation_images
 
 
 __all__ = ["RunResult", "Task", "Trainer", "TrainingError"]
@@ -325,6 +326,7 @@ class Trainer:
             ckpt_io.atomic_write_text(self.run_dir / "config.yaml", config_yaml)
             if resume_ckpt is None:
                 logger.log_text("config", f"```\n{config_yaml}\n```")
+                logger.log_hparams(flatten_hparams(cfg.to_dict()))
         progress = Progress(total_steps, initial=position.step, mode=cfg.trainer.progress, enabled=info.is_main,
                             desc=f"stage {self.task.stage}")
         result = RunResult(run_dir=self.run_dir, final_checkpoint=resume_ckpt.path if resume_ckpt else None,
@@ -359,6 +361,10 @@ class Trainer:
             metrics = self._validate(run.model, run.val_items, run.val_seqs)
             run.logger.log(run.position.step, {k: v for k, v in metrics.items() if k != "pairs"}, split="val",
                            epoch=run.position.epoch)
+            if run.logger.writes_tensorboard:
+                run.logger.log_images(run.position.step, validation_images(
+                    self.task, run.model, run.val_items, run.val_seqs, self.device, self._autocast,
+                    self.cfg.validation.batch_size))
             run.result.val_metrics = metrics
             run.result.val_history.append({"step": run.position.step, **metrics})
             if "loss" in metrics:

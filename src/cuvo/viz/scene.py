@@ -128,16 +128,9 @@ def flow_image(flow: np.ndarray, width: int = 480) -> np.ndarray:
 
 
 def uncertainty_image(uncertainty: np.ndarray, width: int = 480) -> tuple[np.ndarray, tuple[float, float]]:
-    """(H,W) per-pixel uncertainty -> ((h,width,3) uint8 magma image of log U between its 2nd and 98th percentiles,
-    (low, high) those percentiles of U)."""
-    from matplotlib import colormaps
+    """(H,W) per-pixel uncertainty -> ((h,width,3) uint8 magma image of log U between its 2nd and 98th
+    percentiles, (low, high) those percentiles of U); see `cuvo.report.maps.log_map_rgb`."""
+    from cuvo.report.maps import log_map_rgb
 
-    u = np.asarray(uncertainty, dtype=np.float64)
-    if u.ndim != 2:
-        raise UserError(f"an uncertainty map must be (H,W), got shape {u.shape}")
-    log_u = np.log(np.clip(u, 1e-12, None))
-    finite = log_u[np.isfinite(log_u)]
-    lo, hi = (np.percentile(finite, [2.0, 98.0]) if finite.size else (0.0, 1.0))
-    scaled = np.clip((log_u - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
-    rgb = (colormaps["magma"](np.nan_to_num(scaled))[..., :3] * 255).astype(np.uint8)
-    return fit_width(rgb, width), (float(np.exp(lo)), float(np.exp(hi)))
+    rgb, limits = log_map_rgb(uncertainty)
+    return fit_width(rgb, width), limits
