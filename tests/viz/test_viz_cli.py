@@ -1,0 +1,60 @@
+"""`cuvo run --viz*` options: bad input gets one line before any model is loaded, and a run without --viz never
+imports the viewer (viser is an optional extra)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import cuvo
+from cuvo.cli.main import main
+from cuvo.errors import UserError
+
+
+@pytest.fixture(scope="module")
+def clip(shared_dir):
+    return shared_dir / "data" / "kitti_odom_06_clip"
+
+
+def _error_line(capsys, rc):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1
+    assert len(err) == 1 and err[0].startswith("cuvo run: error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize("name, expect", [("keep.html", "the file exists"), ("run.txt", "must end in .html"),
+                                          ("missing/run.html", "no such folder")])
+def test_bad_recording_paths(clip, tmp_path, capsys, name, expect):
+    (tmp_path / "keep.html").write_text("mine")
+    rc = main(["run", "--input", str(clip / "image_0"), "--camera", str(clip / "calib.txt"), "--out",
+               str(tmp_path / "out"), "--viz", "--viz-record", str(tmp_path / name), "--no-progress"])
+    line = _error_line(capsys, rc)
+    assert expect in line, line
+    assert (tmp_path / "keep.html").read_text() == "mine"
+
+
+def test_viewer_without_viser_says_what_to_install(monkeypatch):
+    from cuvo.viz.viewer import LiveViewer
+
+    monkeypatch.setitem(sys.modules, "viser", None)  # import viser -> ImportError
+    with pytest.raises(UserError, match=r"pip install 'cuvo\[viz\]'"):
+        LiveViewer()
+
+
+def test_a_run_without_viz_does_not_import_the_viewer(clip, tmp_path):
+    code = (
+        "import sys\n"
+        "from cuvo.cli.main import main\n"
+        f"rc = main(['run', '--input', {str(clip / 'image_0')!r}, '--camera', {str(clip / 'calib.txt')!r},"
+        f" '--out', {str(tmp_path / 'out')!r}, '--max-frames', '2', '--threads', '1', '--no-progress', '--no-plot'])\n"
+        "assert rc == 0\n"
+        "loaded = sorted(m for m in sys.modules if m == 'viser' or m.startswith(('viser.', 'cuvo.viz')))\n"
+        "print('loaded:', loaded)\n"
+    )
+    env_path = str(Path(cuvo.__file__).parents[1])
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "loaded: []" in done.stdout
