@@ -60,8 +60,8 @@ class RunFeed:
         for b in range(flow.shape[0]):
             self._maps[first_pair_index + b] = (flow[b], uncertainty[b])
 
-    def writer(self, run_writer) -> "_TeeWriter":
-        """`run_writer` with every `write_frame` also shown in the viewer."""
+    def writer(self, run_writer=None) -> "_TeeWriter":
+        """`run_writer` (or None: no files) with every `write_frame` also shown in the viewer."""
         return _TeeWriter(run_writer, self)
 
     def show(self, timestamp: float, T_w_c: np.ndarray, pose_uncertainty=None, flow_uncertainty=None) -> None:
@@ -116,5 +116,6 @@ class _TeeWriter:
         self._feed = feed
 
     def write_frame(self, timestamp, T_w_c, pose_uncertainty=None, flow_uncertainty=None, first: bool = False):
-        self._writer.write_frame(timestamp, T_w_c, pose_uncertainty, flow_uncertainty, first=first)
+        if self._writer is not None:  # a run shown without files
+            self._writer.write_frame(timestamp, T_w_c, pose_uncertainty, flow_uncertainty, first=first)
         self._feed.show(timestamp, T_w_c, None if first else pose_uncertainty, None if first else flow_uncertainty)
