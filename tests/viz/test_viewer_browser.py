@@ -93,6 +93,7 @@ def _reader(stream, lines):
         lines.append(line)
 
 
+@pytest.mark.slow
 def test_cuvo_run_viz_serves_the_run_to_a_browser(browser, free_port, tmp_path, shared_dir):
     """`cuvo run --viz` on six real KITTI frames with the bundled model: the page is opened as soon as the
     run prints its address and is screenshotted while the run serves it; Ctrl+C ends it and writes .viser."""
@@ -120,7 +121,7 @@ def test_cuvo_run_viz_serves_the_run_to_a_browser(browser, free_port, tmp_path, 
     try:
         wait_for("viewer: http://127.0.0.1:")
         browser.open(f"http://127.0.0.1:{free_port}")  # during the run
-        wait_for("Ctrl+C to stop")  # all six poses are out; the page is still served
+        wait_for("Ctrl+C to stop")  # all six poses are written; the page is still served
         page = browser.page()
         panel = browser.driver.find_element("tag name", "body").text
         process.send_signal(signal.SIGINT)

@@ -1,13 +1,10 @@
 """`cuvo run --viz*` options: bad input gets one line before any model is loaded, and a run without --viz never
 imports the viewer (viser is an optional extra)."""
 
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-import cuvo
 from cuvo.cli.main import main
 from cuvo.errors import UserError
 
@@ -43,18 +40,11 @@ def test_viewer_without_viser_says_what_to_install(monkeypatch):
         LiveViewer()
 
 
-def test_a_run_without_viz_does_not_import_the_viewer(clip, tmp_path):
-    code = (
-        "import sys\n"
-        "from cuvo.cli.main import main\n"
-        f"rc = main(['run', '--input', {str(clip / 'image_0')!r}, '--camera', {str(clip / 'calib.txt')!r},"
-        f" '--out', {str(tmp_path / 'out')!r}, '--max-frames', '2', '--threads', '1', '--no-progress', '--no-plot'])\n"
-        "assert rc == 0\n"
-        "loaded = sorted(m for m in sys.modules if m == 'viser' or m.startswith(('viser.', 'cuvo.viz')))\n"
-        "print('loaded:', loaded)\n"
-    )
-    env_path = str(Path(cuvo.__file__).parents[1])
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                          env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"})
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert "loaded: []" in done.stdout
+def test_a_run_without_viz_does_not_import_the_viewer(clip, tmp_path, capsys, monkeypatch):
+    for name in ("viser", "cuvo.viz", "cuvo.viz.feed", "cuvo.viz.viewer", "cuvo.viz.scene"):  # importing one raises
+        monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(ImportError):
+        import cuvo.viz.feed  # noqa: F401
+    rc = main(["run", "--input", str(clip / "image_0"), "--camera", str(clip / "calib.txt"), "--out",
+               str(tmp_path / "out"), "--max-frames", "2", "--threads", "1", "--no-progress", "--no-plot"])
+    assert rc == 0 and "2 poses" in capsys.readouterr().out

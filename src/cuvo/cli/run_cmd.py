@@ -247,14 +247,18 @@ def run(args) -> int:
             else:
                 result = runner.run(feed.frames(sequence.frames()), writer=feed.writer(writer),
                                     progress=progress.update, max_frames=args.max_frames, on_output=feed.on_output)
+        except BaseException:
+            if feed is not None:
+                feed.close()  # the recording of what was shown; no --viz-wait after a failed run
+            raise
         finally:
             progress.close()
-            if feed is not None:
-                recording = feed.close(wait=args.viz_wait)
-                if recording is not None:
-                    print(f"viewer recording -> {recording}")
         writer.metadata.update(seconds=round(result.seconds, 3), model_seconds=round(result.model_seconds, 3),
                                fps=round(result.frames / result.seconds, 4) if result.seconds > 0 else None)
+    if feed is not None:
+        recording = feed.close(wait=args.viz_wait)
+        if recording is not None:
+            print(f"viewer recording -> {recording}")
 
     print(f"{result.frames} poses -> {writer.trajectory_path} ({args.format}), uncertainty -> "
           f"{writer.uncertainty_path}, {result.seconds:.1f} s ({result.frames / max(result.seconds, 1e-9):.2f} frames/s)")

@@ -99,7 +99,7 @@ class RunFeed:
     def close(self, wait: bool = False):
         """With `wait`, serve until Ctrl+C; then write the recording and stop the viewer (returns its path)."""
         if wait:
-            print(f"viewer: {self.viewer.url} (Ctrl+C to stop)", file=sys.stderr, flush=True)
+            print(f"run done; viewer still at {self.viewer.url} (Ctrl+C to stop)", file=sys.stderr, flush=True)
             try:
                 while True:
                     time.sleep(0.5)
