@@ -120,7 +120,8 @@ def test_cuvo_run_viz_serves_the_run_to_a_browser(browser, free_port, tmp_path, 
 
     try:
         wait_for("viewer: http://127.0.0.1:")
-        browser.open(f"http://127.0.0.1:{free_port}")  # during the run
+        url = next(line for line in err if line.startswith("viewer: ")).split()[1]  # the port viser got
+        browser.open(url)  # during the run
         wait_for("Ctrl+C to stop")  # all six poses are written; the page is still served
         page = browser.page()
         panel = browser.driver.find_element("tag name", "body").text

@@ -70,7 +70,7 @@ class LiveViewer:
         port: TCP port; viser takes the next free one when it is busy (see `url`).
         record: a recording to write at `close` (.html or .viser); must not exist.
         frustum_every: a frustum is kept every this many frames (the current one is always shown).
-        image_width: frames, flow and uncertainty are sent at most this wide (pixels).
+        image_width: frames are sent at most this wide (pixels), flow and uncertainty maps this wide.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, record: str | Path | None = None,
