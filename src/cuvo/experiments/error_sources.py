@@ -6,7 +6,7 @@ For each clip the frames are prepared as the runner prepares them (`cuvo.vo.fram
 field of view at the model's network size) and the same pose network estimates every pair's motion from
 
 - **exact** flow: the renderer's ground truth at the network size (rendered sequences only), moving objects
-  included;
+  included, set to zero where it is undefined (occluded or out of view), as stage 1's training inputs are;
 - **DIS** flow: OpenCV's DIS (`cuvo.vo.dis`) on the prepared frames;
 - **model** flow: the model's own SEA-RAFT, as `cuvo run` computes it (pairwise). This row is the pure CUVO
   result; its pose network also gets SEA-RAFT's context C and uncertainty U where its variant uses them.
@@ -136,7 +136,9 @@ def evaluate_clip(model, clip: PreparedClip, dis_preset: str = "ultrafast") -> d
     sources: dict[str, tuple[np.ndarray, torch.Tensor | None, float]] = {}
     if clip.exact_flows is not None:
         start = time.perf_counter()
-        sources["exact"] = (pose_on_flow(model, clip.exact_flows, clip.intrinsics[:-1]), clip.exact_flows,
+        # zero where the exact flow is undefined, as stage 1's inputs are (`data.zero_invalid_flow`)
+        seen = torch.where(clip.exact_valid[:, None], clip.exact_flows, torch.zeros_like(clip.exact_flows))
+        sources["exact"] = (pose_on_flow(model, seen, clip.intrinsics[:-1]), clip.exact_flows,
                             time.perf_counter() - start)
     start = time.perf_counter()
     flows = dis_flows(clip, dis_preset)
