@@ -106,7 +106,7 @@ GT_LINES = "".join(f"{i * 0.1:.1f} {i * 0.1} 0 0 0 0 0 1\n" for i in range(20))
         ("0.0 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 1\n", "expected 8 values", 2),
         ("0.0 0 0 0 0 0 0 1\n0.1 nan 0 0 0 0 0 1\n", "non-finite value 'nan'", 2),
         ("0.0 0 0 0 0 0 0 1\n0.1 0 inf 0 0 0 0 1\n", "non-finite value 'inf'", 2),
-        ("0.2 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n", "strictly increasing", 2),
+        ("0.2 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n", "never decrease: 0.1 follows 0.2", 2),
         ("", "empty file", None),
     ],
 )

@@ -5,7 +5,7 @@ import pytest
 
 from cuvo.errors import UserError
 from cuvo.trajectory import Trajectory, associate, match_by_index, matched_pair
-from cuvo.trajectory.associate import AssociationError, nearest_matches
+from cuvo.trajectory.associate import AssociationError, evo_matches, nearest_matches
 
 
 def traj_at(times):
@@ -53,20 +53,54 @@ def test_max_diff_is_inclusive_and_offset_applies_to_estimate():
         associate(est, gt, max_diff=0.4)
 
 
-def test_shorter_trajectory_searches_in_longer_and_duplicates_keep_closest():
+def test_shorter_trajectory_searches_in_longer_and_pairs_repeat_as_in_evo():
     gt = traj_at([0.0, 1.0, 2.0])
     est = traj_at([0.98, 0.999, 1.01, 1.995, 2.2, 3.0])  # est is longer: gt poses search in est
     a = associate(est, gt, max_diff=0.05)
     np.testing.assert_array_equal(a.gt_indices, [1, 2])
     np.testing.assert_array_equal(a.est_indices, [1, 3])
-    # est shorter than gt, two est poses nearest to the same gt pose: keep the closer one
+    # est shorter than gt, two est poses nearest to the same gt pose: evo keeps both pairs
     gt2 = traj_at(np.arange(0, 10, 1.0))
     est2 = traj_at([4.99, 5.004, 7.0])
     b = associate(est2, gt2, max_diff=0.02)
-    np.testing.assert_array_equal(b.est_indices, [1, 2])
-    np.testing.assert_array_equal(b.gt_indices, [5, 7])
+    np.testing.assert_array_equal(b.est_indices, [0, 1, 2])
+    np.testing.assert_array_equal(b.gt_indices, [5, 5, 7])
     e, g = matched_pair(est2, gt2, b)
-    assert e.num_poses == g.num_poses == 2
+    assert e.num_poses == g.num_poses == 3
+    np.testing.assert_array_equal(g.timestamps, [5.0, 5.0, 7.0])  # never decreasing, repeat kept
+
+
+def _evo_rule_loop(short, long, max_diff):
+    """evo 1.38.1's matching rule written out pose by pose (the definition `evo_matches` vectorises)."""
+    out_1, out_2 = [], []
+    for i, s in enumerate(short):
+        if s < long[0] - max_diff or s > long[-1] + max_diff:
+            continue
+        k = min(int(np.searchsorted(long, s, side="right")), len(long) - 1)
+        ub = long[k] - s
+        lb = s - long[k - 1] if k > 0 else np.inf
+        if ub <= max_diff and ub < lb:
+            out_1.append(i)
+            out_2.append(k)
+        elif lb <= max_diff and lb <= ub:
+            out_1.append(i)
+            out_2.append(k - 1)
+    return np.array(out_1, dtype=np.int64), np.array(out_2, dtype=np.int64)
+
+
+def test_evo_matches_with_repeated_stamps_equals_the_rule_loop():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        long = np.sort(np.round(rng.uniform(0, 2, 40), 2))  # 2 decimals: many repeats and exact ties
+        short = np.sort(np.round(rng.uniform(-0.1, 2.1, 25), 2))
+        for md in (0.0, 0.01, 0.03):
+            i, j = evo_matches(short, long, md)
+            ri, rj = _evo_rule_loop(short, long, md)
+            np.testing.assert_array_equal(i, ri)
+            np.testing.assert_array_equal(j, rj)
+    # an exact repeat goes to the last of the run (the one before it at the very end)
+    i, j = evo_matches(np.array([1.0, 3.0]), np.array([0.0, 1.0, 1.0, 2.0, 3.0, 3.0]), 0.01)
+    np.testing.assert_array_equal(j, [2, 4])
 
 
 def test_no_match_error_shows_both_ranges():

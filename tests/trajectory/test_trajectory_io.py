@@ -151,8 +151,8 @@ BAD_CASES = [
     ("tum", GOOD_TUM + "3.0 1 0 0 0 0 0 1 5\n", "expected 8 values", 3),
     ("tum", "1.0 0 0 nan 0 0 0 1\n", "non-finite value 'nan'", 1),
     ("tum", "1.0 0 0 0 0 0 0 1\n2.0 inf 0 0 0 0 0 1\n", "non-finite value 'inf'", 2),
-    ("tum", "2.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n", "strictly increasing", 2),
-    ("tum", "1.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n", "strictly increasing", 2),
+    ("tum", "2.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n", "must never decrease: 1.0 follows 2.0 (line 1)", 2),
+    ("tum", "1.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n0.5 1 0 0 0 0 0 1\n", "never decrease", 3),
     ("tum", "1.0 0 0 0 0 0 0 0\n", "not unit length", 1),
     ("tum", "1.0 0 0 0 0 0 0 2\n", "not unit length", 1),
     ("tum", "", "empty file", None),
@@ -167,7 +167,7 @@ BAD_CASES = [
     ("tartanair", "0 0 0 0 0 0 1\n0 0 0 0 0 1\n", "expected 7 values", 2),
     ("tartanair", "0 0 0 0 0 0 -inf\n", "non-finite", 1),
     ("euroc", "#t,x,y,z,qw,qx,qy,qz\n1000,0,0,0,1,0,0\n", "at least 8 values", 2),
-    ("euroc", "2000,0,0,0,1,0,0,0\n1000,0,0,0,1,0,0,0\n", "strictly increasing", 2),
+    ("euroc", "2000,0,0,0,1,0,0,0\n1000,0,0,0,1,0,0,0\n", "never decrease", 2),
 ]
 
 
@@ -201,8 +201,8 @@ def test_kitti_times_file_errors(tmp_path):
     (tmp_path / "t.txt").write_text("0.0\n0.1\n0.2\n")
     with pytest.raises(DataFormatError, match="has 3 timestamps but .* has 2 poses"):
         io.read_kitti(tmp_path / "p.txt", tmp_path / "t.txt")
-    (tmp_path / "t.txt").write_text("0.1\n0.1\n")
-    with pytest.raises(DataFormatError, match="strictly increasing"):
+    (tmp_path / "t.txt").write_text("0.2\n0.1\n")
+    with pytest.raises(DataFormatError, match="never decrease"):
         io.read_kitti(tmp_path / "p.txt", tmp_path / "t.txt")
     (tmp_path / "t.txt").write_text("0.1 0.2\n0.3 0.4\n")
     with pytest.raises(DataFormatError, match="expected 1 values"):

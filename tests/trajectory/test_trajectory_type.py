@@ -62,8 +62,7 @@ def test_arrays_are_copied_and_read_only():
         (lambda t, T: (t[:0], T[:0]), "at least one pose"),
         (lambda t, T: (np.array([0, 1, np.nan, 3.0]), T), "not finite"),
         (lambda t, T: (t, np.where(np.arange(4)[:, None, None] == 2, np.inf, T)), "non-finite"),
-        (lambda t, T: (np.array([0, 1, 1, 3.0]), T), "strictly increasing"),
-        (lambda t, T: (np.array([0, 2, 1, 3.0]), T), "strictly increasing"),
+        (lambda t, T: (np.array([0, 2, 1, 3.0]), T), "never decrease: pose 2 has t=1.0 after t=2.0"),
     ],
 )
 def test_invalid_construction(mutate, message):
@@ -128,8 +127,9 @@ def test_slicing_and_indexing():
     mask = np.zeros(10, dtype=bool)
     mask[::2] = True
     assert traj[mask].num_poses == 5
-    with pytest.raises(ValueError, match="strictly increasing"):
+    with pytest.raises(ValueError, match="never decrease"):
         traj[np.array([3, 1])]
+    assert traj[np.array([1, 1, 2])].num_repeated_timestamps == 1  # a repeated pose (evo's association)
     with pytest.raises(IndexError):
         traj[20]
     with pytest.raises(IndexError):

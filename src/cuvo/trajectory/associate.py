@@ -2,9 +2,11 @@
 
 For every pose of the trajectory with fewer poses, the pose of the other one with the nearest timestamp
 (after adding `offset` to the estimate's timestamps) is taken when the difference is at most `max_diff`
-seconds; ties go to the earlier pose. This is `evo.core.sync.associate_trajectories` (max diff 0.01 s by
-default). evo may pair one pose of the longer trajectory twice; here such a pose keeps only its closest
-partner (the first one on a tie), so that both matched trajectories stay strictly increasing in time.
+seconds. This is `evo.core.sync.associate_trajectories` (max diff 0.01 s by default), including its rules
+for ties and repeated timestamps (`evo_matches`): a pose of the longer trajectory can be paired twice,
+and every pair is kept, so the matched trajectories have timestamps that never decrease (repeats
+allowed). On files without repeated stamps and with stamps further apart than `2 max_diff` no pose is
+paired twice.
 """
 
 from __future__ import annotations
@@ -55,6 +57,33 @@ def nearest_matches(stamps_1: np.ndarray, stamps_2: np.ndarray, max_diff: float)
     return np.nonzero(ok)[0], best[ok]
 
 
+def evo_matches(
+    stamps_short: np.ndarray, stamps_long: np.ndarray, max_diff: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """evo 1.38's `matching_time_indices` for never-decreasing `stamps_long`, vectorised.
+
+    For each stamp s of `stamps_short`: k = the insertion index of s after any equal stamps of
+    `stamps_long` (clamped to the last index); the upper neighbour k is taken when its difference
+    `long[k] - s` is within `max_diff` and strictly smaller than the lower one's `s - long[k-1]`, else the
+    lower neighbour k-1 when within `max_diff` and not larger. So ties and exact repeats go to the lower
+    neighbour, i.e. the last of a run of equal stamps (the one before it at the very end of the array).
+    Stamps outside `[long[0] - max_diff, long[-1] + max_diff]` are skipped. Returns (indices into
+    stamps_short, indices into stamps_long); the second never decreases.
+    """
+    s1 = np.asarray(stamps_short, dtype=np.float64)
+    s2 = np.asarray(stamps_long, dtype=np.float64)
+    n = s2.shape[0]
+    k = np.minimum(np.searchsorted(s2, s1, side="right"), n - 1)
+    diff_ub = s2[k] - s1
+    diff_lb = np.where(k > 0, s1 - s2[np.maximum(k - 1, 0)], np.inf)
+    pick_ub = (diff_ub <= max_diff) & (diff_ub < diff_lb)
+    pick_lb = ~pick_ub & (diff_lb <= max_diff) & (diff_lb <= diff_ub)
+    in_range = (s1 >= s2[0] - max_diff) & (s1 <= s2[-1] + max_diff)
+    ok = in_range & (pick_ub | pick_lb)
+    best = np.where(pick_ub, k, k - 1)
+    return np.nonzero(ok)[0], best[ok]
+
+
 def _range(t: np.ndarray) -> str:
     return f"[{t[0]:.6f} .. {t[-1]:.6f}] s"
 
@@ -77,18 +106,12 @@ def associate(
     offset = float(offset)
     if not (max_diff >= 0 and np.isfinite(max_diff)):
         raise UserError(f"max time difference must be a finite number >= 0, got {max_diff}")
-    t_est = est.timestamps + offset
-    t_gt = gt.timestamps
-    if est.num_poses <= gt.num_poses:  # the shorter one searches in the longer one, as evo does
-        i_est, i_gt = nearest_matches(t_est, t_gt, max_diff)
-        diffs = np.abs(t_gt[i_gt] - t_est[i_est])
-        i_gt_u, i_est_u = _unique_closest(i_gt, i_est, diffs)
+    # as evo: the shorter trajectory searches in the longer one (the estimate on equal lengths), and the
+    # offset shifts the longer one's stamps (added to the estimate's, subtracted from the ground truth's)
+    if est.num_poses > gt.num_poses:
+        i_gt_u, i_est_u = evo_matches(gt.timestamps, est.timestamps + offset, max_diff)
     else:
-        i_gt, i_est = nearest_matches(t_gt, t_est, max_diff)
-        diffs = np.abs(t_gt[i_gt] - t_est[i_est])
-        i_est_u, i_gt_u = _unique_closest(i_est, i_gt, diffs)
-    order = np.argsort(i_est_u, kind="stable")
-    i_est_u, i_gt_u = i_est_u[order], i_gt_u[order]
+        i_est_u, i_gt_u = evo_matches(est.timestamps, gt.timestamps - offset, max_diff)
     if i_est_u.shape[0] < max(1, min_matches):
         found = "no matching timestamps" if i_est_u.shape[0] == 0 else f"only {i_est_u.shape[0]} matching timestamps"
         raise AssociationError(
@@ -97,18 +120,6 @@ def associate(
             + f" and {gt_name} {_range(gt.timestamps)} with max. time difference {max_diff:g} s"
         )
     return Association(i_est_u, i_gt_u, max_diff, offset)
-
-
-def _unique_closest(target: np.ndarray, source: np.ndarray, diffs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Keep, for each repeated `target` index, the pair with the smallest diff (the first one on a tie)."""
-    if target.size == 0 or np.all(np.diff(target) > 0):
-        return target, source
-    order = np.lexsort((np.arange(target.size), diffs, target))  # by target, then diff, then position
-    t_sorted = target[order]
-    first = np.ones(t_sorted.size, dtype=bool)
-    first[1:] = t_sorted[1:] != t_sorted[:-1]
-    keep = np.sort(order[first])
-    return target[keep], source[keep]
 
 
 def matched_pair(est: Trajectory, gt: Trajectory, association: Association) -> tuple[Trajectory, Trajectory]:

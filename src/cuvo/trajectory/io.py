@@ -108,13 +108,17 @@ def _is_float(s: str) -> bool:
         return False
 
 
-def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamps") -> None:
+def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamps", strict: bool = False) -> None:
+    """Timestamps must never decrease (repeats are kept, as evo keeps them); frame indices (`strict`) must
+    increase."""
     steps = np.diff(t)
-    if (steps <= 0).any():
-        i = int(np.argmax(steps <= 0)) + 1
+    bad = steps <= 0 if strict else steps < 0
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        rule = "be strictly increasing" if strict else "never decrease"
         raise DataFormatError(
             path,
-            f"{what} must be strictly increasing: {t[i]!r} follows {t[i - 1]!r} (line {lines[i - 1]})",
+            f"{what} must {rule}: {float(t[i])!r} follows {float(t[i - 1])!r} (line {lines[i - 1]})",
             line=lines[i],
         )
 
@@ -219,7 +223,7 @@ def read_kitti_info(path, times_path=None) -> KittiFile:
             raise DataFormatError(
                 path, f"13 values: the first must be a frame index (integer >= 0), got {idx[i]!r}", line=lines[i]
             )
-        _check_increasing(path, idx, lines, what="frame indices")
+        _check_increasing(path, idx, lines, what="frame indices", strict=True)
         M = rows[:, 1:]
         source = "index_column"
         t = idx

@@ -40,7 +40,9 @@ class Trajectory:
     """A timed sequence of camera poses `T_w_c` (camera-to-world, OpenCV camera axes).
 
     Args:
-        timestamps: (N,) seconds, finite and strictly increasing (frame indices for formats without time).
+        timestamps: (N,) seconds, finite and never decreasing (frame indices for formats without time).
+            Repeated stamps are allowed: motion-capture logs repeat a stamp when the capture jitters, and
+            evo evaluates such files (see `cuvo.trajectory.associate`).
         T_w_c: (N,4,4) rigid transforms; the last row must be [0, 0, 0, 1] and the rotation blocks must be
             rotations within `rotation_tol` (see `rotation_defects`).
         rotation_tol: tolerance of the rotation check.
@@ -69,10 +71,10 @@ class Trajectory:
         if bad_T.any():
             raise ValueError(f"pose {int(np.argmax(bad_T))} has a non-finite value")
         steps = np.diff(t)
-        if (steps <= 0).any():
-            i = int(np.argmax(steps <= 0)) + 1
+        if (steps < 0).any():
+            i = int(np.argmax(steps < 0)) + 1
             raise ValueError(
-                f"timestamps must be strictly increasing: pose {i} has t={t[i]!r} after t={t[i - 1]!r}"
+                f"timestamps must never decrease: pose {i} has t={float(t[i])!r} after t={float(t[i - 1])!r}"
             )
         bottom = np.abs(T[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
         if (bottom > 0).any():
@@ -178,6 +180,11 @@ class Trajectory:
     def length_m(self) -> float:
         """Total path length (sum of the distances between consecutive positions), metres."""
         return float(self.step_lengths.sum())
+
+    @property
+    def num_repeated_timestamps(self) -> int:
+        """Number of poses whose timestamp equals the previous pose's."""
+        return int(np.count_nonzero(np.diff(self._timestamps) == 0))
 
     @property
     def duration(self) -> float:
