@@ -31,11 +31,13 @@ def test_tum_pair_table_and_json(tmp_path, capsys):
     assert out.splitlines()[0].startswith("protocol: se3")
     assert "ATE [m]" in out and "RPE rot [deg]" in out
     record = json.loads(out_json.read_text())
-    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "rpe"]  # < 100 m: no kitti
+    # < 100 m: no kitti; every key of the earlier layout is kept, ate_rot_deg and degenerate are new
+    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "ate_rot_deg", "rpe", "degenerate"]
+    assert record["degenerate"] is False and list(record["ate_rot_deg"]) == STAT_KEYS
     assert record["protocol"] == "se3" and record["gt_scale"] == "none"
     assert record["num_poses"] == 788 and record["matched"] == 785
     assert list(record["ate"]) == STAT_KEYS
-    assert list(record["rpe"]) == ["delta", "trans", "rot_deg"]
+    assert list(record["rpe"]) == ["delta", "unit", "trans", "rot_deg"] and record["rpe"]["unit"] == "frames"
     assert record["rpe"]["delta"] == 1
     assert list(record["rpe"]["trans"]) == STAT_KEYS and list(record["rpe"]["rot_deg"]) == STAT_KEYS
     assert round(record["ate"]["rmse"], 6) == 0.01347
@@ -49,7 +51,8 @@ def test_kitti_pair_json_has_kitti_and_plot(tmp_path, capsys):
                              "--rpe-angle", "trace", "--json", out_json, "--plot", out_png)
     assert code == 0, err
     record = json.loads(out_json.read_text())
-    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "rpe", "kitti"]
+    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "ate_rot_deg", "rpe", "kitti",
+                            "degenerate"]
     assert list(record["kitti"]) == ["variant", "t_rel_pct", "r_rel_deg_per_100m"]
     assert record["kitti"]["variant"] == "devkit"
     assert record["kitti"]["t_rel_pct"] == pytest.approx(3.297839536933298, rel=1e-6)  # kitti-odom-eval 7dof

@@ -21,8 +21,17 @@ from cuvo.trajectory.trajectory import Trajectory
 TARTANVO_MIN_STEP = 1e-4
 
 
+#: a singular value of the Umeyama cross-covariance counts as zero below this fraction of the largest
+#: (evo counts those below machine epsilon; the relative bound also catches a line that rounding bent)
+DEGENERATE_RTOL = 1e-10
+
+
 class AlignmentError(UserError):
     """The trajectories cannot be aligned (too few or degenerate positions)."""
+
+
+class DegenerateAlignmentError(AlignmentError):
+    """The positions lie on a line or a point: the Umeyama rotation is not determined (evo refuses this)."""
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,8 @@ class Alignment:
     rotation: np.ndarray
     translation: np.ndarray
     scale: float = 1.0
+    degenerate: bool = False  # computed although the positions were degenerate (allow_degenerate=True)
+    num_aligned: int | None = None  # Umeyama on the first num_aligned matched poses only (evo --n_to_align)
 
     def apply(self, traj: Trajectory) -> Trajectory:
         """The aligned copy of `traj` (a new trajectory)."""
@@ -66,12 +77,23 @@ def _check_pair(est: Trajectory, gt: Trajectory, need: int = 1) -> None:
         raise AlignmentError(f"alignment needs at least {need} matched poses, got {est.num_poses}")
 
 
-def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+def covariance_rank(D: np.ndarray) -> int:
+    """Rank of the Umeyama cross-covariance from its singular values `D` (3,), descending: the count of
+    values above machine epsilon (evo's test) and above `DEGENERATE_RTOL` times the largest."""
+    D = np.asarray(D, dtype=np.float64)
+    bound = max(np.finfo(np.float64).eps, DEGENERATE_RTOL * float(D.max(initial=0.0)))
+    return int(np.count_nonzero(D > bound))
+
+
+def umeyama(
+    src: np.ndarray, dst: np.ndarray, with_scale: bool = False, *, allow_degenerate: bool = False
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Least-squares similarity (Umeyama 1991) with `dst ≈ s R src + t`, for (N,3) point sets.
 
     Same formulas as evo's `umeyama_alignment`: covariance `1/n Σ (y - ȳ)(x - x̄)^T = U D V^T`,
     `R = U S V^T` (S flips the last axis on a reflection), `s = tr(D S) / σ_x²` (1 without scale),
-    `t = ȳ - s R x̄`.
+    `t = ȳ - s R x̄`. Like evo, a covariance of rank < 2 (positions on a line or a point: the rotation
+    about that line is arbitrary) raises `DegenerateAlignmentError`, unless `allow_degenerate`.
     """
     x = np.asarray(src, dtype=np.float64)
     y = np.asarray(dst, dtype=np.float64)
@@ -83,6 +105,12 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = False) -> tuple
     sigma_x = float((xc * xc).sum()) / n
     cov = yc.T @ xc / n
     U, D, Vt = np.linalg.svd(cov)
+    rank = covariance_rank(D)
+    if rank < 2 and not allow_degenerate:
+        raise DegenerateAlignmentError(
+            f"degenerate alignment: the {n} matched positions lie on a {'point' if rank == 0 else 'line'} "
+            f"(covariance rank {rank} < 2), so the Umeyama rotation is not determined"
+        )
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0.0:
         S[2, 2] = -1.0
@@ -105,20 +133,44 @@ def _check_spread(est: Trajectory, gt: Trajectory) -> None:
             raise AlignmentError(f"cannot align: all matched {name} positions are identical")
 
 
-def align_se3(est: Trajectory, gt: Trajectory) -> Alignment:
-    """Rigid Umeyama alignment of the estimate's positions to the ground truth's (evo `-a`)."""
-    _check_pair(est, gt, 2)
-    _check_spread(est, gt)
-    R, t, _ = umeyama(est.positions, gt.positions, with_scale=False)
-    return Alignment("se3", R, t, 1.0)
+def _first(traj: Trajectory, n: int | None) -> Trajectory:
+    if n is None:
+        return traj
+    n = int(n)
+    if not 1 <= n <= traj.num_poses:
+        raise AlignmentError(f"cannot align on the first {n} poses: {traj.num_poses} poses are matched")
+    return traj[:n]
 
 
-def align_sim3(est: Trajectory, gt: Trajectory) -> Alignment:
-    """Umeyama alignment with scale (evo `-as`, kitti-odom-eval `--align 7dof`)."""
+def align_se3(est: Trajectory, gt: Trajectory, *, n: int | None = None, allow_degenerate: bool = False) -> Alignment:
+    """Rigid Umeyama alignment of the estimate's positions to the ground truth's (evo `-a`).
+
+    `n`: fit on the first `n` matched poses only (evo `--n_to_align`); the alignment applies to all.
+    `allow_degenerate`: see `umeyama`; the result is then marked `degenerate`.
+    """
     _check_pair(est, gt, 2)
-    _check_spread(est, gt)
-    R, t, s = umeyama(est.positions, gt.positions, with_scale=True)
-    return Alignment("sim3", R, t, s)
+    e, g = _first(est, n), _first(gt, n)
+    _check_spread(e, g)
+    degenerate = _is_degenerate(e, g)
+    R, t, _ = umeyama(e.positions, g.positions, with_scale=False, allow_degenerate=allow_degenerate)
+    return Alignment("se3", R, t, 1.0, degenerate, n)
+
+
+def align_sim3(est: Trajectory, gt: Trajectory, *, n: int | None = None, allow_degenerate: bool = False) -> Alignment:
+    """Umeyama alignment with scale (evo `-as`, kitti-odom-eval `--align 7dof`); `n`, `allow_degenerate` as
+    `align_se3`."""
+    _check_pair(est, gt, 2)
+    e, g = _first(est, n), _first(gt, n)
+    _check_spread(e, g)
+    degenerate = _is_degenerate(e, g)
+    R, t, s = umeyama(e.positions, g.positions, with_scale=True, allow_degenerate=allow_degenerate)
+    return Alignment("sim3", R, t, s, degenerate, n)
+
+
+def _is_degenerate(est: Trajectory, gt: Trajectory) -> bool:
+    x, y = est.positions, gt.positions
+    cov = (y - y.mean(axis=0)).T @ (x - x.mean(axis=0)) / x.shape[0]
+    return covariance_rank(np.linalg.svd(cov, compute_uv=False)) < 2
 
 
 def align_origin(est: Trajectory, gt: Trajectory, with_scale: bool = False, index: int = 0) -> Alignment:
@@ -149,7 +201,7 @@ def align_origin(est: Trajectory, gt: Trajectory, with_scale: bool = False, inde
     return Alignment("origin-scale" if with_scale else "origin", R, t, s)
 
 
-def align_horn_tartanvo(est: Trajectory, gt: Trajectory) -> Alignment:
+def align_horn_tartanvo(est: Trajectory, gt: Trajectory, *, allow_degenerate: bool = False) -> Alignment:
     """TartanVO's ATE alignment (`evaluate_ate_scale.align(gt, est, calc_scale=True)`).
 
     The rotation is Horn's/Umeyama's; the scale is applied to the estimate and is
@@ -159,7 +211,8 @@ def align_horn_tartanvo(est: Trajectory, gt: Trajectory) -> Alignment:
     """
     _check_pair(est, gt, 2)
     _check_spread(est, gt)
-    R, _, _ = umeyama(est.positions, gt.positions, with_scale=False)
+    degenerate = _is_degenerate(est, gt)
+    R, _, _ = umeyama(est.positions, gt.positions, with_scale=False, allow_degenerate=allow_degenerate)
     e = est.positions
     g = gt.positions
     ec = e - e.mean(axis=0)
@@ -169,7 +222,7 @@ def align_horn_tartanvo(est: Trajectory, gt: Trajectory) -> Alignment:
         raise AlignmentError(f"degenerate TartanVO alignment (Σ e·Rᵀg = {dots})")
     s = float((gc * gc).sum()) / dots
     t = g.mean(axis=0) - s * R @ e.mean(axis=0)
-    return Alignment("horn-tartanvo", R, t, s)
+    return Alignment("horn-tartanvo", R, t, s, degenerate)
 
 
 def tartanvo_scale(est: Trajectory, gt: Trajectory, min_step: float = TARTANVO_MIN_STEP) -> float:

@@ -186,14 +186,16 @@ def read_tum(path, *, _name: str = "TUM") -> Trajectory:
     return _make(path, t, _homogeneous(R, rows[:, 1:4]))
 
 
-def write_tum(path, traj: Trajectory) -> None:
-    """Write `timestamp tx ty tz qx qy qz qw` lines (full float precision)."""
+def tum_lines(traj: Trajectory) -> list[str]:
+    """`timestamp tx ty tz qx qy qz qw` lines of `traj` (full float precision, no newline)."""
     q = matrix_to_quaternion_xyzw(torch.from_numpy(traj.rotations.copy())).numpy()
     p = traj.positions
-    lines = [
-        " ".join(_fmt(v) for v in (traj.timestamps[i], *p[i], *q[i])) for i in range(traj.num_poses)
-    ]
-    _write_lines(path, lines)
+    return [" ".join(_fmt(v) for v in (traj.timestamps[i], *p[i], *q[i])) for i in range(traj.num_poses)]
+
+
+def write_tum(path, traj: Trajectory) -> None:
+    """Write `timestamp tx ty tz qx qy qz qw` lines (full float precision)."""
+    _write_lines(path, tum_lines(traj))
 
 
 def read_eth3d(path) -> Trajectory:
@@ -257,10 +259,15 @@ def read_kitti(path, times_path=None) -> Trajectory:
     return read_kitti_info(path, times_path).trajectory
 
 
+def kitti_lines(traj: Trajectory) -> list[str]:
+    """12 floats per line (row-major 3x4 `T_w_c`, full float precision, no newline)."""
+    M = traj.T_w_c[:, :3, :].reshape(-1, 12)
+    return [" ".join(_fmt(v) for v in row) for row in M]
+
+
 def write_kitti(path, traj: Trajectory, times_path=None) -> None:
     """Write 12 floats per line (row-major 3x4); with `times_path`, the timestamps one per line there."""
-    M = traj.T_w_c[:, :3, :].reshape(-1, 12)
-    _write_lines(path, [" ".join(_fmt(v) for v in row) for row in M])
+    _write_lines(path, kitti_lines(traj))
     if times_path is not None:
         _write_lines(times_path, [_fmt(t) for t in traj.timestamps])
 

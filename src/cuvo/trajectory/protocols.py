@@ -20,7 +20,7 @@ first matched pose before anything else (kitti-odom-eval; the default of the `or
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -42,6 +42,7 @@ from cuvo.trajectory.metrics import (
     ErrorStats,
     KittiResult,
     RpeResult,
+    angle_log,
     ate,
     kitti_metrics,
     rpe,
@@ -52,7 +53,10 @@ from cuvo.trajectory.trajectory import Trajectory
 PROTOCOLS = ("none", "origin", "origin-scale", "se3", "sim3", "tartanvo")
 GT_SCALES = ("none", "per-frame")
 RPE_ANGLES = ("log", "trace")
+RPE_UNITS = ("frames", "m")
 FRAMES = ("world", "first")
+#: the protocols whose alignment is an Umeyama fit (the ones `n_to_align` applies to, as in evo)
+UMEYAMA_PROTOCOLS = ("se3", "sim3")
 
 #: one-line descriptions (table headers, docs)
 PROTOCOL_DESCRIPTIONS = {
@@ -78,6 +82,7 @@ class EvalResult:
     num_gt_poses: int
     matched: int
     ate: ErrorStats
+    ate_rot: ErrorStats  # deg: angle of inv(E_i) G_i after the alignment (evo_ape --pose_relation angle_deg)
     rpe: RpeResult
     kitti: KittiResult | None
     alignment: Alignment
@@ -86,19 +91,32 @@ class EvalResult:
     est_aligned: Trajectory = field(repr=False)
     gt_matched: Trajectory = field(repr=False)
     ate_errors: np.ndarray = field(repr=False)
+    ate_rot_errors_deg: np.ndarray = field(repr=False)
+    notes: tuple[str, ...] = ()  # warnings about the input (e.g. repeated timestamps), one line each
+    match: str = "matched"  # how the poses were paired: "time", "index", or "matched" (given matched)
+
+    @property
+    def degenerate(self) -> bool:
+        """True when the alignment was computed on degenerate positions (`allow_degenerate`)."""
+        return bool(self.alignment.degenerate)
 
     def to_dict(self) -> dict:
-        """The `--json` record: exactly `protocol, gt_scale, num_poses, matched, ate, rpe[, kitti]`."""
+        """The `--json` record: `protocol, gt_scale, num_poses, matched, ate, ate_rot_deg, rpe[, kitti],
+        degenerate` (`num_aligned` too when the alignment used only the first poses)."""
         out = {
             "protocol": self.protocol,
             "gt_scale": self.gt_scale,
             "num_poses": self.num_poses,
             "matched": self.matched,
             "ate": self.ate.to_dict(),
+            "ate_rot_deg": self.ate_rot.to_dict(),
             "rpe": self.rpe.to_dict(),
         }
         if self.kitti is not None:
             out["kitti"] = self.kitti.to_dict()
+        out["degenerate"] = self.degenerate
+        if self.alignment.num_aligned is not None:
+            out["num_aligned"] = int(self.alignment.num_aligned)
         return _json_safe(out)
 
 
@@ -125,20 +143,33 @@ def check_options(protocol: str, gt_scale: str = "none", kitti: str | None = Non
         raise UserError(f"unknown RPE angle {rpe_angle!r}; choose one of {', '.join(RPE_ANGLES)}")
 
 
-def align_for_protocol(est: Trajectory, gt: Trajectory, protocol: str) -> Alignment:
-    """The alignment a protocol applies to the (matched) estimate before its ATE."""
+def align_for_protocol(
+    est: Trajectory, gt: Trajectory, protocol: str, *, n_to_align: int | None = None, allow_degenerate: bool = False
+) -> Alignment:
+    """The alignment a protocol applies to the (matched) estimate before its ATE.
+
+    `n_to_align`: the Umeyama protocols (se3, sim3) fit on the first N matched poses only (evo
+    `--n_to_align`). `allow_degenerate`: compute an Umeyama/Horn fit on positions that lie on a line instead
+    of refusing it (the result is marked degenerate).
+    """
+    if n_to_align is not None and protocol not in UMEYAMA_PROTOCOLS:
+        raise UserError(
+            f"--n-to-align applies to the Umeyama protocols ({', '.join(UMEYAMA_PROTOCOLS)}), not {protocol}"
+        )
     if protocol == "none":
         return identity_alignment("none")
     if protocol == "origin":
         return align_origin(est, gt, with_scale=False)
     if protocol == "origin-scale":
         return align_origin(est, gt, with_scale=True)
+    if n_to_align is not None and not 2 <= int(n_to_align) <= est.num_poses:
+        raise UserError(f"--n-to-align {n_to_align}: needs 2 to {est.num_poses} (the matched poses)")
     if protocol == "se3":
-        return align_se3(est, gt)
+        return align_se3(est, gt, n=n_to_align, allow_degenerate=allow_degenerate)
     if protocol == "sim3":
-        return align_sim3(est, gt)
+        return align_sim3(est, gt, n=n_to_align, allow_degenerate=allow_degenerate)
     if protocol == "tartanvo":
-        return align_horn_tartanvo(est, gt)
+        return align_horn_tartanvo(est, gt, allow_degenerate=allow_degenerate)
     raise UserError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
 
 
@@ -156,10 +187,13 @@ def evaluate_matched(
     *,
     protocol: str = "sim3",
     gt_scale: str = "none",
-    rpe_delta: int | None = None,
+    rpe_delta: float | None = None,
+    rpe_unit: str = "frames",
     kitti: str | None = None,
     rpe_angle: str | None = None,
     frame: str | None = None,
+    n_to_align: int | None = None,
+    allow_degenerate: bool = True,
     kitti_lengths=KITTI_LENGTHS,
     kitti_frame_ids="auto",
     num_poses: int | None = None,
@@ -167,7 +201,11 @@ def evaluate_matched(
 ) -> EvalResult:
     """Evaluate matched trajectories (same length, k-th poses belong together).
 
-    `rpe_delta`: frame delta (default 1; under `tartanvo` the default is TartanVO's all-pairs RPE).
+    `rpe_delta`: frame delta (default 1; under `tartanvo` the default is TartanVO's all-pairs RPE), or with
+    `rpe_unit="m"` the travelled distance in metres (evo's `--delta_unit m`: consecutive pairs along the
+    estimate's path). A delta too long for any pair is refused. `n_to_align`, `allow_degenerate`: see
+    `align_for_protocol`; the library default evaluates a degenerate alignment and marks the result
+    (`EvalResult.degenerate`), `cuvo eval` refuses it unless `--allow-degenerate`.
     `kitti`: `devkit` or `tartanvo` (default: `tartanvo` under the `tartanvo` protocol, else `devkit`);
     reported only when the matched ground truth is at least 100 m long. `rpe_angle`: `log` (evo, default)
     or `trace` (kitti-odom-eval / TUM scripts; always used by `tartanvo`). `kitti_frame_ids`: frame numbers
@@ -178,6 +216,16 @@ def evaluate_matched(
     `origin` protocols, `world` otherwise.
     """
     check_options(protocol, gt_scale, kitti, rpe_angle)
+    if rpe_unit not in RPE_UNITS:
+        raise UserError(f"unknown RPE unit {rpe_unit!r}; choose one of {', '.join(RPE_UNITS)}")
+    if rpe_unit == "m" and rpe_delta is None:
+        raise UserError("--rpe-unit m needs --rpe-delta (a distance in metres)")
+    if rpe_unit == "m" and protocol == "tartanvo":
+        raise UserError("the tartanvo protocol uses TartanVO's RPE over frame pairs; --rpe-unit m does not apply")
+    if rpe_delta is not None and not (np.isfinite(rpe_delta) and rpe_delta > 0):
+        raise UserError(f"--rpe-delta must be a positive number, got {rpe_delta}")
+    if rpe_unit == "frames" and rpe_delta is not None and rpe_delta != int(rpe_delta):
+        raise UserError(f"--rpe-delta in frames must be a whole number, got {rpe_delta}")
     if protocol == "tartanvo" and rpe_angle == "log":
         raise UserError("the tartanvo protocol uses TartanVO's RPE, whose rotation angle is the trace formula")
     if est.num_poses != gt.num_poses:
@@ -193,9 +241,10 @@ def evaluate_matched(
         gt = gt.relative_to_first("general")
     if gt_scale == "per-frame":
         est = rescale_per_frame(est, gt)
-    alignment = align_for_protocol(est, gt, protocol)
+    alignment = align_for_protocol(est, gt, protocol, n_to_align=n_to_align, allow_degenerate=allow_degenerate)
     est_aligned = alignment.apply(est)
     ate_res = ate(est_aligned, gt)
+    ate_rot_deg = ate_rotation_deg(est_aligned, gt)
     if protocol == "tartanvo":
         est_rel = est.scaled(tartanvo_scale(est, gt))  # RPE/KITTI: TartanVO's step-ratio scale, no alignment
         rpe_res = rpe_tartanvo(est_rel, gt, delta=rpe_delta)
@@ -204,8 +253,21 @@ def evaluate_matched(
     else:
         est_rel = est_aligned
         angle = rpe_angle or "log"
-        rpe_res = rpe(est_rel, gt, 1 if rpe_delta is None else int(rpe_delta), "frames", angle=angle)
+        if rpe_unit == "m":
+            rpe_res = rpe(est_rel, gt, float(rpe_delta), "m", angle=angle)
+        else:
+            rpe_res = rpe(est_rel, gt, 1 if rpe_delta is None else int(rpe_delta), "frames", angle=angle)
         kitti_variant = kitti or "devkit"
+    if rpe_res.trans.num == 0:
+        if rpe_unit == "m":
+            raise UserError(
+                f"--rpe-delta {rpe_delta:g} m is longer than the estimate's matched path "
+                f"({est_rel.length_m:.3f} m): no RPE pair"
+            )
+        raise UserError(
+            f"--rpe-delta {int(rpe_delta)} frames needs more than {int(rpe_delta)} matched poses, "
+            f"got {est.num_poses}: no RPE pair"
+        )
     kitti_res = None
     if gt.length_m >= min(float(x) for x in kitti_lengths):
         auto = isinstance(kitti_frame_ids, str) and kitti_frame_ids == "auto"
@@ -218,6 +280,7 @@ def evaluate_matched(
         num_gt_poses=int(gt.num_poses if num_gt_poses is None else num_gt_poses),
         matched=int(est.num_poses),
         ate=ate_res.stats,
+        ate_rot=ErrorStats.from_errors(ate_rot_deg),
         rpe=rpe_res,
         kitti=kitti_res,
         alignment=alignment,
@@ -226,7 +289,15 @@ def evaluate_matched(
         est_aligned=est_aligned,
         gt_matched=gt,
         ate_errors=ate_res.errors,
+        ate_rot_errors_deg=ate_rot_deg,
     )
+
+
+def ate_rotation_deg(est_aligned: Trajectory, gt: Trajectory) -> np.ndarray:
+    """(N,) degrees: the angle of `inv(E_i) G_i` of matched poses (evo's APE "rotation angle in degrees",
+    rotation-vector angle)."""
+    R_err = np.einsum("nji,njk->nik", est_aligned.rotations, gt.rotations)  # R_est^T R_gt
+    return np.degrees(angle_log(R_err))
 
 
 def evaluate_pair(
@@ -238,7 +309,7 @@ def evaluate_pair(
     max_diff: float = DEFAULT_MAX_DIFF,
     offset: float = 0.0,
     match: str = "time",
-    rpe_delta: int | None = None,
+    rpe_delta: float | None = None,
     kitti: str | None = None,
     rpe_angle: str | None = None,
     est_name: str = "estimate",
@@ -263,7 +334,7 @@ def evaluate_pair(
     else:
         raise ValueError(f"match must be 'time' or 'index', got {match!r}")
     e, g = matched_pair(est, gt, assoc)
-    return evaluate_matched(
+    result = evaluate_matched(
         e,
         g,
         protocol=protocol,
@@ -275,6 +346,7 @@ def evaluate_pair(
         num_gt_poses=gt.num_poses,
         **kwargs,
     )
+    return replace(result, match=match)
 
 
 def format_table(result: EvalResult, est_name: str | None = None, gt_name: str | None = None) -> str:
@@ -290,16 +362,23 @@ def format_table(result: EvalResult, est_name: str | None = None, gt_name: str |
     )
     if result.alignment.method != "none":
         where = "first-pose frames" if result.frame == "first" else "world frame"
-        lines.append(f"alignment: {result.alignment.method} in the {where}, scale {result.alignment.scale:.6g}")
+        on = "" if result.alignment.num_aligned is None else f" on the first {result.alignment.num_aligned} poses"
+        lines.append(
+            f"alignment: {result.alignment.method} in the {where}{on}, scale {result.alignment.scale:.6g}"
+            + (" (DEGENERATE: positions on a line, the rotation is not determined)" if result.degenerate else "")
+        )
     rp = result.rpe
     if rp.unit == "pairs":
         rpe_label = f"{rp.delta} pose pairs"
+    elif rp.unit == "m":
+        rpe_label = f"delta {rp.delta:g} m ({rp.trans.num} pairs along the estimate's path)"
     else:
-        rpe_label = f"delta {rp.delta} {'frame' if rp.unit == 'frames' and rp.delta == 1 else rp.unit}"
+        rpe_label = f"delta {rp.delta} {'frame' if rp.delta == 1 else 'frames'}"
     header = f"{'metric':<22}" + "".join(f"{k:>11}" for k in ("rmse", "mean", "median", "std", "min", "max"))
     lines.append(header)
     for label, st in (
         ("ATE [m]", result.ate),
+        ("ATE rot [deg]", result.ate_rot),
         ("RPE trans [m]", rp.trans),
         ("RPE rot [deg]", rp.rot_deg),
     ):
@@ -332,6 +411,18 @@ def load_trajectory(path, fmt: str | None = None, *, times_path=None) -> tuple[T
     return traj, name, implicit
 
 
+def repeated_timestamps_note(traj: Trajectory, name: str) -> str | None:
+    """The one-line warning for a trajectory with repeated timestamps (None without repeats)."""
+    count = traj.num_repeated_timestamps
+    if count == 0:
+        return None
+    i = int(np.argmax(np.diff(traj.timestamps) == 0)) + 1
+    return (
+        f"{name}: {count} repeated timestamp(s) (first: pose {i} at t={float(traj.timestamps[i])!r}); "
+        "kept and associated by nearest timestamp, as evo does"
+    )
+
+
 def evaluate_files(
     est_path,
     gt_path,
@@ -346,9 +437,13 @@ def evaluate_files(
 
     `fmt` is the ground truth's format and, unless `est_fmt` is given, the estimate's; None guesses each
     from its content. Files without time on both sides (KITTI without times file, TartanAir) are matched
-    pose by pose and must have the same length; otherwise the poses are associated by timestamp.
+    pose by pose and must have the same length; otherwise the poses are associated by timestamp. Repeated
+    timestamps give one note each in `EvalResult.notes`.
     """
     est, _, est_implicit = load_trajectory(est_path, est_fmt or fmt, times_path=est_times)
     gt, _, gt_implicit = load_trajectory(gt_path, fmt, times_path=gt_times)
     match = "index" if (est_implicit and gt_implicit) else "time"
-    return evaluate_pair(est, gt, match=match, est_name=str(est_path), gt_name=str(gt_path), **options)
+    result = evaluate_pair(est, gt, match=match, est_name=str(est_path), gt_name=str(gt_path), **options)
+    notes = tuple(n for n in (repeated_timestamps_note(est, str(est_path)),
+                              repeated_timestamps_note(gt, str(gt_path))) if n)
+    return replace(result, notes=result.notes + notes)
