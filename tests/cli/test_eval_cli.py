@@ -190,3 +190,223 @@ def test_subprocess_error_has_no_traceback(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert f"{est}:2:" in lines[0] and "expected 8 values" in lines[0]
+
+
+# ---------------------------------------------------------------------------------------------- evo options
+EXPECTED = Path(__file__).resolve().parents[1] / "trajectory" / "evo_expected" / "expected_evo_1.38.1.json"
+
+
+@pytest.fixture(scope="module")
+def evo_expected():
+    return json.loads(EXPECTED.read_text())
+
+
+def _assert_six_decimals(stats: dict, exp: dict):
+    for key in STAT_KEYS:
+        assert abs(stats[key] - exp[key]) <= 5e-7, (key, stats[key], exp[key])
+
+
+def test_rpe_by_distance_and_n_to_align_options(tmp_path, capsys, evo_expected):
+    x = evo_expected["fr1_xyz_rgbdslam"]
+    out_json = tmp_path / "r.json"
+    code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             EVO / "freiburg1_xyz-groundtruth.txt", "--protocol", "se3", "--n-to-align", "200",
+                             "--rpe-unit", "m", "--rpe-delta", "0.1", "--json", out_json)
+    assert code == 0, err
+    record = json.loads(out_json.read_text())
+    assert record["num_aligned"] == 200 and record["rpe"]["unit"] == "m" and record["rpe"]["delta"] == 0.1
+    _assert_six_decimals(record["ate"], x["ape_se3_n200"])
+    _assert_six_decimals(record["ate_rot_deg"], x["ape_rot_deg_se3_n200"])
+    _assert_six_decimals(record["rpe"]["trans"], x["rpe_trans_0.1m"])  # RPE does not depend on a rigid alignment
+    _assert_six_decimals(record["rpe"]["rot_deg"], x["rpe_rot_deg_0.1m"])
+    assert "on the first 200 poses" in out and "delta 0.1 m (80 pairs" in out
+    assert f"{x['ape_rot_deg_se3_n200']['rmse']:11.6f}" in out  # the table prints evo's 6 decimals
+
+
+def test_n_to_align_needs_an_umeyama_protocol(capsys):
+    code, _, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                           EVO / "freiburg1_xyz-groundtruth.txt", "--protocol", "origin", "--n-to-align", "5")
+    assert code == 1 and err.count("\n") == 1 and "--n-to-align applies to the Umeyama protocols" in err
+
+
+def _line_estimate(tmp_path):
+    """A constant-velocity estimate (a straight line, as the demo's) against the real fr1_xyz timestamps."""
+    gt = EVO / "freiburg1_xyz-groundtruth.txt"
+    stamps = [ln.split()[0] for ln in gt.read_text().splitlines() if ln.strip() and not ln.startswith("#")][:300:10]
+    return _write(tmp_path, "line.txt", "".join(f"{t} 0 0 {0.01 * i} 0 0 0 1\n" for i, t in enumerate(stamps)))
+
+
+def test_degenerate_alignment_is_refused_unless_allowed(tmp_path, capsys):
+    est = _line_estimate(tmp_path)
+    gt = EVO / "freiburg1_xyz-groundtruth.txt"
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", "sim3")
+    assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert "degenerate alignment" in err and "lie on a line" in err and "--allow-degenerate" in err
+    out_json = tmp_path / "r.json"
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", "sim3", "--allow-degenerate",
+                             "--json", out_json)
+    assert code == 0, err
+    record = json.loads(out_json.read_text())
+    assert record["degenerate"] is True and record["matched"] == 30
+    assert "DEGENERATE" in out
+
+
+def _run_evo_res(zip_path):
+    """Run evo's evo_res (the dev extra installs evo 1.38.1; CUVO_EVO_RES overrides its path)."""
+    import shutil
+
+    exe = os.environ.get("CUVO_EVO_RES") or shutil.which("evo_res", path=str(Path(sys.executable).parent))
+    exe = exe or shutil.which("evo_res")
+    if exe is None:
+        pytest.fail("evo_res not found: install the dev extra (evo==1.38.1) or set CUVO_EVO_RES")
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([exe, str(zip_path), "--no_warnings", "--save_table", str(zip_path.with_suffix(".csv"))],
+                          capture_output=True, text=True, timeout=300, env=env)
+
+
+@pytest.mark.parametrize("case", ["tum_sim3", "kitti_se3"])
+def test_save_results_zip_matches_evo_and_loads_in_evo_res(tmp_path, capsys, evo_expected, case):
+    import zipfile
+
+    import numpy as np
+
+    if case == "tum_sim3":
+        est, gt, protocol = EVO / "freiburg1_xyz-rgbdslam.txt", EVO / "freiburg1_xyz-groundtruth.txt", "sim3"
+        exp, members = evo_expected["fr1_xyz_rgbdslam"]["ape_sim3"], {"freiburg1_xyz-groundtruth.tum"}
+        title = "APE w.r.t. translation part (m)\n(with Sim(3) Umeyama alignment)"
+    else:
+        est, gt, protocol = EVO / "KITTI_00_ORB.txt", EVO / "KITTI_00_gt.txt", "se3"
+        exp, members = evo_expected["kitti00"]["ape_se3"], {"KITTI_00_gt.kitti", "KITTI_00_ORB.kitti"}
+        title = "APE w.r.t. translation part (m)\n(with SE(3) Umeyama alignment)"
+    zip_path = tmp_path / "res.zip"
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", protocol, "--save-results", zip_path)
+    assert code == 0, err
+    assert f"wrote {zip_path}" in out
+    with zipfile.ZipFile(zip_path) as archive:
+        names = set(archive.namelist())
+        stats = json.loads(archive.read("stats.json"))
+        info = json.loads(archive.read("info.json"))
+        errors = np.load(__import__("io").BytesIO(archive.read("error_array.npy")))
+    assert {"info.json", "stats.json", "error_array.npy", "alignment_transformation_sim3.npy"} <= names
+    assert members <= names and (("timestamps.npy" in names) == (case == "tum_sim3"))
+    assert info["title"] == title and info["label"] == "APE (m)"
+    assert errors.size == exp["num"]
+    for key in [*STAT_KEYS, "sse"]:
+        assert abs(stats[key] - exp[key]) <= 5e-7 * max(1.0, abs(exp[key])), (key, stats[key], exp[key])
+    proc = _run_evo_res(zip_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    header, row = zip_path.with_suffix(".csv").read_text().splitlines()[:2]  # evo_res's table of our zip
+    read_back = dict(zip(header.split(",")[1:], map(float, row.split(",")[1:])))
+    assert row.split(",")[0] == Path(est).name
+    assert read_back["rmse"] == stats["rmse"] and read_back["sse"] == stats["sse"]
+    # an existing results file is never overwritten
+    before = zip_path.read_bytes()
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", protocol, "--save-results", zip_path)
+    assert code == 1 and out == "" and "file exists" in err and zip_path.read_bytes() == before
+
+
+# ---------------------------------------------------------------------------------------------- many sequences
+def _three_sequences(tmp_path):
+    """Three sequences with different names/roles: fr1_xyz twice (two estimates) and a KITTI-format pair."""
+    est_dir, gt_dir = tmp_path / "est", tmp_path / "gt"
+    est_dir.mkdir()
+    gt_dir.mkdir()
+    gt_text = (EVO / "freiburg1_xyz-groundtruth.txt").read_text()
+    (gt_dir / "xyz_gt.txt").write_text(gt_text)
+    (gt_dir / "xyz2-groundtruth.txt").write_text(gt_text)
+    (est_dir / "xyz_est.txt").write_text((EVO / "freiburg1_xyz-rgbdslam.txt").read_text())
+    (est_dir / "xyz2.txt").write_text((EVO / "freiburg1_xyz-ORB_kf_mono.txt").read_text())
+    koe = DATA / "kitti_odom_eval_examples" / "example_0" / "10.txt"
+    (est_dir / "10.txt").write_text(koe.read_text())
+    (gt_dir / "10.txt").write_text((DATA / "kitti_odom_gt_poses" / "10.txt").read_text())
+    (gt_dir / "times.txt").write_text("0\n")  # a KITTI times file is not a sequence
+    (gt_dir / "09.txt").write_text((DATA / "kitti_odom_gt_poses" / "10.txt").read_text())  # no estimate
+    return est_dir, gt_dir
+
+
+def test_est_dir_gt_dir_three_sequences(tmp_path, capsys, evo_expected):
+    est_dir, gt_dir = _three_sequences(tmp_path)
+    out_json = tmp_path / "all.json"
+    code, out, err = run_cli(capsys, "--est-dir", est_dir, "--gt-dir", gt_dir, "--json", out_json)
+    assert code == 0, err
+    assert "[1/3] 10" in err and "[3/3] xyz2" in err  # progress, in sequence-name order
+    record = json.loads(out_json.read_text())
+    assert record["num_sequences"] == 3 and list(record["sequences"]) == ["10", "xyz", "xyz2"]
+    seqs = record["sequences"]
+    # each sequence is exactly the single-pair evaluation
+    _assert_six_decimals(seqs["xyz"]["ate"], evo_expected["fr1_xyz_rgbdslam"]["ape_sim3"])
+    _assert_six_decimals(seqs["xyz2"]["ate"], evo_expected["fr1_xyz_orb_mono"]["ape_sim3"])
+    assert seqs["xyz2"]["matched"] == 32 and seqs["10"]["matched"] == 1197
+    assert seqs["10"]["kitti"]["t_rel_pct"] == pytest.approx(3.297839536933298, rel=1e-6)  # kitti-odom-eval 7dof
+    assert "kitti" in seqs["10"] and "kitti" not in seqs["xyz"]
+    mean = record["mean"]
+    rmses = [seqs[n]["ate"]["rmse"] for n in ("10", "xyz", "xyz2")]
+    assert mean["ate_rmse"] == pytest.approx(sum(rmses) / 3, rel=1e-12)
+    assert mean["t_rel_pct"] is None  # not every sequence has KITTI figures
+    lines = out.splitlines()
+    table = lines[lines.index(next(ln for ln in lines if ln.startswith("sequence"))):]
+    assert [ln.split()[0] for ln in table[1:5]] == ["10", "xyz", "xyz2", "mean"]
+    assert f"{mean['ate_rmse']:.6f}" in table[4]
+    assert "ground truth without an estimate (not evaluated): 09" in out
+
+
+def test_est_dir_without_ground_truth_is_one_line(tmp_path, capsys):
+    est_dir, gt_dir = _three_sequences(tmp_path)
+    (est_dir / "11.txt").write_text("0 0 0\n")
+    code, out, err = run_cli(capsys, "--est-dir", est_dir, "--gt-dir", gt_dir)
+    assert code == 1 and out == "" and err.count("\n") == 1
+    assert "no ground truth for sequence(s) 11" in err
+    code, out, err = run_cli(capsys, "--est-dir", est_dir, "--gt", gt_dir / "10.txt")
+    assert code == 1 and "give either --est FILE and --gt FILE, or --est-dir DIR and --gt-dir DIR" in err
+
+
+# ---------------------------------------------------------------------------------------------- issue 24 cases
+def test_euroc_format_on_a_tum_file_is_refused(capsys):
+    """Read as EuRoC, TUM's seconds were taken for nanoseconds and the quaternion reordered (786 matches,
+    ATE 0.013394 instead of 785 and 0.013389, exit 0)."""
+    code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             EVO / "freiburg1_xyz-groundtruth.txt", "--format", "euroc")
+    assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert "EuRoC timestamps are integer nanoseconds" in err and "--format tum" in err
+
+
+def test_tum_format_on_a_euroc_file_is_refused(tmp_path, capsys):
+    from cuvo.trajectory import io
+
+    traj = io.read_tum(EVO / "freiburg1_xyz-rgbdslam.txt")
+    est, gt = tmp_path / "est.txt", tmp_path / "gt.txt"
+    io.write_euroc(est, traj)
+    io.write_euroc(gt, traj)
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--format", "tum")
+    assert code == 1 and out == "" and err.count("\n") == 1
+    assert f"{est}:2: TUM timestamps are seconds, found 1305031102160407" in err and "--format euroc" in err
+
+
+@pytest.mark.parametrize("unit, delta, fragment", [
+    ("frames", "5000", "--rpe-delta 5000 frames needs more than 5000 matched poses, got 785"),
+    ("m", "1000", "--rpe-delta 1000 m is longer than the estimate's matched path"),
+])
+def test_rpe_delta_longer_than_the_trajectory(capsys, unit, delta, fragment):
+    code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             EVO / "freiburg1_xyz-groundtruth.txt", "--rpe-unit", unit, "--rpe-delta", delta)
+    assert code == 1 and "nan" not in out and err.count("\n") == 1 and fragment in err
+
+
+@pytest.mark.parametrize("what", ["dir", "xyz", "no_parent"])
+def test_bad_plot_path_is_refused_before_the_metrics(tmp_path, capsys, what):
+    plot = {"dir": tmp_path / "plots", "xyz": tmp_path / "x.xyz", "no_parent": tmp_path / "nope" / "p.png"}[what]
+    if what == "dir":
+        plot.mkdir()
+    code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             EVO / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
+    assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err and "--plot" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["plots"] if what == "dir" else [])
+    if what == "dir":
+        assert list(plot.iterdir()) == []
+
+
+def test_plot_reports_the_path_it_wrote(tmp_path, capsys):
+    plot = tmp_path / "p.svg"
+    code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             EVO / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
+    assert code == 0 and f"wrote {plot}" in out and plot.read_text().lstrip().startswith("<?xml")

@@ -130,9 +130,12 @@ def run(args) -> int:
     if multi and (args.est_dir is None or args.gt_dir is None):
         raise UserError("--est-dir and --gt-dir go together: give both")
     check_outputs(args)
-    if multi:
-        return _run_directories(args)
-    return _run_single(args)
+    from cuvo.trajectory.align import DegenerateAlignmentError
+
+    try:
+        return _run_directories(args) if multi else _run_single(args)
+    except DegenerateAlignmentError as exc:
+        raise UserError(f"{exc}; --allow-degenerate evaluates anyway (the result is marked degenerate)") from None
 
 
 def _run_single(args) -> int:

@@ -130,7 +130,7 @@ def _ground_truth(path: Path, fmt: str | None, times: np.ndarray, total: int, ke
 
     fmt = fmt or guess_format(path)
     if fmt is None:
-        raise UserError(f"{path}: cannot tell the trajectory format; pass ground_truth_format")
+        raise UserError(f"{path}: cannot tell the trajectory format from its content; give it with --gt-format")
     traj = read_trajectory(path, fmt)
     if timestamps_are_frame_indices(path, fmt):
         if len(traj) != total:

@@ -181,6 +181,7 @@ def read_tum(path, *, _name: str = "TUM") -> Trajectory:
     """Read a TUM RGB-D trajectory: `timestamp tx ty tz qx qy qz qw` per line (`#` comments allowed)."""
     rows, lines = _parse_table(path, (8,), what=f" ({_name}: timestamp tx ty tz qx qy qz qw)")
     t = rows[:, 0]
+    _check_seconds(path, t, lines, _name)
     _check_increasing(path, t, lines)
     R = _quaternions_to_matrices(path, rows[:, 4:8], lines, "qx qy qz qw")
     return _make(path, t, _homogeneous(R, rows[:, 1:4]))
@@ -352,6 +353,7 @@ def read_euroc_groundtruth(path, T_B_S=None) -> Trajectory:
     """
     rows, lines = _parse_table(path, 8, what=" (EuRoC csv: timestamp_ns, px, py, pz, qw, qx, qy, qz)")
     stamps_text = _timestamps_text(path, lines)
+    _check_nanoseconds(path, stamps_text, rows[:, 0], lines)
     t = np.array([_ns_to_seconds(path, s, ln) for s, ln in zip(stamps_text, lines)])
     _check_increasing(path, t, lines)
     R = _quaternions_to_matrices(path, rows[:, 4:8], lines, "qw qx qy qz")
@@ -359,6 +361,36 @@ def read_euroc_groundtruth(path, T_B_S=None) -> Trajectory:
     if T_B_S is not None:
         T = T @ _load_T_B_S(T_B_S)
     return _make(path, t, T)
+
+
+#: a time stamp above this many seconds (year ~33,000) is taken for nanoseconds, one below this many
+#: nanoseconds (16 min after 1970) with a fraction for seconds: how EuRoC (ns) and TUM (s) files differ
+_NS_SECONDS_BOUND = 1e12
+
+
+def _check_nanoseconds(path, stamps_text: list[str], values: np.ndarray, lines: list[int]) -> None:
+    """EuRoC stamps are integer nanoseconds: a fractional stamp below 1e12 is seconds (a TUM file)."""
+    for text, value, line in zip(stamps_text, values, lines):
+        if not text.lstrip("+-").isdigit() and abs(value) < _NS_SECONDS_BOUND:
+            raise DataFormatError(
+                path,
+                f"EuRoC timestamps are integer nanoseconds, found {text} (seconds?); a TUM file "
+                "(t tx ty tz qx qy qz qw) is read with --format tum",
+                line=line,
+            )
+
+
+def _check_seconds(path, t: np.ndarray, lines: list[int], name: str) -> None:
+    """TUM/ETH3D stamps are seconds: stamps above 1e12 are nanoseconds (a EuRoC file)."""
+    big = np.abs(t) >= _NS_SECONDS_BOUND
+    if big.any():
+        i = int(np.argmax(big))
+        raise DataFormatError(
+            path,
+            f"{name} timestamps are seconds, found {float(t[i]):.0f} (nanoseconds?); a EuRoC file "
+            "(t_ns, px, py, pz, qw, qx, qy, qz) is read with --format euroc",
+            line=lines[i],
+        )
 
 
 def _timestamps_text(path, lines: list[int]) -> list[str]:

@@ -27,6 +27,7 @@ import numpy as np
 from cuvo.errors import UserError
 from cuvo.trajectory.align import (
     Alignment,
+    DegenerateAlignmentError,
     align_horn_tartanvo,
     align_origin,
     align_se3,
@@ -334,18 +335,21 @@ def evaluate_pair(
     else:
         raise ValueError(f"match must be 'time' or 'index', got {match!r}")
     e, g = matched_pair(est, gt, assoc)
-    result = evaluate_matched(
-        e,
-        g,
-        protocol=protocol,
-        gt_scale=gt_scale,
-        rpe_delta=rpe_delta,
-        kitti=kitti,
-        rpe_angle=rpe_angle,
-        num_poses=est.num_poses,
-        num_gt_poses=gt.num_poses,
-        **kwargs,
-    )
+    try:
+        result = evaluate_matched(
+            e,
+            g,
+            protocol=protocol,
+            gt_scale=gt_scale,
+            rpe_delta=rpe_delta,
+            kitti=kitti,
+            rpe_angle=rpe_angle,
+            num_poses=est.num_poses,
+            num_gt_poses=gt.num_poses,
+            **kwargs,
+        )
+    except DegenerateAlignmentError as exc:
+        raise DegenerateAlignmentError(f"{est_name}: {exc}") from None
     return replace(result, match=match)
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.trajectory.align import DegenerateAlignmentError
 from cuvo.trajectory.pairing import SequencePair
 from cuvo.trajectory.protocols import EvalResult, _json_safe, evaluate_files
 
@@ -60,6 +61,8 @@ def evaluate_sequences(pairs: tuple[SequencePair, ...], *, fmt=None, est_fmt=Non
             progress(i, len(pairs), pair.name)
         try:
             results.append(evaluate_files(pair.est_path, pair.gt_path, fmt=fmt, est_fmt=est_fmt, **options))
+        except DegenerateAlignmentError as exc:  # keeps its type: the CLI adds its flag to the message
+            raise DegenerateAlignmentError(f"sequence {pair.name}: {exc}") from None
         except UserError as exc:
             raise UserError(f"sequence {pair.name}: {exc}") from None
     return SequenceResults(tuple(p.name for p in pairs), tuple(results))
