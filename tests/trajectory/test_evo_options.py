@@ -4,8 +4,8 @@ The expected figures are evo's own full-precision results (`stats.json` of `--sa
 `evo_expected/make_expected.py` (its command line is stored with every figure). Each statistic must agree
 to evo's 6 printed decimals (|diff| <= 5e-7) and, beyond that, to 1e-9 relative; rotation angles to 1e-7
 relative: the KITTI files store rotations with 7 significant digits, not exactly orthonormal, and evo takes
-the angle through scipy's rotation vector, cuvo through the quaternion (measured <= 3.1e-8 relative on KITTI
-00, <= 1e-12 on the TUM files).
+the angle through scipy's rotation vector, cuvo through the quaternion (measured <= 4.8e-8 relative on KITTI
+00, <= 1e-13 on the TUM files; translations <= 2e-12).
 """
 
 import json
