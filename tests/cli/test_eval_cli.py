@@ -410,3 +410,22 @@ def test_plot_reports_the_path_it_wrote(tmp_path, capsys):
     code, out, err = run_cli(capsys, "--est", EVO / "freiburg1_xyz-rgbdslam.txt", "--gt",
                              EVO / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
     assert code == 0 and f"wrote {plot}" in out and plot.read_text().lstrip().startswith("<?xml")
+
+
+def test_repeated_timestamps_warn_once_per_file(capsys):
+    repeats = Path(__file__).resolve().parents[1] / "trajectory" / "evo_expected" / "repeats"
+    est, gt = repeats / "est_repeats.txt", repeats / "gt_repeats.txt"
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", "se3")
+    assert code == 0 and "matched 134 of 134" in out
+    lines = err.splitlines()
+    assert len(lines) == 2 and all(ln.startswith("cuvo eval: warning: ") for ln in lines)
+    assert f"{est}: 6 repeated timestamp(s)" in lines[0] and f"{gt}: 8 repeated timestamp(s)" in lines[1]
+    assert "np.float64" not in err
+
+
+def test_backwards_timestamp_message_has_plain_numbers(tmp_path, capsys):
+    gt = _write(tmp_path, "gt.txt", "1311868229.576 0 0 0 0 0 0 1\n1311868229.576 1 0 0 0 0 0 1\n"
+                                   "1311868229.5 2 0 0 0 0 0 1\n")
+    code, out, err = run_cli(capsys, "--est", gt, "--gt", gt)
+    assert code == 1 and err.count("\n") == 1 and "np.float64" not in err
+    assert f"{gt}:3: timestamps must never decrease: 1311868229.5 follows 1311868229.576 (line 2)" in err
