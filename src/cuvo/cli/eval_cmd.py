@@ -165,7 +165,7 @@ def _run_single(args) -> int:
 
 def _run_directories(args) -> int:
     from cuvo.trajectory.pairing import pair_directories
-    from cuvo.trajectory.sequences import SequenceResults, evaluate_sequences, format_sequences_table
+    from cuvo.trajectory.sequences import evaluate_sequences, format_sequences_table
 
     if args.plot or args.save_results:
         raise UserError("--plot and --save-results take one sequence (--est/--gt), not --est-dir/--gt-dir")
@@ -177,9 +177,8 @@ def _run_directories(args) -> int:
         print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
 
     seq = evaluate_sequences(pairing.pairs, fmt=args.format, est_fmt=args.est_format, progress=progress,
-                             **_options(args))
-    seq = SequenceResults(seq.names, seq.results, pairing.unmatched_gt)
-    for name, result in zip(seq.names, seq.results):
+                             unmatched_gt=pairing.unmatched_gt, **_options(args))
+    for result in seq.results:
         for note in result.notes:
             _warn(note)
     r0 = seq.results[0]

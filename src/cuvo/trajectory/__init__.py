@@ -12,6 +12,7 @@ TartanVO.
 from cuvo.trajectory.align import (
     Alignment,
     AlignmentError,
+    DegenerateAlignmentError,
     align_horn_tartanvo,
     align_origin,
     align_se3,
@@ -20,7 +21,14 @@ from cuvo.trajectory.align import (
     tartanvo_scale,
     umeyama,
 )
-from cuvo.trajectory.associate import Association, AssociationError, associate, match_by_index, matched_pair
+from cuvo.trajectory.associate import (
+    Association,
+    AssociationError,
+    associate,
+    evo_matches,
+    match_by_index,
+    matched_pair,
+)
 from cuvo.trajectory.io import (
     FORMATS,
     read_euroc_groundtruth,
@@ -52,6 +60,7 @@ __all__ = [
     "AlignmentError",
     "Association",
     "AssociationError",
+    "DegenerateAlignmentError",
     "ErrorStats",
     "EvalResult",
     "FORMATS",
@@ -69,6 +78,7 @@ __all__ = [
     "ate",
     "evaluate_matched",
     "evaluate_pair",
+    "evo_matches",
     "kitti_metrics",
     "match_by_index",
     "matched_pair",

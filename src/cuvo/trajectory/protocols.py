@@ -118,14 +118,15 @@ class EvalResult:
         out["degenerate"] = self.degenerate
         if self.alignment.num_aligned is not None:
             out["num_aligned"] = int(self.alignment.num_aligned)
-        return _json_safe(out)
+        return json_safe(out)
 
 
-def _json_safe(obj):
+def json_safe(obj):
+    """`obj` with numpy scalars as Python numbers and non-finite floats as None (strict JSON)."""
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, (float, np.floating)):
         return None if not np.isfinite(obj) else float(obj)
     if isinstance(obj, np.integer):

@@ -15,7 +15,7 @@ import numpy as np
 from cuvo.errors import UserError
 from cuvo.trajectory.align import DegenerateAlignmentError
 from cuvo.trajectory.pairing import SequencePair
-from cuvo.trajectory.protocols import EvalResult, _json_safe, evaluate_files
+from cuvo.trajectory.protocols import EvalResult, json_safe, evaluate_files
 
 #: the table columns: (header, getter of the figure from an EvalResult, format)
 COLUMNS = (
@@ -44,7 +44,7 @@ class SequenceResults:
 
     def to_dict(self) -> dict:
         """`{"sequences": {name: EvalResult.to_dict()}, "mean": {...}, "num_sequences": N}`."""
-        return _json_safe({
+        return json_safe({
             "sequences": {n: r.to_dict() for n, r in zip(self.names, self.results)},
             "mean": self.means(),
             "num_sequences": len(self.names),
@@ -52,9 +52,10 @@ class SequenceResults:
 
 
 def evaluate_sequences(pairs: tuple[SequencePair, ...], *, fmt=None, est_fmt=None, progress=None,
-                       **options) -> SequenceResults:
+                       unmatched_gt: tuple[str, ...] = (), **options) -> SequenceResults:
     """Evaluate every pair with `evaluate_files` (same options for all). A bad sequence raises a `UserError`
-    that starts with its name. `progress(i, n, name)` is called before each one."""
+    that starts with its name. `progress(i, n, name)` is called before each one; `unmatched_gt` (the
+    pairing's ground truth without an estimate) is carried into the result."""
     results = []
     for i, pair in enumerate(pairs):
         if progress is not None:
@@ -65,7 +66,7 @@ def evaluate_sequences(pairs: tuple[SequencePair, ...], *, fmt=None, est_fmt=Non
             raise DegenerateAlignmentError(f"sequence {pair.name}: {exc}") from None
         except UserError as exc:
             raise UserError(f"sequence {pair.name}: {exc}") from None
-    return SequenceResults(tuple(p.name for p in pairs), tuple(results))
+    return SequenceResults(tuple(p.name for p in pairs), tuple(results), tuple(unmatched_gt))
 
 
 def format_sequences_table(seq: SequenceResults) -> str:
