@@ -138,7 +138,12 @@ class RpeResult:
     rot_errors_deg: np.ndarray = field(repr=False)
 
     def to_dict(self) -> dict:
-        return {"delta": self.delta, "unit": self.unit, "trans": self.trans.to_dict(), "rot_deg": self.rot_deg.to_dict()}
+        return {
+            "delta": self.delta,
+            "unit": self.unit,
+            "trans": self.trans.to_dict(),
+            "rot_deg": self.rot_deg.to_dict(),
+        }
 
 
 def pairs_by_index(num_poses: int, delta: int, all_pairs: bool = False) -> np.ndarray:
