@@ -108,13 +108,17 @@ def _is_float(s: str) -> bool:
         return False
 
 
-def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamps") -> None:
+def _check_increasing(path, t: np.ndarray, lines: list[int], what: str = "timestamps", strict: bool = False) -> None:
+    """Timestamps must never decrease (repeats are kept, as evo keeps them); frame indices (`strict`) must
+    increase."""
     steps = np.diff(t)
-    if (steps <= 0).any():
-        i = int(np.argmax(steps <= 0)) + 1
+    bad = steps <= 0 if strict else steps < 0
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        rule = "be strictly increasing" if strict else "never decrease"
         raise DataFormatError(
             path,
-            f"{what} must be strictly increasing: {t[i]!r} follows {t[i - 1]!r} (line {lines[i - 1]})",
+            f"{what} must {rule}: {float(t[i])!r} follows {float(t[i - 1])!r} (line {lines[i - 1]})",
             line=lines[i],
         )
 
@@ -177,19 +181,22 @@ def read_tum(path, *, _name: str = "TUM") -> Trajectory:
     """Read a TUM RGB-D trajectory: `timestamp tx ty tz qx qy qz qw` per line (`#` comments allowed)."""
     rows, lines = _parse_table(path, (8,), what=f" ({_name}: timestamp tx ty tz qx qy qz qw)")
     t = rows[:, 0]
+    _check_seconds(path, t, lines, _name)
     _check_increasing(path, t, lines)
     R = _quaternions_to_matrices(path, rows[:, 4:8], lines, "qx qy qz qw")
     return _make(path, t, _homogeneous(R, rows[:, 1:4]))
 
 
-def write_tum(path, traj: Trajectory) -> None:
-    """Write `timestamp tx ty tz qx qy qz qw` lines (full float precision)."""
+def tum_lines(traj: Trajectory) -> list[str]:
+    """`timestamp tx ty tz qx qy qz qw` lines of `traj` (full float precision, no newline)."""
     q = matrix_to_quaternion_xyzw(torch.from_numpy(traj.rotations.copy())).numpy()
     p = traj.positions
-    lines = [
-        " ".join(_fmt(v) for v in (traj.timestamps[i], *p[i], *q[i])) for i in range(traj.num_poses)
-    ]
-    _write_lines(path, lines)
+    return [" ".join(_fmt(v) for v in (traj.timestamps[i], *p[i], *q[i])) for i in range(traj.num_poses)]
+
+
+def write_tum(path, traj: Trajectory) -> None:
+    """Write `timestamp tx ty tz qx qy qz qw` lines (full float precision)."""
+    _write_lines(path, tum_lines(traj))
 
 
 def read_eth3d(path) -> Trajectory:
@@ -219,7 +226,7 @@ def read_kitti_info(path, times_path=None) -> KittiFile:
             raise DataFormatError(
                 path, f"13 values: the first must be a frame index (integer >= 0), got {idx[i]!r}", line=lines[i]
             )
-        _check_increasing(path, idx, lines, what="frame indices")
+        _check_increasing(path, idx, lines, what="frame indices", strict=True)
         M = rows[:, 1:]
         source = "index_column"
         t = idx
@@ -253,10 +260,15 @@ def read_kitti(path, times_path=None) -> Trajectory:
     return read_kitti_info(path, times_path).trajectory
 
 
+def kitti_lines(traj: Trajectory) -> list[str]:
+    """12 floats per line (row-major 3x4 `T_w_c`, full float precision, no newline)."""
+    M = traj.T_w_c[:, :3, :].reshape(-1, 12)
+    return [" ".join(_fmt(v) for v in row) for row in M]
+
+
 def write_kitti(path, traj: Trajectory, times_path=None) -> None:
     """Write 12 floats per line (row-major 3x4); with `times_path`, the timestamps one per line there."""
-    M = traj.T_w_c[:, :3, :].reshape(-1, 12)
-    _write_lines(path, [" ".join(_fmt(v) for v in row) for row in M])
+    _write_lines(path, kitti_lines(traj))
     if times_path is not None:
         _write_lines(times_path, [_fmt(t) for t in traj.timestamps])
 
@@ -341,6 +353,7 @@ def read_euroc_groundtruth(path, T_B_S=None) -> Trajectory:
     """
     rows, lines = _parse_table(path, 8, what=" (EuRoC csv: timestamp_ns, px, py, pz, qw, qx, qy, qz)")
     stamps_text = _timestamps_text(path, lines)
+    _check_nanoseconds(path, stamps_text, rows[:, 0], lines)
     t = np.array([_ns_to_seconds(path, s, ln) for s, ln in zip(stamps_text, lines)])
     _check_increasing(path, t, lines)
     R = _quaternions_to_matrices(path, rows[:, 4:8], lines, "qw qx qy qz")
@@ -348,6 +361,36 @@ def read_euroc_groundtruth(path, T_B_S=None) -> Trajectory:
     if T_B_S is not None:
         T = T @ _load_T_B_S(T_B_S)
     return _make(path, t, T)
+
+
+#: a time stamp above this many seconds (year ~33,000) is taken for nanoseconds, one below this many
+#: nanoseconds (16 min after 1970) with a fraction for seconds: how EuRoC (ns) and TUM (s) files differ
+_NS_SECONDS_BOUND = 1e12
+
+
+def _check_nanoseconds(path, stamps_text: list[str], values: np.ndarray, lines: list[int]) -> None:
+    """EuRoC stamps are integer nanoseconds: a fractional stamp below 1e12 is seconds (a TUM file)."""
+    for text, value, line in zip(stamps_text, values, lines):
+        if not text.lstrip("+-").isdigit() and abs(value) < _NS_SECONDS_BOUND:
+            raise DataFormatError(
+                path,
+                f"EuRoC timestamps are integer nanoseconds, found {text} (seconds?); a TUM file "
+                "(t tx ty tz qx qy qz qw) is read with --format tum",
+                line=line,
+            )
+
+
+def _check_seconds(path, t: np.ndarray, lines: list[int], name: str) -> None:
+    """TUM/ETH3D stamps are seconds: stamps above 1e12 are nanoseconds (a EuRoC file)."""
+    big = np.abs(t) >= _NS_SECONDS_BOUND
+    if big.any():
+        i = int(np.argmax(big))
+        raise DataFormatError(
+            path,
+            f"{name} timestamps are seconds, found {float(t[i]):.0f} (nanoseconds?); a EuRoC file "
+            "(t_ns, px, py, pz, qw, qx, qy, qz) is read with --format euroc",
+            line=lines[i],
+        )
 
 
 def _timestamps_text(path, lines: list[int]) -> list[str]:
