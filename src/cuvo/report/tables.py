@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.trajectory.pairing import estimate_files
 
 
 @dataclass(frozen=True)
@@ -146,12 +147,15 @@ class SequenceResult:
 
 
 def find_estimate(results_dir: Path, names) -> Path | None:
-    """The estimate file of a sequence in a results folder (see the module docstring), or None."""
+    """The estimate file of a sequence in a results folder (see the module docstring), or None. Names are
+    matched as `cuvo eval --est-dir` matches them (`cuvo.trajectory.pairing.estimate_files`: `cuvo run` folders,
+    files with or without an `_est` suffix), then a file named exactly `name`, then a folder's single .txt file."""
+    by_name = estimate_files(results_dir) if Path(results_dir).is_dir() else {}
     for name in names:
-        for candidate in (results_dir / name / "trajectory.txt", results_dir / f"{name}.txt",
-                          results_dir / f"{name}.tum", results_dir / name):
-            if candidate.is_file():
-                return candidate
+        if name in by_name:
+            return by_name[name]
+        if (results_dir / name).is_file():
+            return results_dir / name
         folder = results_dir / name
         if folder.is_dir():
             files = [p for p in folder.glob("*.txt") if p.name not in ("times.txt", "uncertainty.txt")]

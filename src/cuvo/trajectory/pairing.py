@@ -4,7 +4,8 @@ A file's sequence name is its stem with one role suffix removed, case-insensitiv
 `_groundtruth`, `-groundtruth`, `_ground_truth` for ground truth; `_est`, `-est`, `_estimate`, `-estimate`
 for estimates. So `09.txt` pairs with `09.txt`, `MH_01_est.txt` with `MH_01_gt.csv`, and
 `pose_est.txt` with `pose_gt.txt`. Candidate files are the regular, non-hidden files of the folder with a
-suffix in `TRAJECTORY_SUFFIXES` whose stem does not end in `times` (KITTI `times.txt` files).
+suffix in `TRAJECTORY_SUFFIXES` whose stem does not end in `times` (KITTI `times.txt` files). An estimate folder
+may also hold the output folders of `cuvo run` (`<sequence>/trajectory.txt`): each is named after its folder.
 
     from cuvo.trajectory.pairing import pair_directories
     for pair in pair_directories("results/", "poses/").pairs:  # sorted by name, "2" before "10"
@@ -79,10 +80,35 @@ def trajectory_files(folder) -> list[Path]:
     )
 
 
+RUN_TRAJECTORY = "trajectory.txt"
+"""The trajectory file of a `cuvo run` output folder."""
+
+
+def run_folders(folder) -> list[Path]:
+    """The `<sequence>/trajectory.txt` files of the `cuvo run` output folders directly under `folder`."""
+    root = Path(folder)
+    if not root.is_dir():
+        raise UserError(f"{root}: not a folder")
+    return sorted(p / RUN_TRAJECTORY for p in root.iterdir()
+                  if p.is_dir() and not p.name.startswith(".") and (p / RUN_TRAJECTORY).is_file())
+
+
+def estimate_files(folder) -> dict[str, Path]:
+    """{sequence name: estimate file} of an estimate folder: its trajectory files (a role suffix removed) and
+    its `cuvo run` output folders. Two entries with one name are refused."""
+    return _by_name(trajectory_files(folder) + run_folders(folder), "est", folder)
+
+
+def _name(path: Path, role: str) -> str:
+    if role == "est" and path.name == RUN_TRAJECTORY and path.parent.name:
+        return path.parent.name  # a run folder: named after the folder
+    return sequence_name(path, role)
+
+
 def _by_name(files: list[Path], role: str, folder) -> dict[str, Path]:
     out: dict[str, Path] = {}
     for path in files:
-        name = sequence_name(path, role)
+        name = _name(path, role)
         if name in out:
             raise UserError(f"{folder}: {out[name].name} and {path.name} are both sequence {name!r}")
         out[name] = path
@@ -107,5 +133,7 @@ def pair_files(est_files, gt_files, *, est_folder="estimates", gt_folder="ground
 
 
 def pair_directories(est_dir, gt_dir) -> Pairing:
-    """Pair the trajectory files of `est_dir` with those of `gt_dir` by sequence name."""
-    return pair_files(trajectory_files(est_dir), trajectory_files(gt_dir), est_folder=est_dir, gt_folder=gt_dir)
+    """Pair the estimates of `est_dir` (trajectory files and `cuvo run` output folders) with the trajectory files of
+    `gt_dir` by sequence name."""
+    return pair_files(trajectory_files(est_dir) + run_folders(est_dir), trajectory_files(gt_dir), est_folder=est_dir,
+                      gt_folder=gt_dir)
