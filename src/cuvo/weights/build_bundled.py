@@ -1,11 +1,18 @@
-"""Assemble the bundled CPU model from its two trained parts (the command behind the bundled file).
+"""Assemble the bundled CPU model from its two trained parts (the command behind the bundled folder).
 
     python -m cuvo.train.flow_pretrain --out runs/bundled/searaft_s_synth.safetensors --size 112x160 ...
     cuvo train --config configs/bundled/stage1.yaml
     python -m cuvo.weights.build_bundled --flow runs/bundled/searaft_s_synth.safetensors \
-        --pose runs/bundled_stage1 --out src/cuvo/weights/bundled/cuvo_synthetic.safetensors
+        --pose runs/bundled_stage1 --card card.md --out src/cuvo/weights/bundled/cuvo_synthetic
 
-The weights are stored in float16 (the file must stay under 40 MB) and loaded back into float32.
+    # any CUVO checkpoint (e.g. a stage-2 run) as the bundled folder, its file copied byte for byte
+    python -m cuvo.weights.build_bundled --checkpoint runs/stage2/best.safetensors --card card.md \
+        --out src/cuvo/weights/bundled/cuvo_synthetic
+
+`--out` is a Hugging Face-layout folder (`cuvo.weights.pretrained`: `model.safetensors`, `config.json`, the
+`README.md` model card with YAML front matter around the text of `--card`). The printed sha256 goes into
+`REGISTRY` in `cuvo/weights/bundled.py`. Assembled weights are stored in float16 (the file must stay under
+40 MB) and loaded back into float32.
 """
 
 from __future__ import annotations
@@ -14,11 +21,10 @@ import argparse
 import json
 from pathlib import Path
 
-
 from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig
 from cuvo.weights import load_searaft
-from cuvo.weights.bundled import save_cuvo_checkpoint
+from cuvo.weights.pretrained import WEIGHTS_FILE, convert_checkpoint, save_pretrained
 from cuvo.weights.safe_load import load_strict, read_tensor_file, sha256_file, unwrap_state_dict
 
 IMAGE_SIZE = (112, 160)
@@ -55,19 +61,31 @@ def assemble(flow_path: Path, pose_source: Path, variant: str = "baseline") -> C
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description="assemble the bundled CUVO weights (float16 safetensors)")
-    parser.add_argument("--flow", type=Path, required=True, help="SEA-RAFT-S weights (flow_pretrain output)")
-    parser.add_argument("--pose", type=Path, required=True, help="stage-1 run folder or pose-network checkpoint")
-    parser.add_argument("--out", type=Path, required=True)
+    parser = argparse.ArgumentParser(description="build the bundled CUVO weights folder (Hugging Face layout)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--flow", type=Path, help="SEA-RAFT-S weights (flow_pretrain output); with --pose")
+    source.add_argument("--checkpoint", type=Path, help="an existing CUVO checkpoint, copied unchanged")
+    parser.add_argument("--pose", type=Path, help="stage-1 run folder or pose-network checkpoint (with --flow)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (model.safetensors, config.json, README.md)")
+    parser.add_argument("--card", type=Path, default=None, help="model card text (Markdown, without front matter)")
+    parser.add_argument("--name", default=None, help="model name in the card (default: the folder name)")
     parser.add_argument("--variant", default="baseline")
     parser.add_argument("--metadata", default="{}", help="JSON of extra metadata (training facts)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the files of an existing folder")
     args = parser.parse_args(argv)
-    model = assemble(args.flow, args.pose, args.variant)
-    model.half()  # storage only: load_cuvo copies into a float32 model
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    save_cuvo_checkpoint(model, args.out, metadata={"training": args.metadata, "dtype": "float16"})
-    size_mb = args.out.stat().st_size / 1e6
-    print(json.dumps({"path": str(args.out), "size_mb": round(size_mb, 2), "sha256": sha256_file(args.out)}))
+    card = args.card.read_text(encoding="utf-8") if args.card else None
+    if args.checkpoint is not None:
+        folder = convert_checkpoint(args.checkpoint, args.out, name=args.name, card_text=card, overwrite=args.overwrite)
+    else:
+        if args.pose is None:
+            parser.error("--flow needs --pose")
+        model = assemble(args.flow, args.pose, args.variant)
+        model.half()  # storage only: load_cuvo copies into a float32 model
+        folder = save_pretrained(model, args.out, name=args.name, card_text=card, overwrite=args.overwrite,
+                                 metadata={"training": args.metadata, "dtype": "float16"})
+    weights = folder / WEIGHTS_FILE
+    size_mb = weights.stat().st_size / 1e6
+    print(json.dumps({"path": str(folder), "size_mb": round(size_mb, 2), "sha256": sha256_file(weights)}))
     return 0
 
 

@@ -3,11 +3,14 @@
     from cuvo.weights.bundled import load_cuvo
     model = load_cuvo("cuvo_synthetic")                   # bundled: file + sha256 check + model card
     model = load_cuvo("runs/stage2/best.safetensors")     # one of our checkpoints
+    model = load_cuvo("my_model/")                        # a Hugging Face-layout folder (config.json first)
     model = load_cuvo("random")                           # randomly initialised (tests, profiling)
     model = load_cuvo(path, flow_weights="Tartan-C-T-TSKH-spring540x960-S.pth")   # official SEA-RAFT
 
-The bundled files live in `cuvo/weights/bundled/` (package data): `<name>.safetensors` and `MODEL_CARD.md`.
-Their sha256 is written here in code, so a replaced or corrupt file is refused before it is read.
+The bundled models live in `cuvo/weights/bundled/<name>/` (package data), each a Hugging Face-layout folder
+(`model.safetensors`, `config.json`, the `README.md` model card; `cuvo.weights.pretrained`, built by
+`cuvo.weights.build_bundled`). The sha256 of each `model.safetensors` is written here in code, so a replaced or
+corrupt file is refused before it is read.
 `CUVO_BUNDLED_DIR` points the registry at another folder (for tests, or a checkout without the files).
 
 CUVO checkpoint (safetensors) = the `CUVO` state dict (`flow_net.*` SEA-RAFT, `pose_net.*` pose network;
@@ -44,16 +47,20 @@ class BundledWeights:
 
     name: str
     filename: str
+    """The weights file relative to `bundled_dir()`: `<name>/model.safetensors`, a Hugging Face-layout folder
+    (`cuvo.weights.pretrained`) with `config.json` and the `README.md` model card beside it."""
     sha256: str | None
     """Hex sha256 of the file; None until the lead has trained and registered it (loading is refused)."""
-    card: str = "MODEL_CARD.md"
+    card: str | None = None
+    """The model card relative to `bundled_dir()` (default: `README.md` beside the weights file)."""
     description: str = ""
 
 
 REGISTRY: dict[str, BundledWeights] = {
     "cuvo_synthetic": BundledWeights(
         name="cuvo_synthetic",
-        filename="cuvo_synthetic.safetensors",
+        filename="cuvo_synthetic/model.safetensors",
+        card="cuvo_synthetic/README.md",
         sha256="4fab4e4ab91bacf383e2ee5cb61a9c0c593e68c4a498f3ba3de4b5f34fe99457",  # sha256sum of the shipped file
         description="CUVO (baseline variant, SEA-RAFT-S, 112x160) trained on the synthetic generator on a CPU; "
                     "for the demo and for trying the pipeline, not for benchmarks",
@@ -75,7 +82,8 @@ def bundled_path(name: str = DEFAULT_BUNDLED) -> Path:
 
 def model_card_path(name: str = DEFAULT_BUNDLED) -> Path:
     """Path of a bundled model's card."""
-    return bundled_dir() / _entry(name).card
+    entry = _entry(name)
+    return bundled_dir() / (entry.card or str(Path(entry.filename).parent / "README.md"))
 
 
 def is_bundled_available(name: str = DEFAULT_BUNDLED) -> bool:
@@ -209,6 +217,22 @@ def _checkpoint_model_file(folder: Path) -> Path:
     return resolve_checkpoint(folder) / "model.safetensors"
 
 
+def _hf_config(path: Path):
+    """(CUVOConfig, network size, sha256) from the `config.json` beside a `model.safetensors` (the Hugging Face
+    layout, `cuvo.weights.pretrained`), or None when there is none."""
+    from cuvo.weights.pretrained import CONFIG_FILE, MODEL_TYPE, WEIGHTS_FILE, read_config
+
+    config_file = path.parent / CONFIG_FILE
+    if path.name != WEIGHTS_FILE or not config_file.is_file():
+        return None
+    try:  # another library's config.json (e.g. SEA-RAFT's own HF folder) is not ours to read
+        if json.loads(config_file.read_text(encoding="utf-8")).get("model_type") != MODEL_TYPE:
+            return None
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    return read_config(path.parent)
+
+
 def _parse_size(value) -> tuple[int, int] | None:
     try:
         if isinstance(value, str):
@@ -276,6 +300,7 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
         if text in REGISTRY:
             path = resolve_bundled(text)
             sha = REGISTRY[text].sha256
+            hf_config = _hf_config(path)
         else:
             path = Path(text)
             if path.is_dir():  # a training run or checkpoint folder (cuvo.train.checkpoint layout)
@@ -283,6 +308,9 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
             if not path.is_file():
                 hint = f"; bundled weights: {', '.join(sorted(REGISTRY))}" if not path.suffix else ""
                 raise WeightsError(f"{path}: weights file not found{hint}")
+            hf_config = _hf_config(path)
+            if expected_sha256 is None and hf_config is not None:
+                expected_sha256 = hf_config[2]
             sidecar = path.with_name(path.name + ".sha256")
             if expected_sha256 is None and sidecar.is_file():
                 expected_sha256 = sidecar.read_text().split()[0] if sidecar.read_text().split() else None
@@ -294,12 +322,14 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
                 any(k.startswith("voflow_trans.") for k in state):
             state = {f"pose_net.{k}": v for k, v in state.items()}  # a stage-1 pose-network checkpoint
         network_size = None
+        if config is None and hf_config is not None:  # config.json of a Hugging Face-layout folder comes first
+            config, network_size = hf_config[0], hf_config[1]
         if config is None and "cuvo_config" in metadata:
             try:
                 config = config_from_dict(json.loads(metadata["cuvo_config"]))
             except json.JSONDecodeError:
                 raise WeightsError(f"{path}: the checkpoint's cuvo_config metadata is not valid JSON") from None
-        if "network_size" in metadata:
+        if "network_size" in metadata and network_size is None:
             network_size = _parse_size(metadata["network_size"])
         if config is None:
             config, network_size = _training_config(path, network_size)
