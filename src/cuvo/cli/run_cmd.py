@@ -1,4 +1,4 @@
-"""`cuvo run`: monocular frames (image folder, video, or DATASET:SEQUENCE) -> trajectory, uncertainty, plot.
+"""`cuvo run`: monocular frames (image folder, video, ROS bag, or DATASET:SEQUENCE) -> trajectory, uncertainty, plot.
 
 Writes into `--out`: `trajectory.txt` (TUM or KITTI, one line per frame, flushed as it goes, so an interrupted
 run keeps what it did), `uncertainty.txt`, `run.json` and `trajectory.png`. See docs/runner.md.
@@ -14,7 +14,8 @@ from cuvo.cli.argtypes import nonneg_int, positive_float, positive_int
 from cuvo.errors import UserError
 
 DEFAULT_OUT = "cuvo-out"
-OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames")
+OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_format", "root", "skip_bad", "max_frames",
+             "topic")
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
 
 
@@ -70,8 +71,8 @@ def register(subparsers) -> None:
             "keeps every pose it computed. Monocular translation is up to scale: see --scale."
         ),
     )
-    p.add_argument("--input", required=True, metavar="DIR|VIDEO|DATASET:SEQUENCE",
-                   help="an image folder, a video file, or e.g. kitti:06 / tum:rgbd_dataset_freiburg1_desk "
+    p.add_argument("--input", required=True, metavar="DIR|VIDEO|BAG|DATASET:SEQUENCE",
+                   help="an image folder, a video file, a ROS 1/2 bag (with --topic), or e.g. kitti:06 / tum:rgbd_dataset_freiburg1_desk "
                         "(dataset root from --root, the config or CUVO_DATA_ROOT)")
     cam = p.add_mutually_exclusive_group()
     cam.add_argument("--intrinsics", metavar="FX,FY,CX,CY", default=None,
@@ -96,6 +97,12 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=positive_int, default=None,
                    help="pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA)")
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default: model's)")
+    p.add_argument("--topic", default=None, metavar="TOPIC",
+                   help="image topic of a ROS 1 / ROS 2 bag --input (default: its only image topic)")
+    p.add_argument("--export", action="append", choices=("colmap", "nerfstudio"), default=None,
+                   help="also write the camera and poses for COLMAP (<out>/colmap/sparse/0) or nerfstudio "
+                        "(<out>/nerfstudio/transforms.json); frames that are not image files are written as PNGs "
+                        "beside them (repeatable)")
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
     p.add_argument("--fsync", action="store_true", help="fsync the files after every frame (survives power loss)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -122,9 +129,16 @@ def open_input(args):
     """The `FrameSequence` for --input (folder, video, or DATASET:SEQUENCE)."""
     from cuvo.data import registry
 
+    from cuvo.data import rosbag
+
     spec = str(args.input)
     path = Path(spec)
     camera = _camera_option(args)
+    topic = getattr(args, "topic", None)
+    if rosbag.is_bag(path):
+        return rosbag.open_sequence(path, camera=camera, topic=topic, max_frames=args.max_frames)
+    if topic is not None:
+        raise UserError(f"--topic applies to ROS bags; --input {spec} is not one (.bag, or a folder with metadata.yaml)")
     if path.is_dir():
         from cuvo.data import folder
 
@@ -246,6 +260,8 @@ def run(args) -> int:
             print(f"ATE (sim3, {len(est)} poses) against the ground truth: {rmse:.4f} m")
         except UserError as exc:
             print(f"no ATE: {exc}", file=sys.stderr)
+    for fmt in args.export or ():
+        print(f"{fmt} -> {export_run(sequence, est, out_dir, fmt)}")
     if not args.no_plot:
         from cuvo.report.figures import plot_trajectories
 
@@ -261,6 +277,31 @@ def run(args) -> int:
             plot_trajectories(plot_path, {"CUVO": est}, None)
         print(f"plot -> {plot_path}")
     return 0
+
+
+def export_run(sequence, trajectory, out_dir: Path, fmt: str) -> Path:
+    """`--export FMT`: the run's poses for COLMAP / nerfstudio in `out_dir/FMT`, with the frames as PNGs in
+    `out_dir/FMT/images` when they are not image files already."""
+    from cuvo.data.sequence import ImageFiles
+    from cuvo.vo.export_formats import export_poses
+
+    n = len(trajectory)
+    folder = out_dir / fmt
+    if isinstance(sequence.source, ImageFiles) and sequence.undistorter is None:
+        paths = [p.resolve() for p in sequence.source.paths[:n]]
+    else:  # video, bag, or distorted files: the undistorted frames the poses belong to
+        import cv2
+
+        images = folder / "images"
+        images.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for k in range(n):
+            path = images / f"frame_{k:06d}.png"
+            if not cv2.imwrite(str(path), cv2.cvtColor(sequence.image(k), cv2.COLOR_RGB2BGR)):
+                raise UserError(f"{path}: cannot write")
+            paths.append(path)
+    return export_poses(folder, fmt, trajectory.T_w_c, sequence.intrinsics, sequence.image_size, paths,
+                        overwrite=True)  # the run's own output folder, as the trajectory files
 
 
 def _absolute(value):
