@@ -22,7 +22,8 @@ def small_cuvo(variant: str = "full", seed: int = 0):
         torch.manual_seed(seed)
         flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16, block_dims=(16, 24, 32),
                                      dim=32, radius=2, iters=2))
-        pose = PoseNetConfig.for_variant(variant, context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
+        pose = PoseNetConfig.for_variant(variant, width_multiplier=0.25, context_channels=32,
+                                          decoder_channels=(32, 32, 16, 16, 8))
         model = CUVO(CUVOConfig(variant=variant, pose=pose, flow_iters=1), flow_net=flow)
     return model.eval()
 

@@ -35,8 +35,24 @@ def test_the_model_card_names_the_file_and_its_hash():
         assert fact in card
 
 
+def test_the_bundled_model_is_a_hugging_face_layout_folder():
+    from cuvo.weights.pretrained import is_pretrained_folder, read_card, read_config
+
+    folder = bundled_path("cuvo_synthetic").parent
+    assert is_pretrained_folder(folder) and bundled_path("cuvo_synthetic").name == "model.safetensors"
+    config, size, sha = read_config(folder)
+    assert sha == REGISTRY["cuvo_synthetic"].sha256 and size == (112, 160)
+    assert config == load_cuvo("cuvo_synthetic").config
+    matter, body = read_card(model_card_path("cuvo_synthetic"))
+    assert model_card_path("cuvo_synthetic") == folder / "README.md"
+    assert matter["library_name"] == "cuvo" and matter["license"] == "mit" and "visual-odometry" in matter["tags"]
+    assert matter["weights_sha256"] == REGISTRY["cuvo_synthetic"].sha256
+    assert body.lstrip().startswith("# Model card")
+
+
 def test_a_corrupted_copy_of_the_bundled_file_is_refused(tmp_path, monkeypatch):
     copy = tmp_path / REGISTRY["cuvo_synthetic"].filename
+    copy.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(bundled_path("cuvo_synthetic"), copy)
     data = bytearray(copy.read_bytes())
     data[-1] ^= 0xFF

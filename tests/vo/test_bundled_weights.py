@@ -75,7 +75,7 @@ def test_bundled_registry_checks_presence_and_hash(tmp_path, monkeypatch, checkp
     monkeypatch.setitem(bundled.REGISTRY, "cuvo_synthetic", BundledWeights("cuvo_synthetic", entry.filename, good))
     assert bundled.is_bundled_available()
     assert load_cuvo("cuvo_synthetic").weights_info["sha256"] == good
-    assert bundled.model_card_path().name == "MODEL_CARD.md"
+    assert bundled.model_card_path() == tmp_path / "README.md"  # beside the weights file
     monkeypatch.setitem(bundled.REGISTRY, "cuvo_synthetic", BundledWeights("cuvo_synthetic", entry.filename, None))
     with pytest.raises(WeightsError, match="no sha256 registered"):
         load_cuvo("cuvo_synthetic")

@@ -122,7 +122,7 @@ def read_card(path: str | os.PathLike) -> tuple[dict, str]:
         raise WeightsError(f"{path}: invalid YAML front matter ({exc})") from None
     if not isinstance(matter, dict):
         raise WeightsError(f"{path}: the front matter must be a mapping")
-    return matter, body
+    return matter, body.lstrip("\n")
 
 
 def _default_body(name: str, config) -> str:
