@@ -202,7 +202,8 @@ def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: 
         if camera is None:
             info_topic = camera_info_topic or _info_topic(topic)
             infos = [c for c in reader.connections if c.topic == info_topic and c.msgtype == CAMERA_INFO_TYPE]
-            for connection, _, raw in reader.messages(connections=infos):
+            # rosbags reads every topic for an empty connection list
+            for connection, _, raw in reader.messages(connections=infos) if infos else ():
                 bag_camera = _camera_from_info(reader.deserialize(raw, connection.msgtype), f"{path}#{info_topic}")
                 break
             if bag_camera is None:
