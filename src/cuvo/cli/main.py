@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "demo": "cuvo.cli.demo_cmd",
     "report": "cuvo.cli.report_cmd",
     "experiment": "cuvo.cli.experiment_cmd",
+    "export": "cuvo.cli.export_cmd",
 }
 
 

@@ -35,7 +35,10 @@ def derived_tensor(owner: nn.Module, name: str, sources: tuple[torch.Tensor, ...
     until a source changes. Built afresh on every call when a source is an inference tensor that is not
     itself a derived tensor (e.g. a parameter of a model constructed under `torch.inference_mode`): those
     keep no version counter, so a change could not be noticed."""
-    if any(t.is_inference() and not _is_derived(t) for t in sources):
+    from cuvo.models.flow.fast_path import tracing
+
+    # a traced graph must compute the tensor from its sources (and fake tensors have no storage address)
+    if tracing() or any(t.is_inference() and not _is_derived(t) for t in sources):
         with torch.no_grad():
             return build()
     key = tuple((t.data_ptr(), None if t.is_inference() else t._version, t.device, t.dtype, tuple(t.shape))

@@ -1,6 +1,7 @@
 """When SEA-RAFT's CPU inference fast paths apply: the oneDNN fused kernels exist in this build and the call
 is float32 inference on the CPU (no autograd, no autocast). Every fast path checks `fused_inference`; with
-autograd, autocast, another dtype or device the plain modules run."""
+autograd, autocast, another dtype or device, or while the model is traced for export (`tracing`), the plain
+modules run."""
 
 from __future__ import annotations
 
@@ -20,7 +21,14 @@ ONEDNN_FUSED_KERNELS = _has_onednn_fused_kernels()
 kernels PyTorch's inductor uses on CPU), available in this build."""
 
 
+def tracing() -> bool:
+    """True while TorchScript tracing, torch.export or torch.compile records the model: exported graphs hold
+    standard operators only (ONNX has no oneDNN fused kernels) and no tensors cached between calls."""
+    return torch.jit.is_tracing() or torch.compiler.is_compiling()
+
+
 def fused_inference(x: torch.Tensor, weight: torch.Tensor) -> bool:
-    """Whether the oneDNN fused kernels apply: CPU float32 inference (no autograd, no autocast)."""
+    """Whether the oneDNN fused kernels apply: CPU float32 inference (no autograd, no autocast, no tracing)."""
     return (ONEDNN_FUSED_KERNELS and not torch.is_grad_enabled() and x.device.type == "cpu"
-            and x.dtype == torch.float32 and weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"))
+            and x.dtype == torch.float32 and weight.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")
+            and not tracing())

@@ -117,7 +117,8 @@ def intrinsics_layer(intrinsics: torch.Tensor, image_size: tuple[int, int], down
     height, width = image_size
     if height % downscale or width % downscale:
         raise UserError(f"image size {height}x{width} is not a multiple of the pose-network downscale {downscale}")
-    if not bool((intrinsics[:, :2] > 0).all()):
+    # a value check cannot be part of an exported graph (torch.export refuses data-dependent branches)
+    if not torch.compiler.is_compiling() and not bool((intrinsics[:, :2] > 0).all()):
         raise UserError(f"focal lengths must be positive, got {intrinsics[:, :2].tolist()}")
     k = intrinsics.to(torch.float64)
     fx, fy, cx, cy = (k[:, i].view(-1, 1, 1) for i in range(4))
