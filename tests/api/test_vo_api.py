@@ -163,3 +163,15 @@ def test_readme_three_line_example_runs_as_written(tmp_path, monkeypatch, frames
     assert result.metadata["weights"]["sha256"] == cuvo.load_cuvo.__globals__["REGISTRY"]["cuvo_synthetic"].sha256
     # the camera moves towards the textured plane: unit-scale steps, each of length 1
     np.testing.assert_allclose(result.trajectory.step_lengths, 1.0, atol=1e-9)
+
+
+def test_result_export_uses_the_input_files(vo, frame_folder, tmp_path, intrinsics):
+    from cuvo.vo.export_formats import read_nerfstudio_poses
+
+    result = vo.run(frame_folder, intrinsics=intrinsics)
+    target = result.export(tmp_path / "ns", "nerfstudio")
+    data = json.loads(target.read_text())
+    assert [f["file_path"] for f in data["frames"]] == [str(p.resolve()) for p in sorted(frame_folder.glob("*.png"))]
+    np.testing.assert_allclose(read_nerfstudio_poses(target), result.poses, atol=1e-12)
+    images = (result.export(tmp_path / "colmap", "colmap") / "images.txt").read_text()
+    assert "000003.png" in images
