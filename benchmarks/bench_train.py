@@ -144,8 +144,11 @@ def main(argv=None) -> int:
                "gpu": torch.cuda.get_device_name() if args.device.startswith("cuda") else None}
     peaks = {}
     if len(amps) > 1 and not args.device.startswith("cuda"):
-        peaks = {str(dt).removeprefix("torch."): measure_matmul_peak_gflops(dt, threads=args.threads)
-                 for dt in (torch.float32, torch.bfloat16)}
+        # without bf16 units a bf16 matmul falls back to scalar code (under 1 GFLOP/s): small sizes only
+        bf16_sizes = (1024, 2048, 3072) if machine["cpu_bf16_units"] else (256, 512)
+        peaks = {"float32": measure_matmul_peak_gflops(torch.float32, threads=args.threads),
+                 "bfloat16": measure_matmul_peak_gflops(torch.bfloat16, threads=args.threads, sizes=bf16_sizes,
+                                                        repeats=2)}
         machine["matmul_peak_gflops"] = peaks
     print(f"machine: {machine}")
     print("| stage | amp | batch | samples/s | data wait | peak memory | steps |")
