@@ -21,7 +21,7 @@ Reported:
 - with `--breakdown`: the feature encoder, the context encoder and the rest timed inside the same pairwise
   calls, each against its FLOPs;
 - with `--compare-direct`: each repeat's pair also timed with the 3x3 convolutions on oneDNN's direct kernel
-  instead of Winograd's algorithm (`cuvo.models.flow.winograd`), the baseline in the same minutes;
+  instead of Winograd's algorithm (`cuvo.models.flow.accelerate.winograd`), the baseline in the same minutes;
 - on CUDA: FPS (pairs/s) and peak allocated memory for each batch size.
 
 The machine may be shared: every time is the minimum over repeats, and pairwise and sequence runs are
@@ -45,7 +45,7 @@ from cuvo.models.flop_count import flop_counter
 from cuvo.report.peak import measure_matmul_peak_gflops
 
 from cuvo.models.flow import SEARAFT, StreamingFlow  # noqa: E402
-from cuvo.models.flow.winograd import direct_convolutions  # noqa: E402
+from cuvo.models.flow.accelerate.winograd import direct_convolutions  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -75,7 +75,7 @@ def parse_args(argv=None):
                              "refinement, heads) inside pairwise calls: their share of a pair and fraction of the peak")
     parser.add_argument("--compare-direct", action="store_true",
                         help="also time each repeat's pair with every 3x3 convolution on oneDNN's direct kernel "
-                             "(`cuvo.models.flow.winograd.direct_convolutions`), interleaved: the baseline of "
+                             "(`cuvo.models.flow.accelerate.winograd.direct_convolutions`), interleaved: the baseline of "
                              "the Winograd path in the same minutes")
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")

@@ -6,7 +6,7 @@ For every shape (input channels, output channels, 1/4 or 1/8 resolution; `--shap
 path leaves to the direct kernel) the two are timed alternately, call by call, with a ReLU as SEA-RAFT runs
 them; reported: the best time of each and the median of the per-call ratios (the steadier figure on a
 shared machine), and whether `winograd_applies` picks Winograd for the shape. Use it to check the
-thresholds (`MIN_CHANNELS`, `CHUNK_TILES` in `cuvo.models.flow.winograd`) on another CPU.
+thresholds (`MIN_CHANNELS`, `CHUNK_TILES` in `cuvo.models.flow.accelerate.winograd`) on another CPU.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from cuvo.models.flow.winograd import conv3x3_winograd, transform_weight, winograd_applies
+from cuvo.models.flow.accelerate.winograd import conv3x3_winograd, transform_weight, winograd_applies
 
 # (in, out, height, width, calls per pair) of SEA-RAFT-S's stride-1 3x3 convolutions at 448x640
 APPLIED = [

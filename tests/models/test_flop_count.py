@@ -1,4 +1,4 @@
-"""`flop_counter` counts the fused CPU inference kernels (2 FLOPs per multiply-add, as `addmm`)."""
+"""`flop_counter` counts the inference engine's fused CPU kernels (2 FLOPs per multiply-add, as `addmm`)."""
 
 import torch
 
@@ -14,41 +14,45 @@ def _count(fn) -> int:
 
 
 def test_fused_kernels_are_counted_and_the_folded_block_executes_fewer_flops():
-    block = ConvNextBlock(16, 8)
-    x = torch.rand(1, 16, 6, 7)
+    from cuvo.models.flow.accelerate.precision import Precision
+    from cuvo.models.flow.accelerate.refinement import block_split, constant_channels
+
+    block = ConvNextBlock(3 * 8, 8)
+    hidden, context, motion = (torch.rand(1, 8, 6, 7) for _ in range(3))
     pixels = 6 * 7
-    unfused = _count(lambda: block(x))  # grad enabled: the plain modules
-    assert unfused == 2 * pixels * (16 * 49 + 16 * 32 + 32 * 16 + 16 * 8)  # dwconv, pwconv1, pwconv2, final
     with torch.no_grad():
-        block(x)  # builds the folded weights once (cached afterwards)
-        fused = _count(lambda: block(x))  # oneDNN kernels (where the build has them), `final` composed with pwconv2
-    # dwconv, pwconv1 (fused with GELU), the expanded activations times the composed (8 x 32) weight, the
-    # residual input times `final`'s (8 x 16) weight
-    assert fused == 2 * pixels * (16 * 49 + 16 * 32 + 32 * 8 + 16 * 8)
+        plain = _count(lambda: block(torch.cat([hidden, context, motion], dim=1)))
+        constant = constant_channels(block, context, 8, Precision())
+        fused = _count(lambda: block_split(block, hidden, constant, motion, Precision()))
+    assert plain == 2 * pixels * (24 * 49 + 24 * 32 + 32 * 24 + 24 * 8)  # dwconv, pwconv1, pwconv2, final
+    # dwconv on the 16 varying channels, pwconv1 (fused with GELU), the expanded activations times the composed
+    # (8 x 32) weight, the varying channels times their (8 x 16) part of `final`
+    assert fused == 2 * pixels * (16 * 49 + 24 * 32 + 32 * 8 + 16 * 8)
 
 
 def test_fused_convolution_counts_as_the_module():
-    from cuvo.models.flow.conv import Conv2d
+    from cuvo.models.flow.accelerate.kernels import conv
+    from cuvo.models.flow.accelerate.precision import Precision
 
-    conv = Conv2d(6, 10, 3, padding=1)
+    module = torch.nn.Conv2d(6, 10, 3, padding=1)
     x = torch.rand(1, 6, 5, 7).contiguous(memory_format=torch.channels_last)
-    unfused = _count(lambda: conv(x, "relu"))  # grad enabled: nn.Conv2d + ReLU
     with torch.no_grad():
-        fused = _count(lambda: conv(x, "relu"))  # oneDNN's fused kernel (where the build has it)
-    assert fused == unfused == 2 * 5 * 7 * 10 * 6 * 9
+        plain = _count(lambda: module(x))
+        fused = _count(lambda: conv(module, x, Precision(), "relu"))  # oneDNN's fused kernel (where the build has it)
+    assert fused == plain == 2 * 5 * 7 * 10 * 6 * 9
 
 
 def test_fused_convolution_with_a_residual_counts_the_convolution_only():
     """`.binary` (X, other, W, ...) shares an op packet with `.default` (X, W, ...): the weight is found
     by its place, not taken from the residual's shape."""
-    from cuvo.models.flow.conv import convolution
+    from cuvo.models.flow.accelerate.kernels import conv
+    from cuvo.models.flow.accelerate.precision import Precision
 
-    conv = torch.nn.Conv2d(6, 10, 1, stride=2)
+    module = torch.nn.Conv2d(6, 10, 1, stride=2)
     x = torch.rand(1, 6, 8, 12).contiguous(memory_format=torch.channels_last)
     residual = torch.rand(1, 10, 4, 6).contiguous(memory_format=torch.channels_last)
-    weight = conv.weight.detach().contiguous(memory_format=torch.channels_last)
     with torch.no_grad():
-        fused = _count(lambda: convolution(x, weight, conv.bias, conv, "relu", residual=residual))
+        fused = _count(lambda: conv(module, x, Precision(), "relu", residual=residual))
     assert fused == 2 * 4 * 6 * 10 * 6
 
 
@@ -57,7 +61,8 @@ def test_searaft_executes_fewer_flops_than_its_official_formulation():
     never add convolution work beyond two zero filters of the motion encoder's last convolution. Winograd's
     algorithm for the wide 3x3 convolutions executes fewer still."""
     from cuvo.models.flow import SEARAFT
-    from cuvo.models.flow.winograd import direct_convolutions
+    from cuvo.models.flow.accelerate import accelerate
+    from cuvo.models.flow.accelerate.winograd import direct_convolutions
 
     torch.manual_seed(0)
     image = torch.rand(1, 3, 64, 96) * 255
@@ -65,7 +70,7 @@ def test_searaft_executes_fewer_flops_than_its_official_formulation():
         meta = SEARAFT("S").eval()
     with torch.no_grad():
         official = _count(lambda: meta(image.to("meta"), image.to("meta"), intermediate=False))
-        model = SEARAFT("S").eval()
+        model = accelerate(SEARAFT("S").eval())
         model(image, image, intermediate=False)
         executed = _count(lambda: model(image, image, intermediate=False))
         with direct_convolutions():
@@ -78,7 +83,7 @@ def test_winograd_convolution_counts_its_three_gemms():
     """F(4x4, 3x3) on P tiles: the input transform (36x36 @ 36 x P*C), the 36 tile GEMMs (P x C @ C x O) and
     the output transform (16x36 @ 36 x P*O), 2 FLOPs per multiply-add: a quarter of the direct convolution's
     multiplies in the tile GEMMs."""
-    from cuvo.models.flow.winograd import conv3x3_winograd, transform_weight
+    from cuvo.models.flow.accelerate.winograd import conv3x3_winograd, transform_weight
 
     channels, out_channels, height, width = 128, 136, 10, 13
     tiles = 3 * 4  # ceil(10 / 4) * ceil(13 / 4)

@@ -1,8 +1,8 @@
 """`flop_counter()`: `torch.utils.flop_counter.FlopCounterMode` that also counts the fused oneDNN kernels our
-CPU inference paths call (`cuvo.models.flow.convnext.linear_gelu`, `cuvo.models.flow.conv.convolution` with
+CPU inference engine calls (`cuvo.models.flow.accelerate.kernels`: `linear_gelu`, `convolution` with
 or without a residual sum) and `Tensor.addmm_`, which PyTorch's counter does not know. Use it wherever FLOPs
 are reported. (The inference
-paths execute fewer FLOPs than the official formulation where layers are composed; count on the `meta`
+engine executes fewer FLOPs than the official formulation where layers are composed; count on the `meta`
 device, where they do not apply, for the model's FLOPs.)"""
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
 """SEA-RAFT against the official reference vectors (`shared/reference/searaft_S_ref.pt`, official code @ f41d0a7).
 
-Tolerance (README of the vectors): max|ours - ref| <= 1e-4 * max(1, max|ref|) in float32 on CPU.
+Tolerance (README of the vectors): max|ours - ref| <= 1e-4 * max(1, max|ref|) in float32 on CPU. The outputs
+are checked with the plain modules and through the inference engine (`accelerate`), the intermediates
+(forward hooks on the submodules) with the plain modules.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import torch
 
 from cuvo.errors import UserError
 from cuvo.models.flow import SEARAFT, mol_uncertainty
+from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.flow.config import config_from_official_args
 from cuvo.models.flow.corr import CorrelationPyramid, bilinear_sample
 
@@ -56,6 +59,14 @@ def model_from(ref, perturbed: bool) -> SEARAFT:
     model = SEARAFT(config_from_official_args(ref["config"]))
     model.load_state_dict(state_dict, strict=True)
     return model.eval()
+
+
+ENGINE = pytest.mark.parametrize("accelerated", [False, True], ids=["plain", "engine"])
+
+
+def network(model: SEARAFT, accelerated: bool):
+    """The plain model, or the inference engine on it."""
+    return accelerate(model, enabled=True) if accelerated else model
 
 
 def record_intermediates(model: SEARAFT) -> tuple[dict, list]:
@@ -147,8 +158,26 @@ def test_outputs_and_intermediates_match_official(ref, perturbed):
 
 
 @pytest.mark.parametrize("perturbed", [False, True], ids=["seeded", "perturbed"])
-def test_padded_case_matches_official(ref, perturbed):
-    model = model_from(ref, perturbed)
+def test_engine_outputs_match_official(ref, perturbed):
+    engine = network(model_from(ref, perturbed), accelerated=True)
+    expected = ref["perturbed"]["outputs"] if perturbed else ref["outputs"]
+    with torch.no_grad():
+        out = engine(ref["image1"], ref["image2"], iters=ref["iters"])
+    assert len(out.flows) == len(out.infos) == ref["iters"] + 1 == 5
+    assert_close_to_ref(out.flow, expected["final"], "final")
+    for i, (ours, theirs) in enumerate(zip(out.flows, expected["flow"], strict=True)):
+        assert_close_to_ref(ours, theirs, f"flow[{i}]")
+    for i, (ours, theirs) in enumerate(zip(out.infos, expected["info"], strict=True)):
+        assert_close_to_ref(ours, theirs, f"info[{i}]")
+    assert_close_to_ref(out.hidden, expected["net_final"], "hidden (net_final)")
+    assert_close_to_ref(out.context, expected["context"], "context")
+    assert_close_to_ref(mol_uncertainty(out.infos[-1], "heatmap"), expected["heatmap_official_get_heatmap"], "heatmap")
+
+
+@ENGINE
+@pytest.mark.parametrize("perturbed", [False, True], ids=["seeded", "perturbed"])
+def test_padded_case_matches_official(ref, perturbed, accelerated):
+    model = network(model_from(ref, perturbed), accelerated)
     case = ref["padded_case"]
     expected = ref["perturbed"]["padded_case"] if perturbed else case
     assert tuple(case["image1"].shape) == (1, 3, 123, 154)
@@ -186,8 +215,9 @@ def test_final_only_upsampling_equals_the_full_outputs(ref, iters):
     assert_close_to_ref(final.flow, ref["perturbed"]["outputs"]["flow"][iters], f"final flow after {iters} iterations")
 
 
-def test_default_iters_is_four_and_zero_iters_gives_initial_flow(ref):
-    model = model_from(ref, perturbed=True)
+@ENGINE
+def test_default_iters_is_four_and_zero_iters_gives_initial_flow(ref, accelerated):
+    model = network(model_from(ref, perturbed=True), accelerated)
     with torch.no_grad():
         default = model(ref["image1"], ref["image2"])
         initial = model(ref["image1"], ref["image2"], iters=0)
@@ -197,8 +227,9 @@ def test_default_iters_is_four_and_zero_iters_gives_initial_flow(ref):
     assert_close_to_ref(initial.hidden, ref["perturbed"]["outputs"]["net_init"], "hidden with iters=0")
 
 
-def test_uint8_input_equals_float_input(ref):
-    model = model_from(ref, perturbed=True)
+@ENGINE
+def test_uint8_input_equals_float_input(ref, accelerated):
+    model = network(model_from(ref, perturbed=True), accelerated)
     with torch.no_grad():
         as_float = model(ref["image1"], ref["image2"], iters=1)
         as_uint8 = model(ref["image1"].to(torch.uint8), ref["image2"].to(torch.uint8), iters=1)

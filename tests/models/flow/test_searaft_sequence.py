@@ -72,6 +72,22 @@ def test_sequence_mode_reuses_features_and_equals_pairwise(model):
         assert torch.equal(ours.infos[-1], theirs.infos[-1]) and torch.equal(ours.hidden, theirs.hidden)
 
 
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_sequence_mode_through_the_engine_equals_its_pairwise_calls(model, precision):
+    from cuvo.models.flow.accelerate import accelerate
+
+    engine = accelerate(model, precision, enabled=True, emulate=True)
+    frames = moving_frames(3)[:, 0]
+    with torch.no_grad():
+        pairwise = [engine(frames[i : i + 1], frames[i + 1 : i + 2], intermediate=False) for i in range(2)]
+        sequence = sequence_flows(engine, frames, intermediate=False)
+        plain = model(frames[0:1], frames[1:2], intermediate=False)
+    for ours, theirs in zip(sequence, pairwise, strict=True):
+        assert torch.equal(ours.flow, theirs.flow) and torch.equal(ours.hidden, theirs.hidden)
+    tolerance = 1e-4 if precision == "fp32" else 0.5  # bf16: within its rounding of a several-px flow
+    assert float((pairwise[0].flow - plain.flow).abs().max()) <= tolerance * float(plain.flow.abs().max())
+
+
 def test_streaming_batch_of_sequences_and_reset(model):
     frames = moving_frames(3, height=128, width=128, batch=2)  # (N, B=2, 3, H, W)
     stream = StreamingFlow(model, iters=2)

@@ -1,5 +1,5 @@
-"""Winograd F(4x4, 3x3) convolutions (`cuvo.models.flow.winograd`): the transforms are exact in exact
-arithmetic, the float32 path equals `F.conv2d` up to rounding, it runs where it should inside SEA-RAFT, and
+"""Winograd F(4x4, 3x3) convolutions (`cuvo.models.flow.accelerate.winograd`): the transforms are exact in exact
+arithmetic, the float32 path equals `F.conv2d` up to rounding, it runs where it should inside the engine, and
 its transformed weights are cached and rebuilt like the other derived weights."""
 
 from fractions import Fraction
@@ -9,9 +9,10 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.models.flow import SEARAFT
-from cuvo.models.flow import conv as conv_module
-from cuvo.models.flow import winograd
-from cuvo.models.flow.winograd import (conv3x3_winograd, direct_convolutions, transform_weight, winograd_applies,
+from cuvo.models.flow.accelerate import accelerate
+from cuvo.models.flow.accelerate import kernels as conv_module
+from cuvo.models.flow.accelerate import winograd
+from cuvo.models.flow.accelerate.winograd import (conv3x3_winograd, direct_convolutions, transform_weight, winograd_applies,
                                        winograd_matrices)
 
 CL = torch.channels_last
@@ -111,7 +112,7 @@ def _count(monkeypatch, name):
 def model_and_images():
     """A seeded SEA-RAFT-S and a 64x96 image pair (a fresh model per test: one test changes a weight)."""
     torch.manual_seed(0)
-    return SEARAFT("S").eval(), torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
+    return accelerate(SEARAFT("S").eval()), torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
 
 
 def test_searaft_runs_winograd_in_inference_and_matches_direct(monkeypatch, one_thread, model_and_images):
@@ -146,7 +147,7 @@ def test_transformed_weights_are_cached_under_inference_mode_and_follow_updates(
     # one per Winograd convolution module: 2 encoders x 6, init_conv, convc2, conv, flow head, upsampling head
     assert built == 2 * 6 + 1 + 2 + 2 and len(transforms) == built and torch.equal(first.flow, again.flow)
     with torch.no_grad():
-        model.fnet.layer3[1].conv2.weight.mul_(-1.0)
+        model.model.fnet.layer3[1].conv2.weight.mul_(-1.0)
     with torch.inference_mode():
         updated = model(image1, image2, iters=1, intermediate=False)
         with direct_convolutions():

@@ -122,29 +122,21 @@ class CorrelationPyramid:
         # innermost), the sampling grids below would inherit that layout and grid_sample read them 3x slower
         centres = coords.permute(0, 2, 3, 1).contiguous().view(-1, 1, 1, 2)
         offsets = self.window_offsets(coords.device, coords.dtype).view(1, window, window, 2)
-        # on the CPU in float32 the grid is one small GEMM, (N, 3) @ (3, 2 w^2): 4x faster than
-        # the broadcast addcmul (whose innermost loop is the 2 coordinates); elsewhere the addcmul (a GEMM
-        # could run in TF32 on a GPU or in bf16 under autocast, too coarse for sampling positions)
-        by_matmul = (coords.device.type == "cpu" and coords.dtype == torch.float32
-                     and not torch.is_autocast_enabled("cpu"))
-        if by_matmul:
-            centres_one = torch.cat([centres.view(-1, 2), centres.new_ones(centres.shape[0], 1)], dim=1)
         per_level = []
         for level, corr in enumerate(self.pyramid):
             if min(corr.shape[-2:]) > 1:
                 # the sampling grid in grid_sample's [-1, 1] units in one pass: centre * a + (offset * a' - 1)
                 # (the same map as `bilinear_sample`'s normalisation of centre / 2^l + offset, regrouped)
                 size = torch.tensor([corr.shape[-1] - 1, corr.shape[-2] - 1], device=coords.device, dtype=coords.dtype)
-                scale, shift = 2 / (size * 2**level), offsets * (2 / size) - 1
-                if by_matmul:  # [x, y, 1] @ [[a_x on x entries], [a_y on y entries], [shift]]
-                    grid_terms = torch.zeros(3, window * window, 2, dtype=coords.dtype)
-                    grid_terms[0, :, 0], grid_terms[1, :, 1], grid_terms[2] = scale[0], scale[1], shift.view(-1, 2)
-                    grid = torch.mm(centres_one, grid_terms.view(3, -1)).view(-1, window, window, 2)
-                else:
-                    grid = torch.addcmul(shift, centres, scale)
+                grid = self.sampling_grid(centres, 2 / (size * 2**level), offsets * (2 / size) - 1)
                 sampled = F.grid_sample(corr, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
             else:
                 sampled = bilinear_sample(corr, centres / 2**level + offsets)
             per_level.append(sampled.view(self.batch, self.height, self.width, window * window))
         out = torch.cat(per_level, dim=-1).permute(0, 3, 1, 2)
         return out.float() if out.dtype in (torch.float16, torch.bfloat16) else out
+
+    @staticmethod
+    def sampling_grid(centres: torch.Tensor, scale: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+        """`centres * scale + shift`: centres (N, 1, 1, 2), scale (2,), shift (1, w, w, 2) -> (N, w, w, 2)."""
+        return torch.addcmul(shift, centres, scale)

@@ -13,57 +13,19 @@ The same module is the feature encoder `fnet` (3 input channels: one image) and 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import nn
-
-from cuvo.models.flow.conv import Conv2d, convolution
-from cuvo.models.flow.derived import derived_tensor
-
-
-def conv_bn(x: torch.Tensor, conv: nn.Conv2d, norm: nn.BatchNorm2d, activation: str = "none",
-            residual: torch.Tensor | None = None) -> torch.Tensor:
-    """`norm(conv(x))` plus `residual` when given, then a ReLU when `activation` is "relu".
-
-    In eval mode BatchNorm is a per-channel affine map, folded into the convolution's weight and bias (one
-    pass over the activations instead of two; equal up to rounding). The folded weight is cached until a
-    parameter or running statistic changes (`cuvo.models.flow.derived`); in CPU float32 inference on
-    channels-last input the convolution is oneDNN's fused kernel with the ReLU applied as it writes."""
-    if norm.training or not norm.track_running_stats:
-        y = norm(conv(x))
-        y = y if residual is None else y + residual
-        return F.relu(y) if activation == "relu" else y
-    channels_last = x.is_contiguous(memory_format=torch.channels_last)
-    if torch.is_grad_enabled():  # fine-tuning with frozen statistics: the fold must stay differentiable
-        weight, bias = _fold_batchnorm(conv, norm, channels_last)
-    else:
-        sources = (conv.weight, conv.bias, norm.weight, norm.bias, norm.running_mean, norm.running_var)
-        weight, bias = derived_tensor(conv, "batchnorm_folded_cl" if channels_last else "batchnorm_folded",
-                                      sources, lambda: _fold_batchnorm(conv, norm, channels_last))
-    return convolution(x, weight, bias, conv, activation, residual)
-
-
-def _fold_batchnorm(conv: nn.Conv2d, norm: nn.BatchNorm2d, channels_last: bool) -> tuple[torch.Tensor, torch.Tensor]:
-    scale = norm.weight * torch.rsqrt(norm.running_var + norm.eps)
-    weight = conv.weight * scale.view(-1, 1, 1, 1)
-    if channels_last:
-        weight = weight.contiguous(memory_format=torch.channels_last)  # same layout as the activations
-    return weight, (conv.bias - norm.running_mean) * scale + norm.bias
 
 
 class ResidualBlock(nn.Module):
-    """Two 3x3 conv + BatchNorm + ReLU layers with an identity or 1x1-conv + BatchNorm shortcut.
+    """Two 3x3 conv + BatchNorm + ReLU layers with an identity or 1x1-conv + BatchNorm shortcut:
+    `relu(shortcut(x) + relu(bn2(conv2(relu(bn1(conv1(x)))))))`.
 
     When the shortcut is projected, its BatchNorm is registered twice, as `bn3` and as `downsample.1`
     (the same module, as in the official `BasicBlock`), so the state dict holds both alias names.
-
-    `input_nonnegative`: the input is a ReLU's output (true for every block of `ResNetEncoder`). With an
-    identity shortcut the final ReLU then adds two non-negative tensors and changes nothing, and inference
-    skips that pass over the activations.
     """
 
-    def __init__(self, in_channels: int, out_channels: int, stride: int = 1, input_nonnegative: bool = False):
+    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
         super().__init__()
-        self.input_nonnegative = input_nonnegative
         self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)
         self.conv2 = nn.Conv2d(out_channels, out_channels, 3, padding=1)
         self.bn1 = nn.BatchNorm2d(out_channels)
@@ -77,16 +39,11 @@ class ResidualBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, in, H, W) -> (B, out, H/stride, W/stride)."""
-        y = conv_bn(x, self.conv1, self.bn1, "relu")
-        y = conv_bn(y, self.conv2, self.bn2, "relu")
-        if torch.is_grad_enabled():  # autograd needs y (ReLU's output) unchanged
-            shortcut = x if self.downsample is None else conv_bn(x, self.downsample[0], self.bn3)
-            return self.relu(shortcut + y)
-        if self.downsample is not None:  # relu(bn3(conv(x)) + y): the sum and ReLU fused into the 1x1 conv
-            return conv_bn(x, self.downsample[0], self.bn3, "relu", residual=y)
-        # inference: in place, no new 1/2-resolution buffer (page faults cost more than the add)
-        y.add_(x)
-        return y if self.input_nonnegative else self.relu(y)
+        y = self.relu(self.bn1(self.conv1(x)))
+        y = self.relu(self.bn2(self.conv2(y)))
+        if self.downsample is not None:
+            x = self.downsample(x)
+        return self.relu(x + y)
 
 
 class ResNetEncoder(nn.Module):
@@ -111,18 +68,18 @@ class ResNetEncoder(nn.Module):
         self.input_dim = input_dim
         self.conv1 = nn.Conv2d(input_dim, initial_dim, kernel_size=7, stride=2, padding=3)
         self.bn1 = nn.BatchNorm2d(initial_dim)
+        self.relu = nn.ReLU(inplace=True)
         in_channels = initial_dim
         stages = []
         for stage, (channels, blocks) in enumerate(zip(block_dims, blocks_per_stage)):
             stride = 1 if stage == 0 else 2
             layer = []
             for index in range(blocks):
-                layer.append(ResidualBlock(in_channels, channels, stride=stride if index == 0 else 1,
-                                           input_nonnegative=True))  # the stem and every block end in a ReLU
+                layer.append(ResidualBlock(in_channels, channels, stride=stride if index == 0 else 1))
                 in_channels = channels
             stages.append(nn.Sequential(*layer))
         self.layer1, self.layer2, self.layer3 = stages
-        self.final_conv = Conv2d(block_dims[2], output_dim, 1)
+        self.final_conv = nn.Conv2d(block_dims[2], output_dim, 1)
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
@@ -135,10 +92,8 @@ class ResNetEncoder(nn.Module):
                 nn.init.zeros_(module.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8), in channels-last
-        memory (what the correlation and the refinement read fastest; `.contiguous()` gives NCHW)."""
-        x = x.contiguous(memory_format=torch.channels_last)  # NHWC: the faster layout for these convolutions
-        x = conv_bn(x, self.conv1, self.bn1, "relu")
+        """(B, input_dim, H, W) with H, W multiples of 8 -> (B, output_dim, H/8, W/8)."""
+        x = self.relu(self.bn1(self.conv1(x)))
         x = self.layer1(x)
         x = self.layer2(x)
         x = self.layer3(x)

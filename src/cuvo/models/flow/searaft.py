@@ -22,7 +22,6 @@ from torch import nn
 
 from cuvo.errors import UserError
 from cuvo.models.flow.config import SEARAFTConfig, searaft_config
-from cuvo.models.flow.conv import Conv2d
 from cuvo.models.flow.corr import CorrelationPyramid, min_grid_size
 from cuvo.models.flow.extractor import ResNetEncoder
 from cuvo.models.flow.padder import InputPadder
@@ -93,7 +92,7 @@ class SEARAFT(nn.Module):
             block_dims=config.block_dims,
         )
         self.cnet = ResNetEncoder(input_dim=6, **encoder_args)
-        self.init_conv = Conv2d(config.feature_dim, config.feature_dim, 3, padding=1)
+        self.init_conv = nn.Conv2d(config.feature_dim, config.feature_dim, 3, padding=1)
         self.upsample_weight = UpsampleWeightHead(config.dim)
         self.flow_head = FlowHead(config.dim)
         self.fnet = ResNetEncoder(input_dim=3, **encoder_args)
@@ -118,8 +117,8 @@ class SEARAFT(nn.Module):
             `intermediate=False`; full resolution, unpadded), `hidden` and `context` (B,128,h,w) on the
             padded 1/8 grid.
         """
-        iters = self._check_iters(iters)
-        padder = self._check_pair(image1, image2)
+        iters = self.check_iters(iters)
+        padder = self.check_pair(image1, image2)
         image1, image2 = self.prepare_image(image1, padder), self.prepare_image(image2, padder)
         features1 = self.fnet(image1) if iters > 0 else None
         features2 = self.fnet(image2) if iters > 0 else None
@@ -155,10 +154,7 @@ class SEARAFT(nn.Module):
         """
         dim = self.config.dim
         context_features = self.init_conv(self.cnet(torch.cat([image1, image2], dim=1)))
-        # the refinement runs in channels-last memory (its convolutions, concatenations and the ConvNeXt
-        # blocks' NHWC layers read it without transposing copies); the outputs are NCHW again
-        hidden, context = (x.contiguous(memory_format=torch.channels_last)
-                           for x in torch.split(context_features, [dim, dim], dim=1))
+        hidden, context = torch.split(context_features, [dim, dim], dim=1)
 
         flows, infos = [], []
         flow_8x, info_8x, upsample_mask = self.predict(hidden, upsample=intermediate or iters == 0)
@@ -169,11 +165,10 @@ class SEARAFT(nn.Module):
             pyramid = CorrelationPyramid(features1, features2, self.config.corr_levels, self.config.radius)
             batch, _, height, width = flow_8x.shape
             coords0 = coords_grid(batch, height, width, device=flow_8x.device, dtype=flow_8x.dtype)
-            constant = self.update_block.constant_context(context)  # inference: the context's share, once
         for iteration in range(iters):
             flow_8x = flow_8x.detach()
             corr = pyramid.lookup(coords0 + flow_8x)
-            hidden = self.update_block(hidden, context, corr, flow_8x, constant)
+            hidden = self.update_block(hidden, context, corr, flow_8x)
             delta_flow, info_8x, upsample_mask = self.predict(hidden, upsample=intermediate or iteration == iters - 1)
             flow_8x = flow_8x + delta_flow
             if upsample_mask is not None:
@@ -190,8 +185,8 @@ class SEARAFT(nn.Module):
         # geometry stays in (at least) float32 under half-precision autocast
         dtype = torch.promote_types(head.dtype, torch.float32)
         upsample_mask = None
-        if upsample:  # mul_ in place: the convolution's backward needs no output
-            upsample_mask = self.upsample_weight(hidden).mul_(0.25).to(dtype)
+        if upsample:
+            upsample_mask = (0.25 * self.upsample_weight(hidden)).to(dtype)
         return head[:, :2].to(dtype), head[:, 2:].to(dtype), upsample_mask
 
     # -- helpers --------------------------------------------------------------------------------------
@@ -202,7 +197,7 @@ class SEARAFT(nn.Module):
         flows.append(padder.unpad(flow_up))
         infos.append(padder.unpad(info_up))
 
-    def _check_iters(self, iters: int | None) -> int:
+    def check_iters(self, iters: int | None) -> int:
         iters = self.config.iters if iters is None else iters
         try:
             count = operator.index(iters)
@@ -212,7 +207,7 @@ class SEARAFT(nn.Module):
             raise UserError(f"SEA-RAFT: iters must be an integer >= 0, got {iters!r}")
         return count
 
-    def _check_pair(self, image1: torch.Tensor, image2: torch.Tensor) -> InputPadder:
+    def check_pair(self, image1: torch.Tensor, image2: torch.Tensor) -> InputPadder:
         for name, image in (("image1", image1), ("image2", image2)):
             if not isinstance(image, torch.Tensor) or image.dim() != 4 or image.shape[1] != 3:
                 shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__

@@ -24,14 +24,16 @@ class StreamingFlow:
             out = stream.push(frame)      # None for the first frame, then the FlowOutput of (previous, frame)
 
     Args:
-        model: a `SEARAFT` (call `.eval()` for inference; the caller chooses grad/inference mode).
+        model: a `SEARAFT` (call `.eval()` for inference; the caller chooses grad/inference mode), or anything
+            with its `check_iters`, `padder_for`, `prepare_image`, `encode_features` and `estimate` (the
+            inference engine of `cuvo.models.flow.accelerate`).
         iters: refinement iterations (default the model's).
         intermediate: upsample every iteration (True) or only the last (see `SEARAFT.forward`).
     """
 
     def __init__(self, model: SEARAFT, iters: int | None = None, intermediate: bool = True):
         self.model = model
-        self.iters = model._check_iters(iters)
+        self.iters = model.check_iters(iters)
         self.intermediate = bool(intermediate)
         self.reset()
 

@@ -11,25 +11,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cuvo.models.flow.conv import Conv2d
-
 
 class UpsampleWeightHead(nn.Sequential):
-    """hidden (B, dim, h, w) -> (B, 576, h, w) mask logits (9 neighbours x 8 x 8 sub-pixels).
+    """hidden (B, dim, h, w) -> (B, 576, h, w) mask logits (9 neighbours x 8 x 8 sub-pixels):
+    conv3x3 -> ReLU -> conv1x1.
 
     Official names `upsample_weight.0/2`; the caller multiplies the output by 0.25 as the official code does.
     """
 
     def __init__(self, dim: int = 128):
         super().__init__(
-            Conv2d(dim, 2 * dim, 3, padding=1),
+            nn.Conv2d(dim, 2 * dim, 3, padding=1),
             nn.ReLU(inplace=True),
-            Conv2d(2 * dim, 64 * 9, 1),
+            nn.Conv2d(2 * dim, 64 * 9, 1),
         )
-
-    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
-        """(B, dim, h, w) -> (B, 576, h, w)."""
-        return self[2](self[0](hidden, "relu"))  # the ReLU (self[1]) applied inside the first convolution
 
 
 def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -38,8 +33,8 @@ def convex_upsample(flow_8x: torch.Tensor, info_8x: torch.Tensor, mask: torch.Te
     The mask channel index is `k * 64 + sy * 8 + sx` (k = 3x3 neighbour, (sy, sx) the sub-pixel).
     Returns flow (B, 2, 8h, 8w) in full-resolution pixels and info (B, C, 8h, 8w).
 
-    Computed pixel-major — (B, pixel, neighbour, sub-pixel) — which is how a channels-last mask (the
-    refinement's layout) lies in memory: the softmax reads it in place (an NCHW mask costs one copy).
+    Computed pixel-major — (B, pixel, neighbour, sub-pixel) — which is how a channels-last mask lies in
+    memory: the softmax then reads it in place (an NCHW mask costs one copy). Either layout is accepted.
     """
     batch, _, height, width = flow_8x.shape
     pixels = height * width
