@@ -8,6 +8,7 @@ import torch
 from cuvo.errors import UserError
 from cuvo.models import CUVO, CUVOConfig, PoseNet, PoseNetConfig
 from cuvo.models.flow import SEARAFT, mol_uncertainty
+from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
 
@@ -75,7 +76,7 @@ def test_pose_inputs_are_built_from_searaft_outputs(flow_net):
     K = intrinsics_for(288, 544)
     with torch.no_grad():
         out = model(image0, image1, K)
-        direct = flow_net(image0, image1, iters=0)
+        direct = accelerate(flow_net)(image0, image1, iters=0)  # CUVO runs SEA-RAFT through the engine
         again = model.pose_net(flow_input(direct.flow), intrinsics_layer(K, (288, 544)), direct.context,
                                uncertainty_input(mol_uncertainty(direct.infos[-1], mode="exact")))
     assert torch.equal(out.flow, direct.flow)

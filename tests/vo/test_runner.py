@@ -73,14 +73,16 @@ def test_sequence_mode_equals_streaming_and_pairwise_forward(model, frames):
 
 
 def test_sequence_mode_encodes_each_frame_once(model, frames, monkeypatch):
+    from cuvo.models.flow.accelerate import AcceleratedSEARAFT
+
     encoded = []
-    original = model.flow_net.encode_features
+    original = AcceleratedSEARAFT.encode_features
 
-    def counting(prepared):
+    def counting(engine, prepared):  # the runner runs SEA-RAFT through the inference engine
         encoded.append(prepared.shape[0])
-        return original(prepared)
+        return original(engine, prepared)
 
-    monkeypatch.setattr(model.flow_net, "encode_features", counting)
+    monkeypatch.setattr(AcceleratedSEARAFT, "encode_features", counting)
     VORunner(model, K, size=SIZE, batch_size=2).run(frames[:3])
     assert sum(encoded) == 3  # N feature-encoder passes for N frames (not 2(N-1))
     encoded.clear()

@@ -52,6 +52,7 @@ def run(args) -> int:
     import numpy as np
 
     from cuvo.cli.run_cmd import _progress, build_model
+    from cuvo.models.flow.accelerate import describe_precision
     from cuvo.data.synthetic import SynthConfig, build_world
     from cuvo.report.figures import pair_visuals, plot_trajectories, plot_uncertainty_map, plot_uncertainty_series
     from cuvo.trajectory.io import write_tum
@@ -96,10 +97,11 @@ def run(args) -> int:
           f"network {size[0]}x{size[1]}, weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, "
           f"device {args.device}")
     runner = VORunner(model, intrinsics=world.intrinsics, scale="unit", device=args.device, size=size,
-                      flow_iters=mode["flow_iters"])
+                      flow_iters=mode["flow_iters"], precision=args.precision)
+    print(describe_precision(args.precision, runner.precision, runner.device))
     metadata = {"command": "cuvo demo", "dataset": "synthetic", "sequence": f"synthetic_seed{config.seed}",
                 "synthetic": config.to_dict(), "intrinsics": world.intrinsics.tolist(), "network_size": list(size),
-                "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
+                "precision": runner.precision, "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
                 "ground_truth": str(seq_dir / "groundtruth.txt"),
                 "open_args": {"input": str(seq_dir / "image_left"),
                               "intrinsics": ",".join(f"{v:g}" for v in world.intrinsics), "fps": config.fps,

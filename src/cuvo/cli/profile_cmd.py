@@ -30,9 +30,9 @@ def register(subparsers) -> None:
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
     p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
     p.add_argument("--repeats", type=nonneg_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
-    amp = p.add_mutually_exclusive_group()
-    amp.add_argument("--amp", dest="amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
-    amp.add_argument("--no-amp", dest="amp", action="store_false", help="float32")
+    p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
+                   help="matrix work in bfloat16 or float32; auto (default): bf16 where the device has native bf16 "
+                        "matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
@@ -59,7 +59,7 @@ def run(args) -> int:
 
     check_network_size(model, args.size)
     report = profile_model(model, device=args.device, size=args.size, batch=args.batch, warmup=args.warmup,
-                           repeats=args.repeats, flow_iters=args.flow_iters, amp=args.amp,
+                           repeats=args.repeats, flow_iters=args.flow_iters, precision=args.precision,
                            measure_memory=not args.no_memory)
     print(format_table(report))
     if args.json:

@@ -39,6 +39,9 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
     p.add_argument("--weights-sha256", default=None, metavar="HEX", help="refuse a --weights file with another sha256")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
     p.add_argument("--threads", type=positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
+    p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
+                   help="networks' matrix work in bfloat16 or float32; auto (default): bf16 where the device has "
+                        "native bf16 matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
     p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
 
 
@@ -186,6 +189,7 @@ def _frame_aligned_gt(sequence, gt, n_frames: int):
 
 
 def run(args) -> int:
+    from cuvo.models.flow.accelerate import describe_precision
     from cuvo.vo.runner import VORunner
     from cuvo.vo.scale import parse_scale
     from cuvo.vo.writer import RunWriter, check_output_dir
@@ -204,7 +208,8 @@ def run(args) -> int:
     model = build_model(args)
     size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
-                      batch_size=args.batch_size, flow_iters=args.flow_iters)
+                      batch_size=args.batch_size, flow_iters=args.flow_iters, precision=args.precision)
+    print(describe_precision(args.precision, runner.precision, runner.device), file=sys.stderr)
     metadata = {
         "command": "cuvo run",
         "input": str(args.input),
@@ -219,6 +224,7 @@ def run(args) -> int:
         "variant": model.config.variant,
         "flow_iters": runner.flow_iters,
         "device": str(runner.device),
+        "precision": runner.precision,
         "batch_size": runner.batch_size,
         "timestamps": sequence.meta.get("timestamps"),
         "ground_truth": str(args.gt) if args.gt else (str(sequence.ground_truth_path)

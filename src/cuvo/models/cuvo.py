@@ -200,13 +200,18 @@ class CUVO(nn.Module):
         self.pose_net.load_global_from(source)
 
     def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,
-                flow_iters: int | None = None, all_flows: bool = False) -> CUVOOutput:
+                flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32") -> CUVOOutput:
         """image0, image1 (B,3,H,W) RGB in [0,255] at the network size `config.image_size` (paper: 448x640; H, W
         multiples of d = `config.downscale`, of 8d for the +U variants, and a 1/d size the FC heads take);
         intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`.
 
         `all_flows=True` also upsamples SEA-RAFT's intermediate iterations into `flows`/`infos` (for
-        inspection); by default only the final flow is, the only one the pose network reads."""
+        inspection); by default only the final flow is, the only one the pose network reads. The frozen SEA-RAFT
+        runs through the inference engine (`cuvo.models.flow.accelerate`); `precision` "bf16" runs both
+        networks' matrix work in bfloat16 where it keeps the accuracy ("fp32" or "bf16"; see
+        `cuvo.models.flow.accelerate.resolve_precision` for "auto")."""
+        from cuvo.models.flow.accelerate import accelerate
+
         for name, image in (("image0", image0), ("image1", image1)):
             if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
                 shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
@@ -220,8 +225,8 @@ class CUVO(nn.Module):
         self.check_image_size(H, W)
         iters = self.config.flow_iters if flow_iters is None else flow_iters
         with torch.no_grad():
-            flow_out = self.flow_net(image0, image1, iters=iters, intermediate=all_flows)
-        return self.pose_from_flow(flow_out, intrinsics)
+            flow_out = accelerate(self.flow_net, precision)(image0, image1, iters=iters, intermediate=all_flows)
+        return self.pose_from_flow(flow_out, intrinsics, precision)
 
     def check_image_size(self, H: int, W: int) -> None:
         """Raise `UserError` unless (H, W) images fit this model: multiples of d = `config.downscale`, a 1/d
@@ -238,10 +243,13 @@ class CUVO(nn.Module):
             raise UserError(f"CUVO: the {H // d}x{W // d} pose input of {H}x{W} images does not split "
                             f"into {k}x{k} selection patches (H, W must be multiples of {d * k})")
 
-    def pose_from_flow(self, flow_out, intrinsics: torch.Tensor) -> CUVOOutput:
+    def pose_from_flow(self, flow_out, intrinsics: torch.Tensor, precision: str = "fp32") -> CUVOOutput:
         """The pose half of `forward` on SEA-RAFT outputs computed elsewhere (the runner's sequence mode reuses
         each frame's features): `flow_out` a `SEARAFTOutput` with flow (B,2,H,W); intrinsics (B,4) of the
-        (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context."""
+        (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context. `precision`
+        "bf16" runs the pose network's matrix work in bfloat16 (`cuvo.models.pose.precision`; outputs float32)."""
+        from cuvo.models.pose.precision import run_pose_net
+
         from cuvo.models.flow import mol_uncertainty
 
         d = self.config.downscale
@@ -253,8 +261,8 @@ class CUVO(nn.Module):
         dtype = next(self.pose_net.parameters()).dtype
         f_in = flow_input(flow_out.flow.to(dtype), downscale=d)
         k_in = intrinsics_layer(intrinsics, (H, W), downscale=d, dtype=dtype).to(f_in.device)
-        pose_out = self.pose_net(
-            f_in, k_in,
+        pose_out = run_pose_net(
+            self.pose_net, f_in, k_in, precision=precision,
             context=context.to(dtype) if self.pose_net.config.use_context else None,
             uncertainty=uncertainty_input(U.to(dtype), downscale=d) if self.pose_net.config.use_uncertainty else None,
         )

@@ -75,7 +75,8 @@ class ProfileReport:
     size: tuple[int, int]
     batch: int
     flow_iters: int
-    amp: bool
+    precision: str
+    """"fp32" or "bf16": the networks' matrix work (`cuvo.models.flow.accelerate`)."""
     threads: int
     warmup: int
     repeats: int
@@ -194,12 +195,15 @@ def _count(module: torch.nn.Module) -> int:
 
 def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, int] = (448, 640), batch: int = 1,
                   warmup: int | None = None, repeats: int | None = None, flow_iters: int | None = None,
-                  amp: bool | None = None, measure_memory: bool = True, peak_gflops: float | None = None,
+                  precision: str = "auto", measure_memory: bool = True, peak_gflops: float | None = None,
                   seed: int = 0) -> ProfileReport:
     """Profile a `CUVO` model (weights do not matter; random ones are fine) -> `ProfileReport`.
 
-    Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `amp` (bf16 autocast) on for CUDA.
+    Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `precision` "auto": bf16 where the device
+    has native bf16 matrix units (`cuvo.models.flow.accelerate.resolve_precision`). SEA-RAFT runs through
+    the inference engine (`accelerate`), as the runner runs it.
     """
+    from cuvo.models.flow.accelerate import accelerate, resolve_precision
     from cuvo.models.summary import model_summary
     from cuvo.vo.runner import resolve_device
 
@@ -208,11 +212,11 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
         raise UserError(f"batch must be at least 1, got {batch}")
     warmup = (10 if device.type == "cuda" else 1) if warmup is None else int(warmup)
     repeats = (50 if device.type == "cuda" else 3) if repeats is None else int(repeats)
-    amp = (device.type == "cuda") if amp is None else bool(amp)
+    precision = resolve_precision(precision, device)
     iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
     H, W = size
     model = model.to(device).eval()
-    flow_net, pose_net = model.flow_net, model.pose_net
+    flow_net, pose_net = accelerate(model.flow_net, precision), model.pose_net
 
     summary = model_summary(model.config.variant, flow_variant=model.config.flow_variant, image_size=(H, W),
                             flow_iters=iters, pose_config=pose_net.config)
@@ -221,40 +225,39 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     image0 = (torch.rand(batch, 3, H, W, generator=generator) * 255).to(device)
     image1 = (torch.rand(batch, 3, H, W, generator=generator) * 255).to(device)
     intrinsics = torch.tensor([[0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2]] * batch, dtype=torch.float64, device=device)
-    autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if amp else contextlib.nullcontext
 
     # SEA-RAFT as CUVO runs it: only the last iteration upsampled (`intermediate=False`)
-    with torch.inference_mode(), autocast():
+    with torch.inference_mode():
         flow_out = flow_net(image0, image1, iters=iters, intermediate=False)
         padder = flow_net.padder_for((H, W))
         prepared0 = flow_net.prepare_image(image0, padder)
         feats0 = flow_net.encode_features(prepared0) if iters > 0 else None
 
     def run_flow():
-        with torch.inference_mode(), autocast():
+        with torch.inference_mode():
             flow_net(image0, image1, iters=iters, intermediate=False)
 
     def run_flow_sequence():  # one new frame: prepare + encode it, then the pair with the cached features
-        with torch.inference_mode(), autocast():
+        with torch.inference_mode():
             p1 = flow_net.prepare_image(image1, padder)
             f1 = flow_net.encode_features(p1) if iters > 0 else None
             flow_net.estimate(prepared0, p1, feats0, f1, padder, iters, intermediate=False)
 
     def run_pose():
-        with torch.inference_mode(), autocast():
-            model.pose_from_flow(flow_out, intrinsics)
+        with torch.inference_mode():
+            model.pose_from_flow(flow_out, intrinsics, precision)
 
     def run_total():
-        with torch.inference_mode(), autocast():
-            model(image0, image1, intrinsics.float())
+        with torch.inference_mode():
+            model(image0, image1, intrinsics.float(), precision=precision)
 
-    flow_params, pose_params = _count(flow_net), _count(pose_net)
+    flow_params, pose_params = _count(model.flow_net), _count(pose_net)
     # official formulation's count (the `meta` device), like the other rows: the fast paths execute fewer
     fnet_flops = summary["flow_feature_encoder_flops"] * batch if iters > 0 else None
     specs = [
-        ("Flow", run_flow, flow_params, summary["flow_flops"] * batch, _param_bytes(flow_net)),
+        ("Flow", run_flow, flow_params, summary["flow_flops"] * batch, _param_bytes(model.flow_net)),
         ("Flow (sequence)", run_flow_sequence, flow_params,
-         None if fnet_flops is None else summary["flow_flops"] * batch - fnet_flops, _param_bytes(flow_net)),
+         None if fnet_flops is None else summary["flow_flops"] * batch - fnet_flops, _param_bytes(model.flow_net)),
         ("Pose", run_pose, pose_params, summary["pose_flops"] * batch, _param_bytes(pose_net)),
         ("Total", run_total, flow_params + pose_params, summary["total_flops"] * batch, _param_bytes(model)),
     ]
@@ -266,7 +269,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
                                      [t / batch for t in times], memory))
     return ProfileReport(
         device=str(device), device_name=device_name(device), variant=model.config.variant,
-        flow_variant=model.config.flow_variant, size=(H, W), batch=batch, flow_iters=iters, amp=amp,
+        flow_variant=model.config.flow_variant, size=(H, W), batch=batch, flow_iters=iters, precision=precision,
         threads=torch.get_num_threads(), warmup=warmup, repeats=repeats, rows=rows, peak_gflops=peak_gflops,
     )
 
@@ -302,7 +305,7 @@ def format_table(report: ProfileReport, paper: bool = True) -> str:
     lines = [
         f"Resource profile: {report.device_name}, {report.device}, input {report.size[0]}x{report.size[1]}, batch "
         f"{report.batch}, SEA-RAFT-{report.flow_variant} {report.flow_iters} iters, "
-        f"{'bf16 autocast' if report.amp else 'fp32'}, median of {report.repeats} runs",
+        f"{report.precision}, median of {report.repeats} runs",
         "",
         header,
         "|" + "---|" * (header.count("|") - 1),

@@ -25,7 +25,6 @@ Results are equal to calling the model pair by pair (up to float rounding of bat
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.errors import UserError
+from cuvo.models.flow.accelerate import accelerate, resolve_precision
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
 from cuvo.vo.scale import ScalePolicy, parse_scale
 
@@ -125,13 +125,17 @@ class VORunner:
         view: (H, W) crop window of each frame before it is resized to `size` (default `paper_view(size)`: the
             field of view of the paper's 448x640 crop; equal to `size` for sizes of height 448 and more).
         flow_iters: SEA-RAFT iterations (default: the model's config).
-        amp: bf16 autocast for the networks (default: on for CUDA, off on CPU); geometry stays float64.
+        precision: "fp32", "bf16" or "auto" (default): the networks' matrix work in bfloat16 where the
+            hardware has native bf16 matrix units (`cuvo.models.flow.accelerate.resolve_precision`); the
+            resolved value is `self.precision`. Geometry stays float64.
+        emulate_bf16: bf16 numbers on float32 tensors for SEA-RAFT (for hardware without bf16 kernels: tests).
         channels_last: NHWC memory format for the convolutions.
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
-                 flow_iters: int | None = None, view: tuple[int, int] | None = None, amp: bool | None = None, channels_last: bool = False):
+                 flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = "auto", emulate_bf16: bool = False,
+                 channels_last: bool = False):
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
         if channels_last:
@@ -151,10 +155,11 @@ class VORunner:
             raise UserError(f"batch size must be at least 1, got {batch_size}")
         self.batch_size = int(batch_size)
         self.flow_iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
-        self.amp = (self.device.type == "cuda") if amp is None else bool(amp)
+        self.precision = resolve_precision(precision, self.device)
+        self.flow = accelerate(self.model.flow_net, self.precision, emulate=emulate_bf16)
         self.patch_size = model.pose_net.config.patch_size
         self._check_size()
-        self.padder = model.flow_net.padder_for(self.size)
+        self.padder = self.flow.padder_for(self.size)
         self.reset()
 
     # -- state -----------------------------------------------------------------------------------------
@@ -175,11 +180,6 @@ class VORunner:
     def _check_size(self) -> None:
         check_network_size(self.model, self.size)
 
-    def _autocast(self):
-        if self.amp:
-            return torch.autocast(self.device.type, dtype=torch.bfloat16)
-        return contextlib.nullcontext()
-
     # -- frames ----------------------------------------------------------------------------------------
 
     def _prepare(self, image, intrinsics) -> tuple[torch.Tensor, torch.Tensor]:
@@ -191,8 +191,7 @@ class VORunner:
 
     def _to_device(self, images: torch.Tensor) -> torch.Tensor:
         images = images.to(self.device, non_blocking=True)
-        flow_net = self.model.flow_net
-        prepared = flow_net.prepare_image(images, self.padder)
+        prepared = self.flow.prepare_image(images, self.padder)
         if self.channels_last:
             prepared = prepared.contiguous(memory_format=torch.channels_last)
         return prepared
@@ -200,14 +199,14 @@ class VORunner:
     def _encode(self, prepared: torch.Tensor) -> torch.Tensor | None:
         if self.flow_iters == 0:
             return None
-        return self.model.flow_net.encode_features(prepared)
+        return self.flow.encode_features(prepared)
 
     def _pairs(self, first, second, feat_first, feat_second, intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
         # only the last iteration is upsampled: the pose network reads the final flow, info and hidden state
-        flow_out = self.model.flow_net.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters,
-                                                intermediate=False)
-        return self.model.pose_from_flow(flow_out, intrinsics.to(self.device))
+        flow_out = self.flow.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters,
+                                      intermediate=False)
+        return self.model.pose_from_flow(flow_out, intrinsics.to(self.device), self.precision)
 
     def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
         """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
@@ -240,17 +239,16 @@ class VORunner:
         """
         timestamp = float(self._index if timestamp is None else timestamp)
         tensor, k = self._prepare(image, intrinsics)
-        with self._autocast():
-            prepared = self._to_device(tensor[None])
-            features = self._encode(prepared)
-            if self._previous is None:
-                self._previous = (prepared, features, k)
-                self._index = 1
-                self._pose = np.eye(4)
-                self.last, self.last_output = None, None
-                return self._pose.copy()
-            prev_prepared, prev_features, prev_k = self._previous
-            output = self._pairs(prev_prepared, prepared, prev_features, features, prev_k[None])
+        prepared = self._to_device(tensor[None])
+        features = self._encode(prepared)
+        if self._previous is None:
+            self._previous = (prepared, features, k)
+            self._index = 1
+            self._pose = np.eye(4)
+            self.last, self.last_output = None, None
+            return self._pose.copy()
+        prev_prepared, prev_features, prev_k = self._previous
+        output = self._pairs(prev_prepared, prepared, prev_features, features, prev_k[None])
         self._previous = (prepared, features, k)
         self.last = self._integrate(output, [timestamp])[0][0]
         self.last_output = output
@@ -285,7 +283,7 @@ class VORunner:
                 index += 1
                 if self._previous is None and not pending:
                     start = time.perf_counter()
-                    with torch.inference_mode(), self._autocast():
+                    with torch.inference_mode():
                         prepared = self._to_device(tensor[None])
                         self._previous = (prepared, self._encode(prepared), k)
                     self.model_seconds += time.perf_counter() - start
@@ -303,7 +301,7 @@ class VORunner:
         timestamps = [p[0] for p in pending]
         images = torch.stack([p[1] for p in pending])
         prev_prepared, prev_features, prev_k = self._previous
-        with torch.inference_mode(), self._autocast():
+        with torch.inference_mode():
             prepared = self._to_device(images)
             features = self._encode(prepared)
             first = torch.cat([prev_prepared, prepared[:-1]])

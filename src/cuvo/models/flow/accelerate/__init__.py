@@ -15,7 +15,8 @@ with float32 where sub-pixel information lives (`precision`, `engine`). One swit
 
 from cuvo.models.flow.accelerate.engine import (FP32_STAGES, STAGES, SWITCH, AcceleratedSEARAFT, accelerate,
                                                 acceleration_enabled)
-from cuvo.models.flow.accelerate.precision import PRECISIONS, Precision, native_bf16, resolve_precision
+from cuvo.models.flow.accelerate.precision import (PRECISIONS, Precision, describe_precision, native_bf16,
+                                                   resolve_precision)
 
 __all__ = ["AcceleratedSEARAFT", "FP32_STAGES", "PRECISIONS", "Precision", "STAGES", "SWITCH", "accelerate",
-           "acceleration_enabled", "native_bf16", "resolve_precision"]
+           "acceleration_enabled", "describe_precision", "native_bf16", "resolve_precision"]

@@ -7,13 +7,15 @@ parameters (nothing is copied or changed; parameter updates are followed).
 
 The engine computes what `SEARAFT` computes, in another order of operations (`encoder`, `refinement`,
 `kernels`): equal to the plain modules up to float rounding in fp32 (the reference vectors hold both ways,
-tested). In bf16 the matrix work of the encoders and of the refinement's motion encoder and ConvNeXt blocks
+tested). In bf16 the matrix work of the feature encoder and of the refinement's motion encoder and ConvNeXt blocks
 runs in bfloat16 with float32 accumulation; what carries sub-pixel information stays float32: the
 coordinates, the correlation volume (built from the rounded features) and its lookup and sampling, the flow
-accumulation, the flow/MoL head and the upsampling head with the convex upsampling (`FP32_STAGES`; the
+accumulation, the flow/MoL head and the upsampling head with the convex upsampling, and the context
+encoder, whose rounding reaches the initial hidden state and every iteration's context (`FP32_STAGES`; the
 choice is measured in docs/searaft.md, Precision).
 
-It is inference only: with autograd enabled, or a model in training mode, every call runs the plain model.
+It is inference only: with autograd or autocast enabled, or a model in training mode, every call runs the
+plain model (which autocast handles).
 `CUVO_ACCELERATE=0` in the environment, or `accelerate(..., enabled=False)`, turns all of it off:
 `accelerate` then returns the plain model itself.
 """
@@ -40,7 +42,7 @@ STAGES = ("features", "context", "refinement", "flow_head", "upsample")
 """The parts of the network a precision applies to: the feature encoder, the context encoder with
 `init_conv`, the motion encoder and ConvNeXt blocks, the flow/MoL head, the upsampling-weight head."""
 
-FP32_STAGES = frozenset({"flow_head", "upsample"})
+FP32_STAGES = frozenset({"context", "flow_head", "upsample"})
 """Stages that stay float32 in bf16 (measured: docs/searaft.md, Precision)."""
 
 
@@ -102,8 +104,9 @@ class AcceleratedSEARAFT:
         return FP32 if name in self.fp32_stages else self.precision
 
     def _plain(self) -> bool:
-        """Whether calls go to the plain model: autograd on, or the model in training mode."""
-        return torch.is_grad_enabled() or self.model.training
+        """Whether calls go to the plain model: autograd or autocast on, or the model in training mode."""
+        device = next(self.model.parameters()).device.type
+        return torch.is_grad_enabled() or self.model.training or torch.is_autocast_enabled(device)
 
     # -- the model's interface ------------------------------------------------------------------------
 

@@ -59,6 +59,14 @@ def resolve_precision(precision: str, device: torch.device | str, flags: frozens
     return precision
 
 
+def describe_precision(requested: str, resolved: str, device: torch.device | str) -> str:
+    """One line for the user: the precision used and, for "auto", why."""
+    if requested != "auto":
+        return f"precision: {resolved}"
+    units = "native bf16 matrix units" if resolved == "bf16" else "no native bf16 matrix units"
+    return f"precision: {resolved} (auto: {units} on {torch.device(device).type})"
+
+
 @dataclass(frozen=True)
 class Precision:
     """How the engine stores and rounds the operands of its matrix work."""
