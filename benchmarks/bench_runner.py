@@ -17,7 +17,7 @@ or checkpoint, which runs at its own network size):
 Latency is per frame (= per pair) in steady state (the first frame / warm-up excluded). FLOPs per frame come
 from `cuvo.models.summary` (flop_counter; 2 FLOPs per multiply-add): a full pair for `pairwise`, a pair
 minus one feature encoding for the reuse modes. "% of peak" = achieved FLOP/s over the float32 matmul peak
-measured by `cuvo.report.peak` (`python -m cuvo.report.peak`) with the same thread count (bf16 peak on CUDA with --amp).
+measured by `cuvo.report.peak` (`python -m cuvo.report.peak`) with the same thread count (the bf16 peak with --precision bf16).
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ def main(argv=None) -> int:
                    help="random (the paper's model at the frame size, default) or a bundled name / checkpoint, "
                         "which runs at the size it was trained at (frames cropped and resized to it)")
     p.add_argument("--batches", default=None, help="sequence-mode batch sizes, e.g. 1,4 (default 4 CPU, 1,8 CUDA)")
-    p.add_argument("--amp", action="store_true", default=None, help="bf16 autocast (default on CUDA)")
+    p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
+                   help="networks' matrix work (auto: bf16 where the device has native bf16 matrix units)")
     p.add_argument("--no-peak", action="store_true", help="skip the matmul peak measurement")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--allocator", choices=["keep", "default"], default="keep",
@@ -73,7 +74,10 @@ def main(argv=None) -> int:
     cuda = device.type == "cuda"
     frames_n = args.frames or (50 if cuda else 6)
     batches = [int(b) for b in (args.batches or ("1,8" if cuda else "4")).split(",")]
-    amp = cuda if args.amp is None else args.amp
+    from cuvo.models.flow.accelerate import resolve_precision
+
+    precision = resolve_precision(args.precision, device)
+    amp = precision == "bf16"
     H, W = (int(v) for v in args.size.lower().split("x"))
     model = load_cuvo(args.weights)
     net = (H, W) if args.weights == "random" else tuple(model.config.image_size)
@@ -86,7 +90,7 @@ def main(argv=None) -> int:
     frames = [rng.integers(0, 255, (H, W, 3), dtype=np.uint8) for _ in range(frames_n + 1)]
 
     results = {"device": str(device), "threads": threads, "allocator": args.allocator, "size": [H, W], "network_size": list(net),
-               "weights": args.weights, "amp": amp, "frames": frames_n,
+               "weights": args.weights, "precision": precision, "frames": frames_n,
                "variant": model.config.variant, "flow_iters": model.config.flow_iters,
                "pair_gflops": pair_flops / 1e9, "reuse_gflops": reuse_flops / 1e9, "modes": {},
                "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
@@ -99,7 +103,6 @@ def main(argv=None) -> int:
         results["device_name"] = device_name(device)
 
     model = model.to(device).eval()
-    autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if amp else None
 
     # pairwise: CUVO.forward per pair
     prepared = [prepare_frame(f, K, net, paper_view(net)) for f in frames]
@@ -111,17 +114,13 @@ def main(argv=None) -> int:
             a, b, k = a[None].to(device), b[None].to(device), k[None].float().to(device)
             _sync(device)
             start = time.perf_counter()
-            if autocast:
-                with autocast():
-                    model(a, b, k)
-            else:
-                model(a, b, k)
+            model(a, b, k, precision=precision)
             _sync(device)
             times.append(time.perf_counter() - start)
     results["modes"]["pairwise"] = _summary(times[1:] or times, pair_flops)
 
     # streaming
-    runner = VORunner(model, K, size=net, device=device, amp=amp)
+    runner = VORunner(model, K, size=net, device=device, precision=precision)
     times = []
     for i, f in enumerate(frames):
         _sync(device)
@@ -133,7 +132,7 @@ def main(argv=None) -> int:
 
     # sequence mode
     for batch in batches:
-        runner = VORunner(model, K, size=net, device=device, amp=amp, batch_size=batch)
+        runner = VORunner(model, K, size=net, device=device, precision=precision, batch_size=batch)
         runner.run(frames[: batch + 1])  # warm-up at this batch size
         # steady state, as for streaming: from the first frame's output (its feature encoding alone, no pair)
         # to the last pose, over the N - 1 pairs; the whole run, first frame included, is kept beside it

@@ -10,11 +10,11 @@ each writes one JSON into --out, and every step's output goes to `log.txt` there
    full CUVO model on the device against the same models in CPU float32, TF32 off. The CPU path is the one
    tested against the official reference vectors (tests/models/flow/test_searaft_reference.py), so agreement
    within their tolerance, max|device - cpu| <= 1e-4 * max(1, max|cpu|) per output, carries that over.
-2. `searaft_fp32.json`, `searaft_bf16.json`: `bench_searaft.py` at 448x640 (float32 with all outputs, as issue
-   #6 counts the FLOPs, under PyTorch's default TF32 settings; bf16 autocast with final outputs, as CUVO runs
-   it): FPS and peak memory at batch 1 and batch 8.
-3. `runner.json`: `bench_runner.py` (bf16 autocast, batch 1 and 8): CUVO's per-frame latency and FPS.
-4. `profile_fp32.json`, `profile_bf16.json`: `cuvo profile`, the paper's Table V on this device.
+2. `searaft_S_cuda_batch1.json`, `searaft_S_cuda_batch8.json`: `bench_searaft.py` at 448x640 (the plain
+   modules in fp32, the engine in fp32 and bf16, pairwise and sequence mode, against the fp32 and bf16
+   matmul peaks), batch 1 and batch 8.
+3. `runner.json`: `bench_runner.py` (precision auto: bf16 on CUDA, batch 1 and 8): CUVO's per-frame latency and FPS.
+4. `profile_fp32.json`, `profile_bf16.json`: `cuvo profile --precision fp32|bf16`, the paper's Table V on this device.
 """
 
 from __future__ import annotations
@@ -43,21 +43,19 @@ def parse_args(argv=None):
 def steps(args) -> list[tuple[str, list[str]]]:
     """(name, command) of every step; the commands run with this interpreter from the repository root."""
     out, device, py = args.out, args.device, sys.executable
-    size = ["--height", "128", "--width", "160", "--repeats", "1", "--seq-frames", "3"] if args.quick else []
+    size = ["--quick"] if args.quick else []
     runner_size = ["--weights", "cuvo_synthetic", "--frames", "3"] if args.quick else []
     profile_size = ["--weights", "cuvo_synthetic", "--size", "112x160", "--repeats", "1"] if args.quick else []
     return [
         ("agreement", [py, str(HERE / "gpu_check.py"), "--step", "agreement", "--out", str(out), "--device", device]
          + (["--quick"] if args.quick else [])),
-        ("searaft_fp32", [py, str(HERE / "bench_searaft.py"), "--device", device, "--batch-sizes", "1", "8",
-                          "--outputs", "all", *size, "--json", str(out / "searaft_fp32.json")]),
-        ("searaft_bf16", [py, str(HERE / "bench_searaft.py"), "--device", device, "--batch-sizes", "1", "8",
-                          "--outputs", "final", "--amp", "bf16", *size, "--json", str(out / "searaft_bf16.json")]),
+        ("searaft", [py, str(HERE / "bench_searaft.py"), "--device", device, "--batch-sizes", "1", "8",
+                     "--precision", "fp32", "bf16", *size, "--json-dir", str(out)]),
         ("runner", [py, str(HERE / "bench_runner.py"), "--device", device, *runner_size,
                     "--json", str(out / "runner.json")]),
-        ("profile_fp32", [py, "-m", "cuvo.cli.main", "profile", "--device", device, "--no-amp", *profile_size,
+        ("profile_fp32", [py, "-m", "cuvo.cli.main", "profile", "--device", device, "--precision", "fp32", *profile_size,
                           "--json", str(out / "profile_fp32.json")]),
-        ("profile_bf16", [py, "-m", "cuvo.cli.main", "profile", "--device", device, "--amp", *profile_size,
+        ("profile_bf16", [py, "-m", "cuvo.cli.main", "profile", "--device", device, "--precision", "bf16", *profile_size,
                           "--json", str(out / "profile_bf16.json")]),
     ]
 

@@ -1,5 +1,6 @@
-"""`benchmarks/bench_searaft.py --breakdown`: the parts are timed inside the same pairwise calls, so they add
-up to the call they come from and their FLOPs to the pair's."""
+"""`benchmarks/bench_searaft.py --quick`: one JSON per batch size with every configuration timed, the
+executed FLOPs of the engine below the plain modules' (the official formulation's), and the ratios to the
+plain fp32 pairwise call taken within the run."""
 
 from __future__ import annotations
 
@@ -9,26 +10,29 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_breakdown_parts_add_up_to_their_pair(tmp_path):
-    out = tmp_path / "bench.json"
+def test_quick_run_writes_one_json_per_batch_with_every_configuration(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
     completed = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "bench_searaft.py"), "--quick",
-                                "--breakdown", "--threads", "1", "--seq-frames", "0", "--outputs", "final",
-                                "--json", str(out)], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
+                                "--threads", "1", "--batch-sizes", "1", "--precision", "fp32", "bf16",
+                                "--json-dir", str(tmp_path)], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
                                timeout=600)
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
-    result = json.loads(out.read_text())
-    parts = result["breakdown"]
-    assert set(parts) == {"feature_encoder", "context_encoder", "rest"}
-    assert [parts[name]["passes_per_pair"] for name in ("feature_encoder", "context_encoder", "rest")] == [2, 1, 1]
-    pair = {part["pair_seconds"] for part in parts.values()}
-    assert len(pair) == 1 and pair.pop() > 0  # every part from the same call
-    assert sum(part["share_of_pair"] for part in parts.values()) == pytest.approx(1.0, abs=1e-12)
-    assert all(part["seconds"] > 0 for part in parts.values())
-    gflops = sum(part["gflops"] * part["passes_per_pair"] for part in parts.values())
-    assert gflops == pytest.approx(result["gflops_per_pair"], rel=1e-12)
+    assert [p.name for p in tmp_path.iterdir()] == ["searaft_S_cpu_batch1.json"]
+    result = json.loads((tmp_path / "searaft_S_cpu_batch1.json").read_text())
+    rows = result["configurations"]
+    expected = {"plain_fp32_pairwise", "fp32_pairwise", "fp32_sequence"}
+    if result["native_bf16"]:
+        expected |= {"bf16_pairwise", "bf16_sequence"}
+    else:
+        assert "bf16" in result["skipped"]
+    assert set(rows) == expected
+    plain = rows["plain_fp32_pairwise"]
+    assert plain["vs_plain_fp32_pairwise_median"] == 1.0
+    # the plain modules execute the official formulation; the engine composes and uses Winograd: fewer FLOPs
+    assert abs(plain["executed_gflops_per_call"] - result["official_gflops_per_pair"]) <= 0.01 * plain["executed_gflops_per_call"]
+    assert rows["fp32_pairwise"]["executed_gflops_per_call"] < plain["executed_gflops_per_call"]
+    assert rows["fp32_sequence"]["executed_gflops_per_call"] < rows["fp32_pairwise"]["executed_gflops_per_call"]
+    assert result["matmul_peak_gflops"]["fp32"] > 0 and result["matmul_peak_gflops"]["bf16"] > 0

@@ -23,7 +23,7 @@ def test_gpu_check_dry_run_writes_every_result(tmp_path):
                                timeout=900)
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     assert sorted(p.name for p in out.iterdir()) == sorted([
-        "agreement.json", "searaft_fp32.json", "searaft_bf16.json", "runner.json", "profile_fp32.json",
+        "agreement.json", "searaft_S_cpu_batch1.json", "searaft_S_cpu_batch8.json", "runner.json", "profile_fp32.json",
         "profile_bf16.json", "log.txt"])  # 7 files: within the device tool's 8-file return limit
 
     agreement = json.loads((out / "agreement.json").read_text())
@@ -32,10 +32,11 @@ def test_gpu_check_dry_run_writes_every_result(tmp_path):
     assert {"searaft.flow", "searaft.hidden", "searaft.context", "cuvo.pose"} <= set(agreement["outputs"])
     assert sum(name.startswith("searaft.flows[") for name in agreement["outputs"]) == 5  # iters + 1
 
-    fp32 = json.loads((out / "searaft_fp32.json").read_text())
-    bf16 = json.loads((out / "searaft_bf16.json").read_text())
-    assert (fp32["amp"], fp32["outputs"], bf16["amp"], bf16["outputs"]) == ("none", "all", "bf16", "final")
-    assert fp32["pair_seconds"] > 0 and fp32["gflops_per_pair"] > bf16["gflops_per_pair"] > 0
+    for batch in (1, 8):
+        searaft = json.loads((out / f"searaft_S_cpu_batch{batch}.json").read_text())
+        assert searaft["batch"] == batch and searaft["official_gflops_per_pair"] > 0
+        assert {"plain_fp32_pairwise", "fp32_pairwise", "fp32_sequence"} <= set(searaft["configurations"])
+        assert all(row["seconds_per_frame_or_pair"] > 0 for row in searaft["configurations"].values())
 
     runner = json.loads((out / "runner.json").read_text())
     assert {"pairwise", "streaming"} <= set(runner["modes"])
@@ -45,4 +46,4 @@ def test_gpu_check_dry_run_writes_every_result(tmp_path):
         profile = json.loads((out / name).read_text())
         assert profile, name
     log = (out / "log.txt").read_text()
-    assert log.count(": exit 0 after") == 6
+    assert log.count(": exit 0 after") == 5
