@@ -83,7 +83,7 @@ def block_split(block: ConvNextBlock, before: torch.Tensor, constant: ConstantCh
     the constant channels' work taken from `constant`.
 
     The depthwise convolution runs per slice: besides skipping the constant one, oneDNN's kernel is about
-    2x faster per channel on 128 channels than on SEA-RAFT's 384 (docs/searaft.md, Speed)."""
+    2x faster per channel on 128 channels than on SEA-RAFT's 384."""
     split = before.shape[1]
     if split != constant.start or split + constant.dwconv.shape[1] + after.shape[1] != block.dwconv.in_channels:
         raise ValueError(f"block_split: {split} + {constant.dwconv.shape[1]} + {after.shape[1]} channels do not "

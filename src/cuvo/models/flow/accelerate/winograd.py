@@ -14,7 +14,7 @@ the transforms are small GEMMs and copies. On this machine that makes SEA-RAFT's
 1/8 and 1/4 resolution 1.0-1.8x faster than oneDNN's direct kernel (`benchmarks/bench_winograd.py`), and a
 whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the
 transformed tiles are 2.25x the input and the transforms are memory-bound (`winograd_applies`;
-docs/searaft.md, Speed).
+measured here).
 
 The interpolation points are 0, +-1, +-1/2 and infinity instead of Lavin's 0, +-1, +-2: the transform
 coefficients stay small, which Barabasz et al. 2020 ("Error analysis and improving the accuracy of Winograd
@@ -183,7 +183,7 @@ def chunk_tiles(in_channels: int, out_channels: int) -> int:
     tile rows of one image, or to whole images, in chunks of equal size): `CHUNK_TILES` scaled by the GEMM
     work per tile.
 
-    Measured at 448x640 (docs/searaft.md, Speed): 128 -> 128 channels at 1/4 resolution is fastest in
+    Measured at 448x640: 128 -> 128 channels at 1/4 resolution is fastest in
     chunks of two tile rows (80 tiles: the chunk's tiles then stay in the 2.5 MB of L2 cache) and slower
     than the direct kernel in one pass; 256 -> 256 at 1/8 resolution is fastest in large chunks (140-280
     tiles: there the bigger GEMMs win)."""
