@@ -44,6 +44,22 @@ def test_profile_cli_table_and_json(tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.slow
+def test_profile_cli_bf16_prints_the_table(tmp_path, capsys, monkeypatch):
+    """`--precision bf16` on a small CUVO (native bf16 tensors: minutes on a CPU without bf16 matrix units)."""
+    import cuvo.weights.bundled
+
+    monkeypatch.setattr(cuvo.weights.bundled, "load_cuvo", _tiny_cuvo)
+    out = tmp_path / "profile.json"
+    rc = main(["profile", "--size", "288x544", "--warmup", "0", "--repeats", "1", "--no-memory", "--precision", "bf16",
+               "--flow-iters", "1", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "bf16, median of 1 runs" in text
+    for name in ("| Flow |", "| Flow (sequence) |", "| Pose |", "| Total |"):
+        assert name in text
+    assert json.loads(out.read_text())["precision"] == "bf16"
+
+
+@pytest.mark.slow
 def test_profile_cli_at_the_paper_size(tmp_path, capsys):
     out = tmp_path / "profile.json"
     assert main(["profile", "--json", str(out)]) == 0

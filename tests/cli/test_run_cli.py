@@ -35,13 +35,19 @@ def test_run_on_kitti_frames_then_eval(kitti, tmp_path, capsys):
     clip, intrinsics = kitti
     out = tmp_path / "out"
     rc = main(["run", "--input", str(clip / "image_0"), "--intrinsics", intrinsics, "--out", str(out),
-               "--max-frames", "3", "--gt", str(clip / "poses.txt"), *FAST])
-    text = capsys.readouterr().out
+               "--max-frames", "3", "--gt", str(clip / "poses.txt"), "--precision", "auto", *FAST])
+    captured = capsys.readouterr()
+    text = captured.out
     assert rc == 0 and "3 poses" in text and "ATE (sim3" in text
+    from cuvo.models.flow.accelerate import native_bf16
+
+    picked = "bf16" if native_bf16("cpu") else "fp32"  # auto: bf16 only with native bf16 matrix units
+    assert f"precision: {picked} (auto: " in captured.err
     lines = (out / "trajectory.txt").read_text().strip().splitlines()
     assert len(lines) == 3
     meta = json.loads((out / "run.json").read_text())
     assert meta["complete"] and meta["frames"] == 3 and meta["network_size"] == [288, 544]
+    assert meta["precision"] == picked
     assert meta["intrinsics"] == pytest.approx([float(v) for v in intrinsics.split(",")])
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert len((out / "uncertainty.txt").read_text().strip().splitlines()) == 1 + 2
