@@ -42,7 +42,7 @@ def test_run_on_kitti_frames_then_eval(kitti, tmp_path, capsys):
     from cuvo.models.flow.accelerate import native_bf16
 
     picked = "bf16" if native_bf16("cpu") else "fp32"  # auto: bf16 only with native bf16 matrix units
-    assert f"precision: {picked} (auto: " in captured.err
+    assert f"precision: {picked} (auto: " in text
     lines = (out / "trajectory.txt").read_text().strip().splitlines()
     assert len(lines) == 3
     meta = json.loads((out / "run.json").read_text())

@@ -209,7 +209,7 @@ def run(args) -> int:
     size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
                       batch_size=args.batch_size, flow_iters=args.flow_iters, precision=args.precision)
-    print(describe_precision(args.precision, runner.precision, runner.device), file=sys.stderr)
+    print(describe_precision(args.precision, runner.precision, runner.device))
     metadata = {
         "command": "cuvo run",
         "input": str(args.input),
