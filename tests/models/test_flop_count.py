@@ -56,13 +56,16 @@ def test_fused_convolution_with_a_residual_counts_the_convolution_only():
     assert fused == 2 * 4 * 6 * 10 * 6
 
 
-def test_searaft_executes_fewer_flops_than_its_official_formulation():
+def test_searaft_executes_fewer_flops_than_its_official_formulation(monkeypatch):
     """The inference paths compose and reuse (ConvNeXt `final`, the context's share once per pair); they
     never add convolution work beyond two zero filters of the motion encoder's last convolution. Winograd's
     algorithm for the wide 3x3 convolutions executes fewer still."""
     from cuvo.models.flow import SEARAFT
     from cuvo.models.flow.accelerate import accelerate
     from cuvo.models.flow.accelerate.winograd import direct_convolutions
+    from cuvo.models.flow.accelerate import winograd
+
+    monkeypatch.setattr(winograd, "FASTER_ON_THIS_CPU", True)  # counted whether or not this CPU picks it
 
     torch.manual_seed(0)
     image = torch.rand(1, 3, 64, 96) * 255

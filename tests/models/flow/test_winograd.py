@@ -16,6 +16,12 @@ from cuvo.models.flow.accelerate.winograd import (conv3x3_winograd, direct_convo
                                        winograd_matrices)
 
 CL = torch.channels_last
+@pytest.fixture(autouse=True)
+def winograd_on(monkeypatch):
+    """The path is tested on every CPU, whether or not `winograd_applies` picks it there by default."""
+    monkeypatch.setattr(winograd, "FASTER_ON_THIS_CPU", True)
+
+
 LAVIN_POINTS = (Fraction(0), Fraction(1), Fraction(-1), Fraction(2), Fraction(-2))
 
 

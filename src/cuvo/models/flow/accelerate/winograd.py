@@ -49,6 +49,11 @@ CHUNK_TILES = 64
 MIN_CHANNELS = 128
 """`winograd_applies`: both channel counts at least this (measured: 128 -> 64 and 64 -> 64 are slower)."""
 
+FASTER_ON_THIS_CPU = "AVX512" in torch.backends.cpu.get_cpu_capability()
+"""Whether Winograd is used at all: it was measured faster on an AVX-512 Xeon, and 2x slower per SEA-RAFT
+pair than oneDNN's direct kernel on an AVX2-only AMD EPYC (448x640, 2 threads: 13.7-14.5 s against
+6.4-6.5 s for the engine, under load)."""
+
 _allowed: ContextVar[bool] = ContextVar("cuvo_winograd_allowed", default=True)
 
 
@@ -105,9 +110,9 @@ def winograd_matrices(points: tuple[Fraction, ...] = POINTS, m: int = OUTPUT_TIL
 
 def winograd_applies(x: torch.Tensor, weight: torch.Tensor, stride, padding, dilation, groups: int) -> bool:
     """Whether `conv3x3_winograd` is the faster way for this convolution: 3x3, stride 1, padding 1, no
-    dilation or groups, channels-last input, at least `MIN_CHANNELS` input and output channels, and not
-    inside `direct_convolutions()`."""
-    return (_allowed.get() and weight.dim() == 4 and tuple(weight.shape[2:]) == (KERNEL, KERNEL) and groups == 1
+    dilation or groups, channels-last input, at least `MIN_CHANNELS` input and output channels, on a CPU where
+    it is faster (`FASTER_ON_THIS_CPU`), and not inside `direct_convolutions()`."""
+    return (FASTER_ON_THIS_CPU and _allowed.get() and weight.dim() == 4 and tuple(weight.shape[2:]) == (KERNEL, KERNEL) and groups == 1
             and tuple(stride) == (1, 1) and tuple(padding) == (1, 1) and tuple(dilation) == (1, 1)
             and min(weight.shape[0], weight.shape[1]) >= MIN_CHANNELS
             and x.is_contiguous(memory_format=torch.channels_last))
