@@ -1,8 +1,8 @@
 """The pose network in bfloat16 for inference: its convolutions and linear layers under bf16 autocast (on
 the CPU with AMX / AVX-512-BF16, and on CUDA), every output back in float32.
 
-Measured against float32 with the bundled model on real pairs (docs/searaft.md, Precision): the pose in
-the network encoding changes by well under 1 % of its norm, so the whole network runs in bf16.
+Against float32 with the bundled model on real KITTI pairs the pose in the network encoding stays within
+1 % of its norm (tests/models/flow/test_bf16_accuracy.py), so the whole network runs in bf16.
 """
 
 from __future__ import annotations
