@@ -27,6 +27,7 @@ from cuvo.data.flow_io import flo_valid_mask, read_flo
 from cuvo.data.images import decode_image
 from cuvo.errors import UserError
 from cuvo.models.flow import flow_metrics
+from cuvo.models.flow.accelerate import accelerate
 from cuvo.vo.dis import dis_flow
 from cuvo.vo.frames import image_to_rgb_array
 
@@ -56,7 +57,7 @@ def searaft_flow(flow_net, image0: np.ndarray, image1: np.ndarray, iters: int,
         image0 = cv2.resize(image0, (size[1], size[0]), interpolation=cv2.INTER_AREA)
         image1 = cv2.resize(image1, (size[1], size[0]), interpolation=cv2.INTER_AREA)
     tensors = [torch.from_numpy(np.ascontiguousarray(im.transpose(2, 0, 1)))[None].float() for im in (image0, image1)]
-    flow = flow_net(*tensors, iters=iters, intermediate=False).flow[0].permute(1, 2, 0).numpy()
+    flow = accelerate(flow_net, "fp32")(*tensors, iters=iters, intermediate=False).flow[0].permute(1, 2, 0).numpy()
     if size is not None:
         flow = cv2.resize(flow, (W, H), interpolation=cv2.INTER_LINEAR)
         flow = flow * np.array([W / size[1], H / size[0]], np.float32)

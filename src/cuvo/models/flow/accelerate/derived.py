@@ -25,6 +25,12 @@ _DERIVED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 id: a `WeakSet` would compare tensors with `==`."""
 
 
+def tracing() -> bool:
+    """True while TorchScript tracing, torch.export or torch.compile records a model: exported graphs hold
+    standard operators only (ONNX has no oneDNN fused kernels) and no tensors cached between calls."""
+    return torch.jit.is_tracing() or torch.compiler.is_compiling()
+
+
 def _is_derived(tensor: torch.Tensor) -> bool:
     return _DERIVED.get(id(tensor)) is tensor
 
@@ -35,8 +41,6 @@ def derived_tensor(owner: nn.Module, name: str, sources: tuple[torch.Tensor, ...
     until a source changes. Built afresh on every call when a source is an inference tensor that is not
     itself a derived tensor (e.g. a parameter of a model constructed under `torch.inference_mode`): those
     keep no version counter, so a change could not be noticed."""
-    from cuvo.models.flow.fast_path import tracing
-
     # a traced graph must compute the tensor from its sources (and fake tensors have no storage address)
     if tracing() or any(t.is_inference() and not _is_derived(t) for t in sources):
         with torch.no_grad():

@@ -14,7 +14,7 @@ the transforms are small GEMMs and copies. On this machine that makes SEA-RAFT's
 1/8 and 1/4 resolution 1.0-1.8x faster than oneDNN's direct kernel (`benchmarks/bench_winograd.py`), and a
 whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the
 transformed tiles are 2.25x the input and the transforms are memory-bound (`winograd_applies`;
-docs/searaft.md, Speed).
+measured here).
 
 The interpolation points are 0, +-1, +-1/2 and infinity instead of Lavin's 0, +-1, +-2: the transform
 coefficients stay small, which Barabasz et al. 2020 ("Error analysis and improving the accuracy of Winograd
@@ -48,6 +48,11 @@ CHUNK_TILES = 64
 """Tiles per chunk for 128 -> 128 channels (`chunk_tiles`)."""
 MIN_CHANNELS = 128
 """`winograd_applies`: both channel counts at least this (measured: 128 -> 64 and 64 -> 64 are slower)."""
+
+FASTER_ON_THIS_CPU = "AVX512" in torch.backends.cpu.get_cpu_capability()
+"""Whether Winograd is used at all: it was measured faster on an AVX-512 Xeon, and 2x slower per SEA-RAFT
+pair than oneDNN's direct kernel on an AVX2-only AMD EPYC (448x640, 2 threads: 13.7-14.5 s against
+6.4-6.5 s for the engine, under load)."""
 
 _allowed: ContextVar[bool] = ContextVar("cuvo_winograd_allowed", default=True)
 
@@ -105,9 +110,9 @@ def winograd_matrices(points: tuple[Fraction, ...] = POINTS, m: int = OUTPUT_TIL
 
 def winograd_applies(x: torch.Tensor, weight: torch.Tensor, stride, padding, dilation, groups: int) -> bool:
     """Whether `conv3x3_winograd` is the faster way for this convolution: 3x3, stride 1, padding 1, no
-    dilation or groups, channels-last input, at least `MIN_CHANNELS` input and output channels, and not
-    inside `direct_convolutions()`."""
-    return (_allowed.get() and weight.dim() == 4 and tuple(weight.shape[2:]) == (KERNEL, KERNEL) and groups == 1
+    dilation or groups, channels-last input, at least `MIN_CHANNELS` input and output channels, on a CPU where
+    it is faster (`FASTER_ON_THIS_CPU`), and not inside `direct_convolutions()`."""
+    return (FASTER_ON_THIS_CPU and _allowed.get() and weight.dim() == 4 and tuple(weight.shape[2:]) == (KERNEL, KERNEL) and groups == 1
             and tuple(stride) == (1, 1) and tuple(padding) == (1, 1) and tuple(dilation) == (1, 1)
             and min(weight.shape[0], weight.shape[1]) >= MIN_CHANNELS
             and x.is_contiguous(memory_format=torch.channels_last))
@@ -183,7 +188,7 @@ def chunk_tiles(in_channels: int, out_channels: int) -> int:
     tile rows of one image, or to whole images, in chunks of equal size): `CHUNK_TILES` scaled by the GEMM
     work per tile.
 
-    Measured at 448x640 (docs/searaft.md, Speed): 128 -> 128 channels at 1/4 resolution is fastest in
+    Measured at 448x640: 128 -> 128 channels at 1/4 resolution is fastest in
     chunks of two tile rows (80 tiles: the chunk's tiles then stay in the 2.5 MB of L2 cache) and slower
     than the direct kernel in one pass; 256 -> 256 at 1/8 resolution is fastest in large chunks (140-280
     tiles: there the bigger GEMMs win)."""
