@@ -109,11 +109,11 @@ def test_encodings_and_compressed_images(tmp_path, frames, encoding):
 def test_bad_bags_are_one_line_errors(tmp_path, frames):
     path = write_bag(tmp_path / "b.bag", 1, frames[:2], camera_info=False)
     with pytest.raises(UserError, match="no image topic '/other'.*image topics in the bag: /cam/image_raw"):
-        open_sequence(path, topic="/other", camera="1,1,1,1")
+        open_sequence(path, topic="/other", camera=",".join(map(str, K)))
     with pytest.raises(UserError, match="no intrinsics.*no CameraInfo on /cam/camera_info"):
         open_sequence(path)
     zero = write_bag(tmp_path / "z.bag", 1, frames[:2], camera_info=False, stamps=[(0, 0), (0, 0)])
-    seq = open_sequence(zero, camera="1,1,1,1")
+    seq = open_sequence(zero, camera=",".join(map(str, K)))
     assert seq.meta["timestamps"].startswith("bag receive times") and seq.timestamps.tolist() == [1.0, 2.0]
     with pytest.raises(UserError, match="not a ROS bag"):
         open_sequence(tmp_path)

@@ -66,6 +66,14 @@ class FrameSizeError(DataFormatError):
     """A frame whose size is not the size of the sequence's camera (the intrinsics would not hold for it)."""
 
 
+def frame_size(image) -> tuple[int, int]:
+    """(H, W) of a frame: an (H,W) / (H,W,3) array, or a (3,H,W) / (1,H,W) tensor (in-memory frames)."""
+    shape = tuple(image.shape)
+    if hasattr(image, "detach") and len(shape) == 3 and shape[0] in (1, 3):
+        return shape[1], shape[2]
+    return shape[0], shape[1]
+
+
 @dataclass
 class FrameSequence:
     """One recording ready for inference; see the module docstring for the conventions."""
@@ -117,7 +125,7 @@ class FrameSequence:
     def image_size(self) -> tuple[int, int]:
         """(H, W) of the returned images (decodes frame 0 when the calibration does not say)."""
         if self.camera.size is None:
-            h, w = self.image(0).shape[:2]
+            h, w = frame_size(self.image(0))
             self.camera = self.camera.with_size(h, w)
         return self.camera.size
 
@@ -126,7 +134,7 @@ class FrameSequence:
         if not -len(self) <= index < len(self):
             raise IndexError(f"frame {index} out of range for {len(self)} frames")
         image = self.source.read(index)
-        size = tuple(image.shape[:2])
+        size = frame_size(image)
         if self.camera.size is None:
             self.camera = self.camera.with_size(*size)
         elif size != self.camera.size:  # one camera per sequence: a frame of another size is another camera
