@@ -91,7 +91,8 @@ def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None) ->
     out = {}
     for name, model in models.items():
         start = time.perf_counter()
-        runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device)
+        # fp32 on every machine: the tables must not change with the CPU's bf16 units ("auto")
+        runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device, precision="fp32")
         result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
         out[name] = (result.trajectory, time.perf_counter() - start)
     start = time.perf_counter()

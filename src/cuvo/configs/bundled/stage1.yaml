@@ -3,7 +3,7 @@
 # the pose input is the flow itself (downscale 1). KITTI-like forward/yaw motion (the demo's `driving` style),
 # horizontal-mirror analogy augmentation with the analogous loss (the cheapest analogy: 2.3x the cost of no
 # augmentation on this CPU, against 5.3x for the full reversal + mirror + rotation set).
-# Trained by `cuvo train --config configs/bundled/stage1.yaml` (see src/cuvo/weights/bundled/MODEL_CARD.md).
+# Trained by `cuvo train --config configs/bundled/stage1.yaml` (see the model card, src/cuvo/weights/bundled/cuvo_synthetic/README.md).
 description: "bundled model stage 1: half-width baseline pose net on synthetic flow at 112x160"
 schema_version: 1
 name: bundled_stage1
