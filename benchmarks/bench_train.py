@@ -42,15 +42,6 @@ def _peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # Linux: KiB
 
 
-def _cpu_bf16_flags() -> list[str]:
-    """The CPU's native bf16 matrix features named in /proc/cpuinfo (empty when none, or not Linux)."""
-    try:
-        flags = next((line.split(":", 1)[1].split() for line in open("/proc/cpuinfo") if line.startswith("flags")), [])
-    except OSError:
-        return []
-    return sorted(f for f in set(flags) if f in ("amx_bf16", "amx_tile", "avx512_bf16"))
-
-
 def _run(stage: int, overrides: list[str], steps: int, device: str) -> dict:
     import torch
 
@@ -137,10 +128,11 @@ def main(argv=None) -> int:
                 results.append({**r, "amp": amp})
     import torch
 
+    from cuvo.models.flow.accelerate.precision import CPU_BF16_FLAGS, cpu_flags
     from cuvo.report.peak import measure_matmul_peak_gflops
 
     machine = {"platform": platform.platform(), "cpu_count": os.cpu_count(), "torch": torch.__version__,
-               "threads": args.threads or torch.get_num_threads(), "cpu_bf16_units": _cpu_bf16_flags(),
+               "threads": args.threads or torch.get_num_threads(), "cpu_bf16_units": sorted(cpu_flags() & set(CPU_BF16_FLAGS)),
                "gpu": torch.cuda.get_device_name() if args.device.startswith("cuda") else None}
     peaks = {}
     if len(amps) > 1 and not args.device.startswith("cuda"):
