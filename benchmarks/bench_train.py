@@ -132,7 +132,8 @@ def main(argv=None) -> int:
     from cuvo.report.peak import measure_matmul_peak_gflops
 
     machine = {"platform": platform.platform(), "cpu_count": os.cpu_count(), "torch": torch.__version__,
-               "threads": args.threads or torch.get_num_threads(), "cpu_bf16_units": sorted(cpu_flags() & set(CPU_BF16_FLAGS)),
+               "threads": args.threads or torch.get_num_threads(),
+               "cpu_bf16_units": sorted(cpu_flags() & set(CPU_BF16_FLAGS)),
                "gpu": torch.cuda.get_device_name() if args.device.startswith("cuda") else None}
     peaks = {}
     if len(amps) > 1 and not args.device.startswith("cuda"):
