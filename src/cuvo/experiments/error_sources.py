@@ -16,8 +16,8 @@ skipped, a constant U; `PoseNetConfig.missing_context` / `missing_uncertainty`).
 runner's default scale policy) is scored
 like `cuvo.experiments.baselines` (ATE after rescaling every step to the ground-truth step length, TartanVO's
 protocol, and under Sim(3)); on rendered clips the flow's mean end-point error against the exact flow is given
-too (over the pixels whose exact flow is defined). The gap between the exact row and the model row is the flow network's share of the error, the exact row
-itself the pose network's.
+too (over the pixels whose exact flow is defined). The gap between the exact row and the model row is the flow
+network's share of the error, the exact row itself the pose network's.
 """
 
 from __future__ import annotations
