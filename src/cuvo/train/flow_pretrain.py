@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from cuvo.augment.photometric import CameraEffects
 from cuvo.data.synthetic import SynthConfig, decode_mask, render_sequence
 from cuvo.models.flow.finetune import make_optimizer, train_step
 from cuvo.models.flow.metrics import endpoint_error
@@ -47,6 +48,9 @@ class FlowPretrainConfig:
     """Moving boxes per sequence."""
     time_budget_s: float | None = None
     """Stop early after this many seconds (the schedule still assumes `steps`)."""
+    camera_effects: CameraEffects | None = None
+    """Real-camera photometric effects drawn per training pair (`cuvo.augment.photometric`); None = clean
+    renders. Held-out pairs are always clean."""
 
 
 def render_pairs(config: FlowPretrainConfig, first_seed: int, count: int):
@@ -88,12 +92,16 @@ def pretrain_flow(model, config: FlowPretrainConfig, log=print) -> dict:
     epe_before = evaluate_epe(model, *val)
     optimizer, scheduler = make_optimizer(model, lr=config.lr, num_steps=config.steps)
     generator = torch.Generator().manual_seed(config.seed)
+    effects_generator = torch.Generator().manual_seed(config.seed + 1)
     start = time.time()
     done = 0
     for step in range(config.steps):
         idx = torch.randint(len(train[0]), (config.batch_size,), generator=generator)
         images, flow, valid = train[0][idx], train[1][idx], train[2][idx]
-        stats = train_step(model, optimizer, images[:, 0], images[:, 1], flow, valid, iters=config.iters,
+        image1, image2 = images[:, 0], images[:, 1]
+        if config.camera_effects is not None:
+            image1, image2 = config.camera_effects.apply(image1, image2, effects_generator)
+        stats = train_step(model, optimizer, image1, image2, flow, valid, iters=config.iters,
                            scheduler=scheduler)
         done = step + 1
         if step % 25 == 0:
@@ -125,11 +133,14 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--lr", type=float, default=FlowPretrainConfig.lr, help="peak learning rate")
     parser.add_argument("--init", default=None, help="start from these SEA-RAFT-S weights (a previous run's output)")
+    parser.add_argument("--camera-effects", action="store_true",
+                        help="real-camera photometric effects on the training pairs (grayscale, noise, blur, "
+                             "exposure, vignetting; cuvo.augment.photometric)")
     args = parser.parse_args(argv)
     height, width = (int(v) for v in args.size.lower().split("x"))
     config = FlowPretrainConfig(size=(height, width), steps=args.steps, batch_size=args.batch_size,
                                 train_sequences=args.train_sequences, seed=args.seed, time_budget_s=args.budget_s,
-                                lr=args.lr)
+                                lr=args.lr, camera_effects=CameraEffects() if args.camera_effects else None)
     torch.manual_seed(args.seed)
     if args.init:
         from cuvo.weights import load_searaft
