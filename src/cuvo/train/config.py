@@ -72,6 +72,10 @@ class DataSplitConfig:
     """synthetic_sequences: frames per generated sequence."""
     frame_gap: int = 1
     """Pairs (i, i + gap) of consecutive frames."""
+    camera_effects: bool = False
+    """Image sources (stage 2): real-camera photometric effects on each pair (grayscale, vignetting, exposure
+    and gamma drift, blur, sensor noise; `cuvo.augment.photometric`), drawn from the sample's seeded
+    generator. Pixels do not move, so poses and flow stay exact."""
     options: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the dataset adapter / generator (plain values)."""
 

@@ -139,8 +139,44 @@ def _root(split: DataSplitConfig, what: str) -> str:
     return root
 
 
+class CameraEffectsTransform:
+    """`(sample, generator) -> sample` with `CameraEffects` applied to its two images (dtype kept)."""
+
+    def __init__(self, effects=None):
+        from cuvo.augment.photometric import CameraEffects
+
+        self.effects = effects or CameraEffects()
+
+    def __call__(self, sample, generator: torch.Generator):
+        image0, image1 = self.effects.apply(sample.image0, sample.image1, generator)
+        dtype = sample.image0.dtype  # the effects round to whole grey levels, so uint8 stays exact
+        return sample.replace(image0=image0.to(dtype), image1=image1.to(dtype))
+
+
+class _Composed:
+    def __init__(self, *transforms):
+        self.transforms = transforms
+
+    def __call__(self, sample, generator: torch.Generator):
+        for transform in self.transforms:
+            sample = transform(sample, generator)
+        return sample
+
+
 def build_pairs(split: DataSplitConfig, stage: int, what: str = "data.train") -> Dataset:
     """The Dataset of unbatched `PairSample`s for one split."""
+    dataset = _build_pairs(split, stage, what)
+    if not split.camera_effects:
+        return dataset
+    if stage != 2:
+        raise ConfigError(f"{what}.camera_effects: photometric effects need images (stage 2)")
+    effects = CameraEffectsTransform()
+    if isinstance(dataset, RandomTransformed):
+        return RandomTransformed(dataset.base, _Composed(dataset.transform, effects))
+    return RandomTransformed(dataset, effects)
+
+
+def _build_pairs(split: DataSplitConfig, stage: int, what: str) -> Dataset:
     options = dict(split.options)
     if split.source == "synthetic_flow":
         if stage != 1:
