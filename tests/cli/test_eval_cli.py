@@ -73,7 +73,8 @@ def test_tartanvo_protocol_and_gt_scale(tmp_path, capsys):
     assert record["kitti"]["variant"] == "tartanvo" and record["rpe"]["delta"] == "sampled"
     code, out, _ = run_cli(capsys, "--est", folder / "tartanair_example_pose_est.txt", "--gt",
                            folder / "tartanair_example_pose_gt.txt", "--protocol", "tartanvo",
-                           "--gt-scale", "per-frame", "--rpe-delta", "1", "--kitti", "devkit", "--json", out_json)
+                           "--gt-scale", "per-frame", "--rpe-delta", "1", "--kitti", "devkit", "--json", out_json,
+                           "--overwrite")
     assert code == 0
     record = json.loads(out_json.read_text())
     assert record["gt_scale"] == "per-frame" and record["rpe"]["delta"] == 1
@@ -429,3 +430,19 @@ def test_backwards_timestamp_message_has_plain_numbers(tmp_path, capsys):
     code, out, err = run_cli(capsys, "--est", gt, "--gt", gt)
     assert code == 1 and err.count("\n") == 1 and "np.float64" not in err
     assert f"{gt}:3: timestamps must never decrease: 1311868229.5 follows 1311868229.576 (line 2)" in err
+
+
+def test_existing_output_files_are_kept_unless_overwrite(tmp_path, capsys):
+    curve = "".join(f"{i * 0.1:.1f} {i * 0.1} {(i * 0.1) ** 2} 0 0 0 0 1\n" for i in range(20))
+    est = _write(tmp_path, "est.txt", curve)
+    gt = _write(tmp_path, "gt.txt", curve)
+    for flag, name in (("--json", "result.json"), ("--plot", "plot.png")):
+        target = _write(tmp_path, name, "the user's own file\n")
+        code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--format", "tum", flag, target)
+        assert code == 1 and out == "" and err.count("\n") == 1
+        assert "file exists" in err and str(target) in err and "--overwrite" in err
+        assert target.read_text() == "the user's own file\n"
+    target = tmp_path / "result.json"
+    code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--format", "tum", "--json", target, "--overwrite")
+    assert code == 0, err
+    assert json.loads(target.read_text())["ate"]["rmse"] < 1e-12  # estimate = ground truth

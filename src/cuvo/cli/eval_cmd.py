@@ -74,7 +74,10 @@ def register(subparsers) -> None:
     p.add_argument("--plot", metavar="OUT.png", default=None,
                    help="write a plot (top view + error over time; .png, .pdf or .svg)")
     p.add_argument("--save-results", metavar="OUT.zip", default=None,
-                   help="write the ATE as an evo result zip (evo_res reads it); an existing file is kept")
+                   help="write the ATE as an evo result zip (evo_res reads it)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing --json / --plot / --save-results files (by default they are kept and "
+                        "the command stops)")
     p.set_defaults(func=run)
 
 
@@ -88,14 +91,14 @@ def check_outputs(args) -> None:
             raise UserError(f"{flag} {out}: is a folder; give a file name")
         if not out.parent.is_dir():
             raise UserError(f"{flag} {out}: folder {out.parent} does not exist")
+        if out.exists() and not getattr(args, "overwrite", False):
+            raise UserError(f"{flag} {out}: file exists; pass --overwrite to replace it, or choose another name")
     if args.plot is not None and Path(args.plot).suffix.lower() not in PLOT_SUFFIXES:
         raise UserError(f"--plot {args.plot}: the file type must be one of {', '.join(PLOT_SUFFIXES)}")
     if args.save_results is not None:
         out = Path(args.save_results)
         if out.suffix.lower() != ".zip":
             raise UserError(f"--save-results {out}: must be a .zip file (evo's result format)")
-        if out.exists():
-            raise UserError(f"--save-results {out}: file exists; remove it or choose another name")
 
 
 def _options(args) -> dict:
