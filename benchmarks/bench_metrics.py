@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from cuvo.geometry import so3_exp
+from cuvo.report.timing import time_calls
 from cuvo.trajectory import Trajectory, align_sim3, ate, kitti_metrics, rpe
 from cuvo.trajectory.io import read_tum, write_tum
 from cuvo.trajectory.protocols import evaluate_matched, evaluate_pair
@@ -39,13 +39,7 @@ def make_pair(n: int, seed: int = 0) -> tuple[Trajectory, Trajectory]:
 
 
 def best_of(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return min(time_calls(fn, warmup=1, repeats=repeat))
 
 
 def main() -> int:

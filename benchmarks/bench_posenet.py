@@ -23,19 +23,15 @@ import resource
 import statistics
 import subprocess
 import sys
-import time
 
 import torch
+
+from cuvo.report.timing import time_calls
 
 
 def _rss_bytes() -> int:
     with open("/proc/self/statm") as handle:
         return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-
-
-def _sync(device: str) -> None:
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
 
 
 def pose_inputs(batch: int, device: str, seed: int = 0):
@@ -52,15 +48,8 @@ def latency(variant: str, device: str, runs: int, warmup: int = 5) -> dict:
 
     net = PoseNet(PoseNetConfig.for_variant(variant)).to(device).eval()
     args = pose_inputs(1, device)
-    times = []
     with torch.inference_mode():
-        for i in range(warmup + runs):
-            _sync(device)
-            start = time.perf_counter()
-            net(*args)
-            _sync(device)
-            if i >= warmup:
-                times.append(time.perf_counter() - start)
+        times = time_calls(lambda: net(*args), device, warmup, runs)
     return {"variant": variant, "median_ms": 1e3 * statistics.median(times), "min_ms": 1e3 * min(times),
             "runs": runs}
 
@@ -99,14 +88,7 @@ def _worker(kind: str, device: str, steps: int, batch: int) -> dict:
     rss_before = _rss_bytes()
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()
-    times = []
-    for i in range(steps + 1):  # the first step (allocations, optimizer state) is not timed
-        _sync(device)
-        start = time.perf_counter()
-        step()
-        _sync(device)
-        if i > 0:
-            times.append(time.perf_counter() - start)
+    times = time_calls(step, device, warmup=1, repeats=steps)  # the first step (allocations, optimizer state) untimed
     if device.startswith("cuda"):
         peak = torch.cuda.max_memory_allocated()
     else:

@@ -33,11 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
-
-def _sync(device):
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+from cuvo.report.timing import time_once
 
 
 def main(argv=None) -> int:
@@ -112,22 +108,12 @@ def main(argv=None) -> int:
             a, k = prepared[i]
             b, _ = prepared[i + 1]
             a, b, k = a[None].to(device), b[None].to(device), k[None].float().to(device)
-            _sync(device)
-            start = time.perf_counter()
-            model(a, b, k, precision=precision)
-            _sync(device)
-            times.append(time.perf_counter() - start)
+            times.append(time_once(lambda: model(a, b, k, precision=precision), device))
     results["modes"]["pairwise"] = _summary(times[1:] or times, pair_flops)
 
     # streaming
     runner = VORunner(model, K, size=net, device=device, precision=precision)
-    times = []
-    for i, f in enumerate(frames):
-        _sync(device)
-        start = time.perf_counter()
-        runner.step(f, float(i))
-        _sync(device)
-        times.append(time.perf_counter() - start)
+    times = [time_once(lambda: runner.step(f, float(i)), device) for i, f in enumerate(frames)]
     results["modes"]["streaming"] = _summary(times[2:] or times[1:], reuse_flops)
 
     # sequence mode

@@ -12,8 +12,9 @@ a repeat, then the median over repeats):
 - `plain_fp32_pairwise`: the plain reference modules (`SEARAFT`, no engine), one pair per call: the
   stand-in for the official implementation (same FLOPs, about the same speed);
 - `<precision>_pairwise`: the inference engine (`accelerate(model, precision)`), one pair per call;
-- `<precision>_sequence`: the engine in sequence mode (`StreamingFlow`), per new frame in steady state (one
-  feature-encoder pass plus one pair's context encoder and refinement).
+- `<precision>_sequence`: the engine frame by frame (`encode_frame` each new frame, `pair_flow` with the
+  previous frame's encoding), per new frame in steady state (one feature-encoder pass plus one pair's context
+  encoder and refinement).
 
 `--precision` lists the engine precisions (fp32, bf16, auto); bf16 is timed only where the device has
 native bf16 matrix units (`native_bf16`): elsewhere PyTorch's bf16 kernels are emulated and far slower than
@@ -29,16 +30,16 @@ import argparse
 import json
 import platform
 import statistics
-import time
 from pathlib import Path
 
 import torch
 
 from cuvo.allocator import keep_freed_memory
 from cuvo.models.flop_count import flop_counter
-from cuvo.models.flow import SEARAFT, StreamingFlow
+from cuvo.models.flow import SEARAFT, encode_frame, pair_flow
 from cuvo.models.flow.accelerate import accelerate, native_bf16, resolve_precision
 from cuvo.report.peak import measure_matmul_peak_gflops
+from cuvo.report.timing import time_once
 
 
 def parse_args(argv=None):
@@ -56,19 +57,6 @@ def parse_args(argv=None):
     parser.add_argument("--quick", action="store_true", help="smoke test: 128x160, 1 repeat")
     parser.add_argument("--json-dir", type=Path, default=None, help="write one JSON per batch size here")
     return parser.parse_args(argv)
-
-
-def synchronize(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def timed(fn, device) -> float:
-    synchronize(device)
-    start = time.perf_counter()
-    fn()
-    synchronize(device)
-    return time.perf_counter() - start
 
 
 def counted_flops(fn) -> int:
@@ -97,13 +85,12 @@ def bench_batch(args, device, batch: int, precisions: list[str], skipped: dict) 
         return lambda: net(frames[0], frames[1], iters=args.iters, intermediate=False)
 
     def sequence(net):
-        stream = StreamingFlow(net, iters=args.iters, intermediate=False)
-        stream.push(frames[0])
-        state = {"next": 1}
+        state = {"previous": encode_frame(net, frames[0], args.iters), "next": 1}
 
         def push():  # steady state: each push encodes one new frame and estimates one pair
-            stream.push(frames[state["next"]])
-            state["next"] ^= 1
+            frame = encode_frame(net, frames[state["next"]], args.iters)
+            pair_flow(net, state["previous"], frame, args.iters, intermediate=False)
+            state["previous"], state["next"] = frame, state["next"] ^ 1
         return push
 
     runs = {"plain_fp32_pairwise": pairwise(model)}
@@ -120,7 +107,7 @@ def bench_batch(args, device, batch: int, precisions: list[str], skipped: dict) 
                 sizes = (1024, 2048) if name == "fp32" or native_bf16(device) else (256,)
                 peaks[name].append(measure_matmul_peak_gflops(dtype, sizes=sizes, repeats=2, device=device))
             for name, run in runs.items():
-                times[name].append(timed(run, device))
+                times[name].append(time_once(run, device))
     peak = {name: max(values) for name, values in peaks.items()}
     configurations = {}
     for name, values in times.items():

@@ -14,12 +14,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import time
 from pathlib import Path
 
 import torch
 
 from cuvo.models.flow.accelerate.winograd import conv3x3_winograd, transform_weight, winograd_applies
+from cuvo.report.timing import time_once
 
 # (in, out, height, width, calls per pair) of SEA-RAFT-S's stride-1 3x3 convolutions at 448x640
 APPLIED = [
@@ -63,9 +63,7 @@ def compare(in_channels, out_channels, height, width, repeats, batch=1) -> dict:
     direct(), winograd()  # warm-up
     for _ in range(repeats):
         for run, times in ((direct, direct_times), (winograd, winograd_times)):
-            start = time.perf_counter()
-            run()
-            times.append(time.perf_counter() - start)
+            times.append(time_once(run))
     flops = 2 * batch * height * width * in_channels * 9 * out_channels
     return {
         "shape": [in_channels, out_channels, height, width],

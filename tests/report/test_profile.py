@@ -1,4 +1,4 @@
-"""Table V profile: timing, peak memory, formatting (a small model; the full-size run is the CLI's)."""
+"""Table V profile: peak memory, formatting, the rows (a small model; the full-size run is the CLI's)."""
 
 import json
 
@@ -11,7 +11,6 @@ from cuvo.report.profile import (
     format_table,
     peak_extra_memory,
     profile_model,
-    time_call,
 )
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -30,12 +29,6 @@ def test_peak_extra_memory_sees_a_large_temporary():
     peak = peak_extra_memory(forward, torch.device("cpu"))
     assert peak >= 64 * 200 * 300 * 4  # the output map
     assert peak < 64 * 200 * 300 * 4 * 4
-
-
-def test_time_call_counts_repeats():
-    calls = []
-    times = time_call(lambda: calls.append(1), torch.device("cpu"), warmup=2, repeats=3)
-    assert len(calls) == 5 and len(times) == 3 and all(t >= 0 for t in times)
 
 
 def _report():

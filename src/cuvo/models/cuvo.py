@@ -5,6 +5,9 @@
     out = model(image0, image1, intrinsics)                   # (B,3,448,640) in [0,255], (B,4)
     out.pose (B,6) network encoding; out.T_c0_c1 (B,4,4) OpenCV frame, translation up to scale
 
+    frame0, frame1 = model.encode(image0), model.encode(image1)   # the pair API: per-frame work, once a frame
+    out = model.pair(frame0, frame1, intrinsics)                  # == model(image0, image1, intrinsics), exactly
+
     small = CUVOConfig(variant="full", image_size=(224, 320),
                        pose=PoseNetConfig.for_variant("full", width_multiplier=0.5))   # 1/2 -> 112x160
 
@@ -17,6 +20,13 @@ input `config.image_size` over the 112x160 pose input: 4 in the paper):
 - C: SEA-RAFT's `hidden` (recurrent state after the last update, 128 x H/8 x W/8), or its `context`; the
   context attention derives its stride from C's and the stage's sizes (2 at d = 4, 1 at d = 2 for `layer1`).
 SEA-RAFT runs under `torch.no_grad()` with `requires_grad=False` parameters and stays in eval mode.
+
+The pair API is how everything outside the model runs it (the VO runner, the profiler, the benchmarks):
+`encode(image) -> FrameFeatures` is the per-frame work (the prepared image and SEA-RAFT's feature-encoder
+output), kept and reused by both pairs a frame belongs to; `pair(first, second, intrinsics) -> CUVOOutput`
+is the rest (context encoder, refinement, pose network) on one pair or a batch of pairs
+(`FrameFeatures.cat`, slices). `pair` is `pose_from_flow(flow(first, second), intrinsics)`, its SEA-RAFT and
+pose halves; `forward` is `pair(encode(image0), encode(image1), intrinsics)`.
 """
 
 from __future__ import annotations
@@ -29,6 +39,8 @@ import torch
 from torch import nn
 
 from cuvo.errors import UserError
+from cuvo.models.flow import SEARAFT, FlowOutput, FrameFeatures, encode_frame, mol_uncertainty, pair_flow
+from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig, dataclass_from_dict, to_plain
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import (
@@ -38,7 +50,9 @@ from cuvo.models.pose.inputs import (
     pose_downscale,
     uncertainty_input,
 )
+from cuvo.models.pose.heads import check_pose_input_size
 from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
+from cuvo.models.pose.precision import run_pose_net
 
 CONTEXT_SOURCES = ("hidden", "context")
 UNCERTAINTY_MODES = ("paper", "exact")
@@ -171,8 +185,6 @@ class CUVO(nn.Module):
         super().__init__()
         self.config = config = config or CUVOConfig()
         if flow_net is None:
-            from cuvo.models.flow import SEARAFT
-
             flow_net = SEARAFT(config.flow_variant)
         self.flow_net = flow_net
         self.flow_net.requires_grad_(False)
@@ -203,30 +215,71 @@ class CUVO(nn.Module):
                 flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32") -> CUVOOutput:
         """image0, image1 (B,3,H,W) RGB in [0,255] at the network size `config.image_size` (paper: 448x640; H, W
         multiples of d = `config.downscale`, of 8d for the +U variants, and a 1/d size the FC heads take);
-        intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`.
+        intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`:
+        `pair(encode(image0), encode(image1), intrinsics)`.
 
         `all_flows=True` also upsamples SEA-RAFT's intermediate iterations into `flows`/`infos` (for
         inspection); by default only the final flow is, the only one the pose network reads. The frozen SEA-RAFT
         runs through the inference engine (`cuvo.models.flow.accelerate`); `precision` "bf16" runs both
         networks' matrix work in bfloat16 where it keeps the accuracy ("fp32" or "bf16"; see
         `cuvo.models.flow.accelerate.resolve_precision` for "auto")."""
-        from cuvo.models.flow.accelerate import accelerate
-
         for name, image in (("image0", image0), ("image1", image1)):
-            if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
-                shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-                raise UserError(f"CUVO: {name} must be (B,3,H,W) RGB in [0,255], got {shape}")
+            _check_image(name, image)
         if image0.shape != image1.shape:
             raise UserError(f"CUVO: image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} differ in shape")
         B, _, H, W = image0.shape
-        if not isinstance(intrinsics, torch.Tensor) or tuple(intrinsics.shape) != (B, 4):
-            shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
-            raise UserError(f"CUVO: intrinsics must be ({B},4) fx, fy, cx, cy, got {shape}")
+        _check_intrinsics(intrinsics, B)
         self.check_image_size(H, W)
-        iters = self.config.flow_iters if flow_iters is None else flow_iters
+        frame0 = self.encode(image0, flow_iters, precision)
+        frame1 = self.encode(image1, flow_iters, precision)
+        return self.pair(frame0, frame1, intrinsics, flow_iters, all_flows, precision)
+
+    def encode(self, image: torch.Tensor, flow_iters: int | None = None, precision: str = "fp32",
+               emulate_bf16: bool = False, channels_last: bool = False) -> FrameFeatures:
+        """The per-frame half of a pair: image (B,3,H,W) RGB in [0,255] at the network size -> `FrameFeatures`
+        (the prepared image (B,3,H',W') and SEA-RAFT's feature-encoder output (B,256,H'/8,W'/8), H', W' = H, W
+        padded to multiples of 8), to be passed to `pair` as the first or second frame of any pair.
+
+        `flow_iters` (default `config.flow_iters`): the iterations the frame will be used with; at 0 the feature
+        encoder is skipped. `precision` as in `forward`; `emulate_bf16`: bf16 numbers on float32 tensors (for
+        hardware without bf16 kernels); `channels_last`: the prepared image in NHWC memory format (for a model
+        converted with `.to(memory_format=torch.channels_last)`). Use the same `flow_iters`, `precision` and
+        `emulate_bf16` for `pair`."""
+        _check_image("image", image)
+        self.check_image_size(*image.shape[-2:])
         with torch.no_grad():
-            flow_out = accelerate(self.flow_net, precision)(image0, image1, iters=iters, intermediate=all_flows)
+            return encode_frame(self._flow_engine(precision, emulate_bf16), image, self._flow_iters(flow_iters),
+                                channels_last=channels_last)
+
+    def pair(self, first: FrameFeatures, second: FrameFeatures, intrinsics: torch.Tensor,
+             flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32",
+             emulate_bf16: bool = False) -> CUVOOutput:
+        """The per-pair half: B pairs (`first[b]`, `second[b]`), each frame from `encode` (a batch of pairs by
+        `FrameFeatures.cat` and slices), intrinsics (B,4) `fx, fy, cx, cy` of the (H, W) images -> `CUVOOutput`.
+
+        `pose_from_flow(flow(first, second), intrinsics)`; the options are `forward`'s (and `encode`'s
+        `emulate_bf16`)."""
+        for name, frame in (("first", first), ("second", second)):
+            if not isinstance(frame, FrameFeatures):
+                raise TypeError(f"CUVO.pair: {name} must be FrameFeatures (see CUVO.encode), got {type(frame).__name__}")
+        _check_intrinsics(intrinsics, first.batch)
+        self.check_image_size(*first.size)
+        flow_out = self.flow(first, second, flow_iters, all_flows, precision, emulate_bf16)
         return self.pose_from_flow(flow_out, intrinsics, precision)
+
+    def flow(self, first: FrameFeatures, second: FrameFeatures, flow_iters: int | None = None,
+             all_flows: bool = False, precision: str = "fp32", emulate_bf16: bool = False) -> FlowOutput:
+        """The SEA-RAFT half of `pair`: the flow of B pairs from `encode` -> `FlowOutput` (flow (B,2,H,W))."""
+        with torch.no_grad():
+            return pair_flow(self._flow_engine(precision, emulate_bf16), first, second, self._flow_iters(flow_iters),
+                             intermediate=all_flows)
+
+    def _flow_engine(self, precision: str, emulate_bf16: bool):
+        """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off)."""
+        return accelerate(self.flow_net, precision, emulate=emulate_bf16)
+
+    def _flow_iters(self, flow_iters: int | None) -> int:
+        return self.config.flow_iters if flow_iters is None else flow_iters
 
     def check_image_size(self, H: int, W: int) -> None:
         """Raise `UserError` unless (H, W) images fit this model: multiples of d = `config.downscale`, a 1/d
@@ -243,15 +296,10 @@ class CUVO(nn.Module):
             raise UserError(f"CUVO: the {H // d}x{W // d} pose input of {H}x{W} images does not split "
                             f"into {k}x{k} selection patches (H, W must be multiples of {d * k})")
 
-    def pose_from_flow(self, flow_out, intrinsics: torch.Tensor, precision: str = "fp32") -> CUVOOutput:
-        """The pose half of `forward` on SEA-RAFT outputs computed elsewhere (the runner's sequence mode reuses
-        each frame's features): `flow_out` a `SEARAFTOutput` with flow (B,2,H,W); intrinsics (B,4) of the
-        (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context. `precision`
+    def pose_from_flow(self, flow_out: FlowOutput, intrinsics: torch.Tensor, precision: str = "fp32") -> CUVOOutput:
+        """The pose half of `pair` on SEA-RAFT outputs (`flow`'s, or computed elsewhere): `flow_out` a
+        `FlowOutput` with flow (B,2,H,W); intrinsics (B,4) of the (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context. `precision`
         "bf16" runs the pose network's matrix work in bfloat16 (`cuvo.models.pose.precision`; outputs float32)."""
-        from cuvo.models.pose.precision import run_pose_net
-
-        from cuvo.models.flow import mol_uncertainty
-
         d = self.config.downscale
         H, W = flow_out.flow.shape[-2:]
         with torch.no_grad():
@@ -284,3 +332,17 @@ class CUVO(nn.Module):
             intrinsics_layer=k_in,
             pose_output=pose_out,
         )
+
+
+def _check_image(name: str, image) -> None:
+    """`UserError` unless `image` is a (B,3,H,W) tensor."""
+    if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
+        shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
+        raise UserError(f"CUVO: {name} must be (B,3,H,W) RGB in [0,255], got {shape}")
+
+
+def _check_intrinsics(intrinsics, batch: int) -> None:
+    """`UserError` unless `intrinsics` is a (B,4) tensor."""
+    if not isinstance(intrinsics, torch.Tensor) or tuple(intrinsics.shape) != (batch, 4):
+        shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
+        raise UserError(f"CUVO: intrinsics must be ({batch},4) fx, fy, cx, cy, got {shape}")

@@ -13,6 +13,8 @@ import time
 
 import torch
 
+from cuvo.report.timing import synchronize
+
 
 def measure_matmul_peak_gflops(
     dtype: torch.dtype = torch.float32,
@@ -43,13 +45,13 @@ def measure_matmul_peak_gflops(
             b = torch.randn(n, n, device=device).to(dtype)
             out = torch.empty(n, n, device=device, dtype=dtype)
             torch.matmul(a, b, out=out)  # warm-up
-            _sync(device)
+            synchronize(device)
             for _ in range(repeats):
                 calls, start = 0, clock()
                 while True:
                     torch.matmul(a, b, out=out)
                     calls += 1
-                    _sync(device)
+                    synchronize(device)
                     elapsed = clock() - start
                     if elapsed >= min_seconds:
                         break
@@ -57,11 +59,6 @@ def measure_matmul_peak_gflops(
         return best
     finally:
         torch.set_num_threads(previous_threads)
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 if __name__ == "__main__":  # python -m cuvo.report.peak

@@ -7,10 +7,12 @@ latency and FPS of the flow network, the pose network and the whole model, at th
 
 What is measured (batch 1 unless asked otherwise, one image pair of `size`, default 448x640):
 
-- Flow: `SEARAFT(image0, image1, iters)`, a full pair (both feature encodings, context encoder, refinement).
-  "Flow (sequence)" is the per-frame cost in sequence mode, where one of the two feature encodings is reused.
-- Pose: everything after SEA-RAFT: U from the MoL head, the 1/4 inputs and the pose network (context
-  attention, decoder, uncertainty selection, heads), on real SEA-RAFT outputs.
+The model is run through its pair API (`CUVO.encode`, `CUVO.flow`, `CUVO.pose_from_flow`, `forward`):
+- Flow: SEA-RAFT on a full pair (`encode` both frames, then `flow`: both feature encodings, context encoder,
+  refinement). "Flow (sequence)" is the per-frame cost in sequence mode: `encode` the new frame, then `flow`
+  with the previous frame's encoding reused.
+- Pose: everything after SEA-RAFT (`pose_from_flow`): U from the MoL head, the 1/4 inputs and the pose
+  network (context attention, decoder, uncertainty selection, heads), on real SEA-RAFT outputs.
 - Total: `CUVO.forward` on the pair.
 - Params: parameter count. FLOPs: `torch.utils.flop_counter` (convolutions and matrix products, 2 FLOPs per
   multiply-add; see `cuvo.models.summary`); the paper's "FLOPs" are multiply-adds (GMAC column).
@@ -27,13 +29,13 @@ import os
 import platform
 import statistics
 import tempfile
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import torch
 
 from cuvo.errors import UserError
+from cuvo.report.timing import synchronize, time_calls
 
 PAPER_TABLE_V = {
     "Flow": {"params_m": 8.80, "memory_gb": 0.46, "gflops": 144.42},
@@ -125,34 +127,14 @@ class ProfileReport:
 # -- measuring ---------------------------------------------------------------------------------------
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def time_call(fn, device: torch.device, warmup: int, repeats: int) -> list[float]:
-    """Wall times (ms) of `repeats` calls of `fn` after `warmup` calls."""
-    for _ in range(warmup):
-        fn()
-    _sync(device)
-    times = []
-    for _ in range(max(1, repeats)):
-        _sync(device)
-        start = time.perf_counter()
-        fn()
-        _sync(device)
-        times.append((time.perf_counter() - start) * 1000.0)
-    return times
-
-
 def peak_extra_memory(fn, device: torch.device) -> int:
     """The largest amount of memory allocated during `fn()` beyond what was allocated before (bytes)."""
     if device.type == "cuda":
-        _sync(device)
+        synchronize(device)
         before = torch.cuda.memory_allocated(device)
         torch.cuda.reset_peak_memory_stats(device)
         fn()
-        _sync(device)
+        synchronize(device)
         return int(torch.cuda.max_memory_allocated(device) - before)
     from torch.profiler import ProfilerActivity, profile
 
@@ -205,7 +187,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     the inference engine (`accelerate`), as the runner runs it. `progress`, when given, receives one line as
     each phase starts (a CPU profile takes tens of seconds).
     """
-    from cuvo.models.flow.accelerate import accelerate, resolve_precision
+    from cuvo.models.flow.accelerate import resolve_precision
 
     say = progress or (lambda message: None)
     from cuvo.models.summary import model_summary
@@ -222,7 +204,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
     H, W = size
     model = model.to(device).eval()
-    flow_net, pose_net = accelerate(model.flow_net, precision), model.pose_net
+    pose_net = model.pose_net
 
     summary = model_summary(model.config.variant, flow_variant=model.config.flow_variant, image_size=(H, W),
                             flow_iters=iters, pose_config=pose_net.config)
@@ -234,22 +216,24 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     image1 = (torch.rand(batch, 3, H, W, generator=generator) * 255).to(device)
     intrinsics = torch.tensor([[0.8 * W, 0.8 * W, (W - 1) / 2, (H - 1) / 2]] * batch, dtype=torch.float64, device=device)
 
-    # SEA-RAFT as CUVO runs it: only the last iteration upsampled (`intermediate=False`)
+    # SEA-RAFT as CUVO runs it: only the last iteration upsampled (`all_flows=False`)
+    def encode(image):
+        return model.encode(image, iters, precision)
+
+    def flow(first, second):
+        return model.flow(first, second, iters, all_flows=False, precision=precision)
+
     with torch.inference_mode():
-        flow_out = flow_net(image0, image1, iters=iters, intermediate=False)
-        padder = flow_net.padder_for((H, W))
-        prepared0 = flow_net.prepare_image(image0, padder)
-        feats0 = flow_net.encode_features(prepared0) if iters > 0 else None
+        frame0 = encode(image0)
+        flow_out = flow(frame0, encode(image1))
 
     def run_flow():
         with torch.inference_mode():
-            flow_net(image0, image1, iters=iters, intermediate=False)
+            flow(encode(image0), encode(image1))
 
-    def run_flow_sequence():  # one new frame: prepare + encode it, then the pair with the cached features
+    def run_flow_sequence():  # one new frame: encode it, then the pair with the previous frame's encoding
         with torch.inference_mode():
-            p1 = flow_net.prepare_image(image1, padder)
-            f1 = flow_net.encode_features(p1) if iters > 0 else None
-            flow_net.estimate(prepared0, p1, feats0, f1, padder, iters, intermediate=False)
+            flow(frame0, encode(image1))
 
     def run_pose():
         with torch.inference_mode():
@@ -273,7 +257,7 @@ def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, in
     for k, (name, fn, params, flops, weight_bytes) in enumerate(specs, 1):
         say(f"[{k}/{len(specs)}] {name}: {warmup} warm-up + {repeats} timed runs"
             + (", then peak memory" if measure_memory else ""))
-        times = time_call(fn, device, warmup, repeats)
+        times = [1000.0 * t for t in time_calls(fn, device, warmup, repeats)]
         memory = weight_bytes + peak_extra_memory(fn, device) if measure_memory else None
         rows.append(ComponentProfile(name, params, flops, statistics.median(times) / batch,
                                      [t / batch for t in times], memory))

@@ -16,11 +16,12 @@ resizes the crop to the network size (the model's `config.image_size` by
 default), moves the intrinsics the same way, runs SEA-RAFT and the pose network and integrates
 `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
-Sequence mode (`run`) computes each frame's SEA-RAFT feature-encoder output once and reuses it as the
-second image of one pair and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go
-through the context encoder, the refinement and the pose network as one batch. The context encoder sees both
-images of a pair and cannot be shared. Streaming (`step`) reuses the previous frame's features the same way.
-Results are equal to calling the model pair by pair (up to float rounding of batched convolutions).
+The runner reaches the model only through its pair API (`CUVO.encode`, `CUVO.pair`). Sequence mode (`run`)
+encodes each frame once (its SEA-RAFT feature-encoder output) and reuses it as the second image of one pair
+and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go through the context encoder,
+the refinement and the pose network as one batch. The context encoder sees both images of a pair and cannot
+be shared. Streaming (`step`) reuses the previous frame's encoding the same way. Results are equal to calling
+the model pair by pair (up to float rounding of batched convolutions).
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.errors import UserError
-from cuvo.models.flow.accelerate import accelerate, resolve_precision
+from cuvo.models.flow import FrameFeatures
+from cuvo.models.flow.accelerate import resolve_precision
+from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
 from cuvo.vo.scale import ScalePolicy, parse_scale
 
@@ -156,17 +159,16 @@ class VORunner:
         self.batch_size = int(batch_size)
         self.flow_iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
         self.precision = resolve_precision(precision, self.device)
-        self.flow = accelerate(self.model.flow_net, self.precision, emulate=emulate_bf16)
-        self.patch_size = model.pose_net.config.patch_size
+        self.emulate_bf16 = bool(emulate_bf16)
+        self.patch_size = model.config.pose.patch_size
         self._check_size()
-        self.padder = self.flow.padder_for(self.size)
         self.reset()
 
     # -- state -----------------------------------------------------------------------------------------
 
     def reset(self) -> None:
         """Start a new trajectory (the next frame is frame 0, at the identity)."""
-        self._previous = None  # (prepared (1,3,H',W'), features (1,C,h,w) | None, intrinsics (4,))
+        self._previous = None  # (FrameFeatures of 1 frame, intrinsics (4,))
         self._pose = np.eye(4)
         self._index = 0
         self.model_seconds = 0.0
@@ -189,29 +191,19 @@ class VORunner:
         tensor, k = prepare_frame(image, intrinsics, self.size, self.view)
         return tensor, k
 
-    def _to_device(self, images: torch.Tensor) -> torch.Tensor:
-        images = images.to(self.device, non_blocking=True)
-        prepared = self.flow.prepare_image(images, self.padder)
-        if self.channels_last:
-            prepared = prepared.contiguous(memory_format=torch.channels_last)
-        return prepared
+    def _encode(self, images: torch.Tensor) -> FrameFeatures:
+        """(B,3,H,W) prepared frames (host) -> their `FrameFeatures` on the device."""
+        return self.model.encode(images.to(self.device, non_blocking=True), self.flow_iters, self.precision,
+                                 emulate_bf16=self.emulate_bf16, channels_last=self.channels_last)
 
-    def _encode(self, prepared: torch.Tensor) -> torch.Tensor | None:
-        if self.flow_iters == 0:
-            return None
-        return self.flow.encode_features(prepared)
-
-    def _pairs(self, first, second, feat_first, feat_second, intrinsics: torch.Tensor):
+    def _pairs(self, first: FrameFeatures, second: FrameFeatures, intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
-        # only the last iteration is upsampled: the pose network reads the final flow, info and hidden state
-        flow_out = self.flow.estimate(first, second, feat_first, feat_second, self.padder, self.flow_iters,
-                                      intermediate=False)
-        return self.model.pose_from_flow(flow_out, intrinsics.to(self.device), self.precision)
+        # only the last iteration is upsampled (all_flows=False): the pose network reads the final flow
+        return self.model.pair(first, second, intrinsics.to(self.device), self.flow_iters, all_flows=False,
+                               precision=self.precision, emulate_bf16=self.emulate_bf16)
 
     def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
         """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
-        from cuvo.models.pose.encoding import encoding_to_motion
-
         # the motion from the pose encoding in float64 on the host, whatever precision the networks ran in
         motions = encoding_to_motion(output.pose.detach().double().cpu()).numpy()
         u_pose = pose_uncertainty(output, self.patch_size)
@@ -239,17 +231,16 @@ class VORunner:
         """
         timestamp = float(self._index if timestamp is None else timestamp)
         tensor, k = self._prepare(image, intrinsics)
-        prepared = self._to_device(tensor[None])
-        features = self._encode(prepared)
+        frame = self._encode(tensor[None])
         if self._previous is None:
-            self._previous = (prepared, features, k)
+            self._previous = (frame, k)
             self._index = 1
             self._pose = np.eye(4)
             self.last, self.last_output = None, None
             return self._pose.copy()
-        prev_prepared, prev_features, prev_k = self._previous
-        output = self._pairs(prev_prepared, prepared, prev_features, features, prev_k[None])
-        self._previous = (prepared, features, k)
+        prev_frame, prev_k = self._previous
+        output = self._pairs(prev_frame, frame, prev_k[None])
+        self._previous = (frame, k)
         self.last = self._integrate(output, [timestamp])[0][0]
         self.last_output = output
         return self._pose.copy()
@@ -284,8 +275,7 @@ class VORunner:
                 if self._previous is None and not pending:
                     start = time.perf_counter()
                     with torch.inference_mode():
-                        prepared = self._to_device(tensor[None])
-                        self._previous = (prepared, self._encode(prepared), k)
+                        self._previous = (self._encode(tensor[None]), k)
                     self.model_seconds += time.perf_counter() - start
                     self._index = 1
                     yield timestamp, self._pose.copy(), None
@@ -300,15 +290,13 @@ class VORunner:
         start = time.perf_counter()
         timestamps = [p[0] for p in pending]
         images = torch.stack([p[1] for p in pending])
-        prev_prepared, prev_features, prev_k = self._previous
+        prev_frame, prev_k = self._previous
         with torch.inference_mode():
-            prepared = self._to_device(images)
-            features = self._encode(prepared)
-            first = torch.cat([prev_prepared, prepared[:-1]])
-            feat_first = None if features is None else torch.cat([prev_features, features[:-1]])
+            frames = self._encode(images)
+            first = FrameFeatures.cat([prev_frame, frames[:-1]])
             intrinsics = torch.stack([prev_k] + [p[2] for p in pending[:-1]])
-            output = self._pairs(first, prepared, feat_first, features, intrinsics)
-        self._previous = (prepared[-1:], None if features is None else features[-1:], pending[-1][2])
+            output = self._pairs(first, frames, intrinsics)
+        self._previous = (frames[-1:], pending[-1][2])
         if on_output is not None:
             on_output(self._index - 1, output)
         results = self._integrate(output, timestamps)

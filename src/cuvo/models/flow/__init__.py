@@ -1,5 +1,5 @@
 """SEA-RAFT optical flow (S and M), numerically the official implementation, plus MoL uncertainty,
-fine-tuning loss, metrics and sequence mode.
+fine-tuning loss, metrics and the frame-by-frame pair API (`pairs`).
 
     from cuvo.models.flow import SEARAFT, mol_uncertainty
     model = SEARAFT("S").eval()               # or cuvo.weights.load_searaft(path, variant="S")
@@ -14,8 +14,8 @@ from cuvo.models.flow.finetune import train_step
 from cuvo.models.flow.loss import mol_nll, sequence_mol_loss
 from cuvo.models.flow.metrics import endpoint_error, flow_metrics, kitti_fl_all
 from cuvo.models.flow.padder import InputPadder
+from cuvo.models.flow.pairs import FrameFeatures, encode_frame, pair_flow
 from cuvo.models.flow.searaft import SEARAFT, FlowOutput, build_searaft
-from cuvo.models.flow.sequence import StreamingFlow, sequence_flows
 from cuvo.models.flow.uncertainty import mol_uncertainty
 
 __all__ = [
@@ -26,16 +26,17 @@ __all__ = [
     "FlowOutput",
     "InputPadder",
     "CorrelationPyramid",
-    "StreamingFlow",
+    "FrameFeatures",
     "build_searaft",
     "config_from_official_args",
+    "encode_frame",
     "endpoint_error",
     "flow_metrics",
     "kitti_fl_all",
     "mol_nll",
     "mol_uncertainty",
+    "pair_flow",
     "searaft_config",
-    "sequence_flows",
     "sequence_mol_loss",
     "train_step",
 ]

@@ -1,4 +1,5 @@
-"""Sequence mode: each frame's feature map is computed once and the flows equal pairwise calls."""
+"""SEA-RAFT frame by frame (`encode_frame`, `pair_flow`): each frame's feature map is computed once and the
+flows equal pairwise calls."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 from cuvo.errors import UserError
-from cuvo.models.flow import SEARAFT, StreamingFlow, sequence_flows
+from cuvo.models.flow import SEARAFT, FrameFeatures, encode_frame, pair_flow
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -38,6 +39,12 @@ def moving_frames(count: int, height: int = 123, width: int = 154, batch: int = 
     canvas = torch.nn.functional.interpolate(canvas, scale_factor=8, mode="bicubic", align_corners=False)
     canvas = (canvas.clamp(0, 1) * 255).round()
     return torch.stack([canvas[:, :, 2 * i : 2 * i + height, 3 * i : 3 * i + width] for i in range(count)])
+
+
+def sequence_flows(net, frames: torch.Tensor, iters=None, intermediate=True) -> list:
+    """Flows of the consecutive pairs of (N,3,H,W) frames, each frame encoded once."""
+    encoded = [encode_frame(net, frame[None], iters) for frame in frames]
+    return [pair_flow(net, a, b, iters, intermediate) for a, b in zip(encoded[:-1], encoded[1:])]
 
 
 def count_calls(module: torch.nn.Module) -> list:
@@ -88,25 +95,31 @@ def test_sequence_mode_through_the_engine_equals_its_pairwise_calls(model, preci
     assert float((pairwise[0].flow - plain.flow).abs().max()) <= tolerance * float(plain.flow.abs().max())
 
 
-def test_streaming_batch_of_sequences_and_reset(model):
+def test_batch_of_sequences_and_slices(model):
     frames = moving_frames(3, height=128, width=128, batch=2)  # (N, B=2, 3, H, W)
-    stream = StreamingFlow(model, iters=2)
     with torch.no_grad():
-        assert stream.push(frames[0]) is None
-        first = stream.push(frames[1])
-        second = stream.push(frames[2])
+        encoded = [encode_frame(model, frame, iters=2) for frame in frames]
+        first = pair_flow(model, encoded[0], encoded[1], iters=2)
+        second = pair_flow(model, encoded[1], encoded[2], iters=2)
         direct = model(frames[1], frames[2], iters=2)
-        stream.reset()
-        assert stream.push(frames[2]) is None
+        # one stream of the two: a slice of the batch
+        one = pair_flow(model, encoded[1][1:2], encoded[2][1:2], iters=2)
+        joined = FrameFeatures.cat([encoded[1][0:1], encoded[1][1:2]])
     assert first.flow.shape == (2, 2, 128, 128) and len(first.flows) == 3
     assert torch.equal(second.flow, direct.flow)
+    torch.testing.assert_close(one.flow, direct.flow[1:2], atol=1e-3, rtol=1e-4)
+    assert torch.equal(joined.image, encoded[1].image) and torch.equal(joined.features, encoded[1].features)
 
 
-def test_streaming_rejects_frame_size_change(model):
-    stream = StreamingFlow(model, iters=1)
+def test_pairs_reject_mismatched_frames(model):
     with torch.no_grad():
-        stream.push(torch.zeros(1, 3, 128, 128))
-        with pytest.raises(UserError, match="differs from the first frame"):
-            stream.push(torch.zeros(1, 3, 128, 136))
+        small = encode_frame(model, torch.zeros(1, 3, 128, 128), iters=1)
+        wide = encode_frame(model, torch.zeros(1, 3, 128, 136), iters=1)
+        with pytest.raises(UserError, match="pair's frames differ"):
+            pair_flow(model, small, wide, iters=1)
+        with pytest.raises(UserError, match="encoded for 0 iterations"):
+            pair_flow(model, small, encode_frame(model, torch.zeros(1, 3, 128, 128), iters=0), iters=1)
         with pytest.raises(UserError, match=r"\(B,3,H,W\)"):
-            stream.push(torch.zeros(3, 128, 128))
+            encode_frame(model, torch.zeros(3, 128, 128))
+        with pytest.raises(UserError, match="sizes"):
+            FrameFeatures.cat([small, wide])
