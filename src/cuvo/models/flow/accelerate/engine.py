@@ -3,7 +3,7 @@ parameters (nothing is copied or changed; parameter updates are followed).
 
     engine = accelerate(model, precision="bf16")     # "fp32", "bf16" or "auto"
     out = engine(image1, image2, iters=4)             # a FlowOutput, like model(image1, image2)
-    StreamingFlow(engine)                             # sequence mode through the engine
+    encode_frame(engine, image1); pair_flow(engine, ...)  # frame by frame through the engine (`pairs`)
 
 The engine computes what `SEARAFT` computes, in another order of operations (`encoder`, `refinement`,
 `kernels`): equal to the plain modules up to float rounding in fp32 (the reference vectors hold both ways,
