@@ -43,6 +43,7 @@ from cuvo.models.flow import SEARAFT, FlowOutput, FrameFeatures, encode_frame, m
 from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig, dataclass_from_dict, to_plain
 from cuvo.models.pose.encoding import encoding_to_motion
+from cuvo.models.pose.heads import check_pose_input_size
 from cuvo.models.pose.inputs import (
     NETWORK_SIZE,
     flow_input,
@@ -50,7 +51,6 @@ from cuvo.models.pose.inputs import (
     pose_downscale,
     uncertainty_input,
 )
-from cuvo.models.pose.heads import check_pose_input_size
 from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
 from cuvo.models.pose.precision import run_pose_net
 
@@ -248,8 +248,9 @@ class CUVO(nn.Module):
         _check_image("image", image)
         self.check_image_size(*image.shape[-2:])
         with torch.no_grad():
+            memory_format = torch.channels_last if channels_last else torch.contiguous_format
             return encode_frame(self._flow_engine(precision, emulate_bf16), image, self._flow_iters(flow_iters),
-                                channels_last=channels_last)
+                                memory_format=memory_format)
 
     def pair(self, first: FrameFeatures, second: FrameFeatures, intrinsics: torch.Tensor,
              flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32",

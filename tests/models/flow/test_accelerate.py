@@ -60,7 +60,7 @@ def _randomised(module: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
 
 # -- the plain modules know nothing of the engine --------------------------------------------------------
 
-PLAIN_MODULES = ("searaft", "extractor", "update", "convnext", "upsample", "corr", "sequence")
+PLAIN_MODULES = ("searaft", "extractor", "update", "convnext", "upsample", "corr", "pairs")
 FAST_PATH_WORDS = ("accelerate", "mkldnn", "onednn", "winograd", "derived", "fused", "channels_last",
                    "is_grad_enabled", "inference_mode", "gemm")
 

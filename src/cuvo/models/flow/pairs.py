@@ -67,20 +67,21 @@ class FrameFeatures:
         return FrameFeatures(torch.cat([f.image for f in frames]), features, first.padder)
 
 
-def encode_frame(net, image: torch.Tensor, iters: int | None = None, channels_last: bool = False) -> FrameFeatures:
+def encode_frame(net, image: torch.Tensor, iters: int | None = None,
+                 memory_format: torch.memory_format = torch.contiguous_format) -> FrameFeatures:
     """`image` (B,3,H,W) RGB in [0,255] -> its `FrameFeatures` for `net` (a `SEARAFT` or its engine).
 
     `iters` (default the network's): refinement iterations the frame will be used with; at 0 the feature
-    encoder is skipped (`features` None), as `SEARAFT.forward` skips it. `channels_last`: the prepared image
-    in NHWC memory format (for a model converted with `.to(memory_format=torch.channels_last)`)."""
+    encoder is skipped (`features` None), as `SEARAFT.forward` skips it. `memory_format`: the prepared
+    image's (NHWC for a model converted to it)."""
     if not isinstance(image, torch.Tensor) or image.dim() != 4 or image.shape[1] != 3:
         shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
         raise UserError(f"SEA-RAFT: a frame must be a (B,3,H,W) RGB tensor, got {shape}")
     iters = net.check_iters(iters)
     padder = net.padder_for(image.shape[-2:])
     prepared = net.prepare_image(image, padder)
-    if channels_last:
-        prepared = prepared.contiguous(memory_format=torch.channels_last)
+    if memory_format != torch.contiguous_format:  # prepare_image's output is contiguous already
+        prepared = prepared.contiguous(memory_format=memory_format)
     return FrameFeatures(prepared, net.encode_features(prepared) if iters > 0 else None, padder)
 
 
