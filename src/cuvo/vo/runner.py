@@ -160,7 +160,7 @@ class VORunner:
         self.flow_iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
         self.precision = resolve_precision(precision, self.device)
         self.emulate_bf16 = bool(emulate_bf16)
-        self.patch_size = model.config.pose.patch_size
+        self.patch_size = model.pose_net.config.patch_size
         self._check_size()
         self.reset()
 
