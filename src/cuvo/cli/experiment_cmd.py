@@ -96,6 +96,8 @@ def register(subparsers) -> None:
         q.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
                        help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
         q.add_argument("--device", default="cpu")
+        q.add_argument("--refine", action="store_true",
+                       help="also a row '<model> + refine' per model (cuvo run --refine; beyond the paper)")
 
     e = sub.add_parser("error-sources", help="the pose network on exact, DIS and its own flow (which half to improve)",
                        description="One CUVO model's pose network on three flows: the renderer's exact flow "
@@ -309,7 +311,7 @@ def run_kitti_baselines(args) -> int:
     out = _writable(args.out)
     clip = load_clip(args.clip, args.max_frames)
     weights, models = _models(args)
-    trajectories = run_methods(clip, models, device=args.device)
+    trajectories = run_methods(clip, models, device=args.device, refine=args.refine)
     table = evaluate_methods(trajectories, clip.gt)
     _write_clip_results(out, clip, weights, models, trajectories, table)
     (out / "results.json").write_text(json.dumps({
@@ -334,7 +336,7 @@ def run_synthetic_baselines(args) -> int:
     per_sequence = {}
     for seed in args.seeds:
         clip = render_clip(seed, args.style, args.frames, size)
-        trajectories = run_methods(clip, models, device=args.device)
+        trajectories = run_methods(clip, models, device=args.device, refine=args.refine)
         table = evaluate_methods(trajectories, clip.gt)
         _write_clip_results(out, clip, weights, models, trajectories, table, prefix=f"{clip.name}_")
         per_sequence[clip.name] = {"path_length_m": clip.gt.length_m, "results": table}

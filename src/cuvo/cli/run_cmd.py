@@ -39,6 +39,9 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
     p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
                    help="networks' matrix work in bfloat16 or float32; auto (default): bf16 where the device has "
                         "native bf16 matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
+    p.add_argument("--refine", action="store_true",
+                   help="beyond the paper: refine each pair's pose on the dense flow, weighted by the flow "
+                        "uncertainty (robust epipolar fit started from the network's pose); off = pure CUVO")
     p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
 
 
@@ -256,7 +259,8 @@ def run_single(args) -> int:
     model = args.loaded_model if getattr(args, "loaded_model", None) is not None else build_model(args)
     size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
-                      batch_size=args.batch_size, flow_iters=args.flow_iters, precision=args.precision)
+                      batch_size=args.batch_size, flow_iters=args.flow_iters, precision=args.precision,
+                      refine=bool(getattr(args, "refine", False)))
     print(describe_precision(args.precision, runner.precision, runner.device))
     metadata = {
         "command": "cuvo run",
@@ -273,6 +277,7 @@ def run_single(args) -> int:
         "flow_iters": runner.flow_iters,
         "device": str(runner.device),
         "precision": runner.precision,
+        "refine": runner.refine is not None,
         "batch_size": runner.batch_size,
         "timestamps": sequence.meta.get("timestamps"),
         "ground_truth": str(args.gt) if args.gt else (str(sequence.ground_truth_path)

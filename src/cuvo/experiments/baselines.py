@@ -83,8 +83,9 @@ def load_clip(folder: str | Path, max_frames: int | None = None) -> Clip:
                 Trajectory(timestamps, poses[: len(paths)]), folder.name)
 
 
-def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None) -> dict:
-    """{method: (Trajectory, seconds)} for the given CUVO models ({name: model}) and the two baselines."""
+def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, refine: bool = False) -> dict:
+    """{method: (Trajectory, seconds)} for the given CUVO models ({name: model}) and the two baselines.
+    `refine`: each model also gets a row "<name> + refine" (`cuvo.vo.refine`, beyond the paper)."""
     from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
     from cuvo.vo.runner import VORunner
 
@@ -95,6 +96,12 @@ def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None) ->
         runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device, precision="fp32")
         result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
         out[name] = (result.trajectory, time.perf_counter() - start)
+        if refine:
+            start = time.perf_counter()
+            runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device, precision="fp32",
+                              refine=True)
+            result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
+            out[f"{name} + refine"] = (result.trajectory, time.perf_counter() - start)
     start = time.perf_counter()
     classical = ClassicalVO(clip.intrinsics).run(zip(clip.timestamps, clip.frames))
     out["classical (ORB + E)"] = (classical, time.perf_counter() - start)

@@ -169,3 +169,26 @@ def _jacobian(fn, params, eps=1e-7):
 def _robust_scale(r):
     """1.4826 x the median absolute residual (the normal distribution's std for inliers)."""
     return 1.4826 * float(r.abs().median())
+
+
+def refine_motions(T_c0_c1: torch.Tensor, flow: torch.Tensor, intrinsics: torch.Tensor,
+                   flow_uncertainty: torch.Tensor | None = None, config: RefineConfig = RefineConfig()) -> torch.Tensor:
+    """`refine_pose` over a batch, each correspondence weighted by the inverse of the flow network's U.
+
+    Args:
+        T_c0_c1: (B,4,4) network motions; flow: (B,2,H,W); intrinsics: (B,4) in pixels of `flow`.
+        flow_uncertainty: optional (B,1,H,W) U (SEA-RAFT's MoL variance, px^2): weights 1/U.
+
+    Returns:
+        (B,4,4) float64 refined motions.
+    """
+    if T_c0_c1.dim() != 3 or flow.dim() != 4 or len(T_c0_c1) != len(flow) or len(intrinsics) != len(flow):
+        raise ValueError(f"expected (B,4,4), (B,2,H,W), (B,4); got {tuple(T_c0_c1.shape)}, {tuple(flow.shape)}, "
+                         f"{tuple(intrinsics.shape)}")
+    refined = []
+    for b in range(len(flow)):
+        weights = None
+        if flow_uncertainty is not None:
+            weights = 1.0 / flow_uncertainty[b, 0].detach().to(torch.float64).clamp(min=1e-3)
+        refined.append(refine_pose(T_c0_c1[b], flow[b], intrinsics[b], weights, config))
+    return torch.stack(refined)

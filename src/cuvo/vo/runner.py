@@ -39,6 +39,7 @@ from cuvo.models.flow import FrameFeatures
 from cuvo.models.flow.accelerate import resolve_precision
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
+from cuvo.vo.refine import RefineConfig, refine_motions
 from cuvo.vo.scale import ScalePolicy, parse_scale
 
 
@@ -133,13 +134,17 @@ class VORunner:
             resolved value is `self.precision`. Geometry stays float64.
         emulate_bf16: bf16 numbers on float32 tensors for SEA-RAFT (for hardware without bf16 kernels: tests).
         channels_last: NHWC memory format for the convolutions.
+        refine: beyond the paper: refine each pair's motion on its dense flow, weighted by the flow
+            uncertainty (`cuvo.vo.refine`); True for the default `RefineConfig`, or a `RefineConfig`.
+            Off by default: the paper's pure CUVO.
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
                  flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = "auto", emulate_bf16: bool = False,
-                 channels_last: bool = False):
+                 channels_last: bool = False, refine: RefineConfig | bool | None = None):
         self.device = resolve_device(device)
+        self.refine = RefineConfig() if refine is True else (refine or None)
         self.model = model.to(self.device).eval()
         if channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
@@ -202,10 +207,16 @@ class VORunner:
         return self.model.pair(first, second, intrinsics.to(self.device), self.flow_iters, all_flows=False,
                                precision=self.precision, emulate_bf16=self.emulate_bf16)
 
-    def _integrate(self, output, timestamps: list[float]) -> list[tuple[PairEstimate, np.ndarray]]:
-        """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)]."""
+    def _integrate(self, output, timestamps: list[float],
+                   intrinsics: torch.Tensor) -> list[tuple[PairEstimate, np.ndarray]]:
+        """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)].
+        `intrinsics`: (B,4) of the pairs' first frames, in network pixels."""
         # the motion from the pose encoding in float64 on the host, whatever precision the networks ran in
-        motions = encoding_to_motion(output.pose.detach().double().cpu()).numpy()
+        motions = encoding_to_motion(output.pose.detach().double().cpu())
+        if self.refine is not None:
+            motions = refine_motions(motions, output.flow.detach().float().cpu(), intrinsics.double().cpu(),
+                                     output.uncertainty.detach().float().cpu(), self.refine)
+        motions = motions.numpy()
         u_pose = pose_uncertainty(output, self.patch_size)
         u_pose = None if u_pose is None else u_pose.detach().double().cpu().numpy()
         u_flow = output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy()
@@ -241,7 +252,7 @@ class VORunner:
         prev_frame, prev_k = self._previous
         output = self._pairs(prev_frame, frame, prev_k[None])
         self._previous = (frame, k)
-        self.last = self._integrate(output, [timestamp])[0][0]
+        self.last = self._integrate(output, [timestamp], prev_k[None])[0][0]
         self.last_output = output
         return self._pose.copy()
 
@@ -299,7 +310,7 @@ class VORunner:
         self._previous = (frames[-1:], pending[-1][2])
         if on_output is not None:
             on_output(self._index - 1, output)
-        results = self._integrate(output, timestamps)
+        results = self._integrate(output, timestamps, intrinsics)
         self.model_seconds += time.perf_counter() - start
         self.last, self.last_output = results[-1][0], output
         for estimate, T_w_c in results:
