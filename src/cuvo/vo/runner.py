@@ -54,7 +54,7 @@ class PairEstimate:
     timestamp: float
     """Timestamp of the pair's second frame."""
     T_c0_c1: np.ndarray
-    """(4,4) the network's motion (OpenCV axes), translation as predicted."""
+    """(4,4) the network's motion (OpenCV axes), translation as predicted (refined on the flow with `refine`)."""
     T_c0_c1_scaled: np.ndarray
     """(4,4) after the scale policy: what was integrated."""
     pose_uncertainty: np.ndarray | None
