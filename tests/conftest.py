@@ -11,11 +11,19 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("CUVO_SHARED", REPO_ROOT.parent / "shared"))
 
 
+REQUIRE_SHARED = os.environ.get("CUVO_REQUIRE_SHARED") == "1"
+"""Set by `.ci/run`: a missing `../shared` fails the tests that read it instead of skipping them."""
+
+
 @pytest.fixture(scope="session")
 def shared_dir() -> Path:
-    """The read-only `shared/` folder (data + reference vectors). Tests never write into it."""
+    """The read-only `../shared` folder (real data, reference vectors, the paper's text); the one way a test
+    reaches it. Tests never write into it. Without it those tests skip, or fail under CUVO_REQUIRE_SHARED=1."""
     if not SHARED.is_dir():
-        raise RuntimeError(f"shared data folder not found at {SHARED}; set CUVO_SHARED")
+        reason = f"needs ../shared (real data and reference vectors): {SHARED} not found; set CUVO_SHARED"
+        if REQUIRE_SHARED:
+            pytest.fail(reason + " (CUVO_REQUIRE_SHARED=1)", pytrace=False)
+        pytest.skip(reason)
     return SHARED
 
 

@@ -6,9 +6,12 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -30,7 +33,9 @@ def test_quick_run_writes_one_json_per_batch_with_every_configuration(tmp_path):
         assert "bf16" in result["skipped"]
     assert set(rows) == expected
     plain = rows["plain_fp32_pairwise"]
-    assert plain["vs_plain_fp32_pairwise_median"] == 1.0
+    for row in rows.values():  # the ratio is the median of the per-repeat ratios, each taken within one repeat
+        ratios = [t / p for t, p in zip(row["seconds_all"], plain["seconds_all"])]
+        assert row["vs_plain_fp32_pairwise_median"] == pytest.approx(statistics.median(ratios), rel=1e-12)
     # the plain modules execute the official formulation; the engine composes and uses Winograd: fewer FLOPs
     assert abs(plain["executed_gflops_per_call"] - result["official_gflops_per_pair"]) <= 0.01 * plain["executed_gflops_per_call"]
     assert rows["fp32_pairwise"]["executed_gflops_per_call"] < plain["executed_gflops_per_call"]

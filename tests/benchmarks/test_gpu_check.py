@@ -24,7 +24,7 @@ def test_gpu_check_dry_run_writes_every_result(tmp_path):
     assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
     assert sorted(p.name for p in out.iterdir()) == sorted([
         "agreement.json", "searaft_S_cpu_batch1.json", "searaft_S_cpu_batch8.json", "runner.json", "profile_fp32.json",
-        "profile_bf16.json", "log.txt"])  # 7 files: within the device tool's 8-file return limit
+        "profile_bf16.json", "log.txt"])
 
     agreement = json.loads((out / "agreement.json").read_text())
     # CPU against CPU: the same kernels on the same inputs, so the comparison itself must report agreement

@@ -4,9 +4,6 @@ Shows that the adapter's motions are the ground-truth relative poses, the intrin
 ground truth agrees with the images in our conventions (median epipolar error of ORB matches < 1 px).
 """
 
-import os
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
@@ -16,24 +13,25 @@ from cuvo.data import kitti
 from cuvo.geometry import cv_to_ned_transform
 from cuvo.trajectory.io import read_kitti
 
-SHARED = Path(os.environ.get("CUVO_SHARED", Path(__file__).resolve().parents[2] / ".." / "shared")).resolve()
-CLIP = SHARED / "data" / "kitti_odom_06_clip"
 
+@pytest.fixture(scope="module")
+def clip(shared_dir):
+    return shared_dir.resolve() / "data" / "kitti_odom_06_clip"
 
 
 @pytest.fixture(scope="module")
-def kitti_root(tmp_path_factory):
+def kitti_root(tmp_path_factory, clip):
     """ROOT/sequences/06/{image_0 -> clip, calib.txt (labelled), times.txt (51 lines)}, ROOT/poses/06.txt."""
     root = tmp_path_factory.mktemp("kitti")
     seq = root / "sequences" / "06"
     seq.mkdir(parents=True)
-    (seq / "image_0").symlink_to(CLIP / "image_0", target_is_directory=True)
-    rows = [ln for ln in (CLIP / "calib.txt").read_text().splitlines() if ln.strip()]
+    (seq / "image_0").symlink_to(clip / "image_0", target_is_directory=True)
+    rows = [ln for ln in (clip / "calib.txt").read_text().splitlines() if ln.strip()]
     (seq / "calib.txt").write_text("".join(f"P{k}: {row.strip()}\n" for k, row in enumerate(rows)))
-    times = (CLIP / "times_full_seq06.txt").read_text().splitlines()[:51]
+    times = (clip / "times_full_seq06.txt").read_text().splitlines()[:51]
     (seq / "times.txt").write_text("\n".join(times) + "\n")
     (root / "poses").mkdir()
-    (root / "poses" / "06.txt").write_text((CLIP / "poses.txt").read_text())
+    (root / "poses" / "06.txt").write_text((clip / "poses.txt").read_text())
     return root
 
 
@@ -42,11 +40,11 @@ def sequence(kitti_root):
     return kitti.open_sequence(kitti_root, "06", camera="image_0")
 
 
-def test_layout_found(kitti_root, sequence):
+def test_layout_found(kitti_root, sequence, clip):
     assert kitti.list_sequences(kitti_root) == ["06"]
     assert len(sequence) == 51
     assert sequence.has_ground_truth and sequence.pose_valid.all()
-    times = np.loadtxt(CLIP / "times_full_seq06.txt")[:51]
+    times = np.loadtxt(clip / "times_full_seq06.txt")[:51]
     np.testing.assert_array_equal(sequence.timestamps, times)
     image = sequence.image(0)
     assert image.shape == (370, 1226, 3) and image.dtype == np.uint8
@@ -57,8 +55,8 @@ def test_intrinsics_from_P0(sequence):
     np.testing.assert_allclose(sequence.intrinsics, [707.0912, 707.0912, 601.8873, 183.1104], rtol=0, atol=1e-9)
 
 
-def test_motions_equal_ground_truth(sequence):
-    gt = read_kitti(CLIP / "poses.txt")
+def test_motions_equal_ground_truth(sequence, clip):
+    gt = read_kitti(clip / "poses.txt")
     for gap in (1, 2):
         expected = gt.relative_motions(gap)
         for i in range(len(sequence) - gap):
@@ -124,9 +122,9 @@ def test_ground_truth_agrees_with_images(sequence, orb_features, gap):
     assert float(np.median(np.concatenate(pooled_bad))) > 2.5 * median, np.median(np.concatenate(pooled_bad))
 
 
-def test_unlabelled_calib_rows_are_P0_P1(kitti_root, tmp_path):
+def test_unlabelled_calib_rows_are_P0_P1(kitti_root, tmp_path, clip):
     # the clip's own calib.txt has no 'P0:' labels: rows are taken as P0, P1, ... in order
-    calib = kitti.read_kitti_calib(CLIP / "calib.txt")
+    calib = kitti.read_kitti_calib(clip / "calib.txt")
     assert set(calib) == {"P0", "P1"}
     cam, t1 = kitti.kitti_projection_camera(calib["P1"])
     np.testing.assert_allclose(t1, [-379.8145 / 707.0912, 0, 0], atol=1e-12)  # stereo baseline 0.537 m

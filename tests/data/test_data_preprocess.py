@@ -78,7 +78,8 @@ def test_resize_and_crop_primitives():
     c = crop_sample(r, 7, 11, 40, 60)
     np.testing.assert_allclose(c.intrinsics.numpy(), r.intrinsics.numpy() - [0, 0, 11, 7])
     torch.testing.assert_close(c.flow, r.flow[:, 7:47, 11:71])
-    assert not c.valid.all() or not r.valid.all() or True
+    corner = crop_sample(r, 0, 1, 40, 60)  # holds the invalid pixels: the mask is cut at the window, not resampled
+    assert torch.equal(corner.valid, r.valid[0:40, 1:61]) and not corner.valid.all()
     # the invalid pixel spreads to its bilinear neighbours, never the other way
     assert not r.valid[0, 0] and r.valid[10:, 10:].all()
 

@@ -1,4 +1,4 @@
-"""Agreement with the reference tools on real data (/work/shared/data, /work/shared/reference).
+"""Agreement with the reference tools on real data (`../shared/data`, `../shared/reference`).
 
 * evo 1.38.1 (`expected_metrics_evo_1.38.1.json`, figures rounded to 6 decimals; the `sse` entries carry
   more digits) and evo's own 2018 result files (full precision).
@@ -7,8 +7,6 @@
 """
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,11 +15,22 @@ import torch
 from cuvo.trajectory import io, kitti_metrics, rescale_per_frame, rpe
 from cuvo.trajectory.protocols import evaluate_files, evaluate_matched
 
-SHARED = Path(os.environ.get("CUVO_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
-DATA = SHARED / "data"
-EVO = DATA / "evo_testdata"
-KOE = DATA / "kitti_odom_eval_examples"
 STATS = ("rmse", "mean", "median", "std", "min", "max")
+
+
+@pytest.fixture(scope="module")
+def data(shared_dir):
+    return shared_dir / "data"
+
+
+@pytest.fixture(scope="module")
+def evo(data):
+    return data / "evo_testdata"
+
+
+@pytest.fixture(scope="module")
+def koe(data):
+    return data / "kitti_odom_eval_examples"
 
 
 def assert_rounded(stats: dict, expected: dict, n: int):
@@ -34,34 +43,34 @@ def assert_rounded(stats: dict, expected: dict, n: int):
 
 
 @pytest.fixture(scope="module")
-def evo_expected():
-    return json.loads((EVO / "expected_metrics_evo_1.38.1.json").read_text())
+def evo_expected(evo):
+    return json.loads((evo / "expected_metrics_evo_1.38.1.json").read_text())
 
 
 @pytest.fixture(scope="module")
-def kitti00():
-    return io.read_kitti(EVO / "KITTI_00_ORB.txt"), io.read_kitti(EVO / "KITTI_00_gt.txt")
+def kitti00(evo):
+    return io.read_kitti(evo / "KITTI_00_ORB.txt"), io.read_kitti(evo / "KITTI_00_gt.txt")
 
 
 # ---------------------------------------------------------------------------------------------- evo
-def test_evo_kitti00_ape_se3(evo_expected):
-    res = evaluate_files(EVO / "KITTI_00_ORB.txt", EVO / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
+def test_evo_kitti00_ape_se3(evo_expected, evo):
+    res = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
     assert res.matched == 4541
     assert_rounded(res.ate.to_dict(), evo_expected["KITTI_00_ORB"]["ape_trans_se3_aligned_m"], res.matched)
     # evo's own 2018 result file, full precision
-    stored = json.loads((EVO / "expected_metrics_2018_evo_res_files.json").read_text())["orb_ape.zip"]["stats"]
+    stored = json.loads((evo / "expected_metrics_2018_evo_res_files.json").read_text())["orb_ape.zip"]["stats"]
     for key in STATS:
         assert getattr(res.ate, key) == pytest.approx(stored[key], rel=1e-9)
 
 
-def test_evo_kitti00_rpe_delta1(evo_expected):
-    res = evaluate_files(EVO / "KITTI_00_ORB.txt", EVO / "KITTI_00_gt.txt", fmt="kitti", protocol="none")
+def test_evo_kitti00_rpe_delta1(evo_expected, evo):
+    res = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="none")
     n = res.rpe.trans.num
     assert res.rpe.delta == 1 and n == 4540
     assert_rounded(res.rpe.trans.to_dict(), evo_expected["KITTI_00_ORB"]["rpe_trans_delta1frame_m"], n)
     assert_rounded(res.rpe.rot_deg.to_dict(), evo_expected["KITTI_00_ORB"]["rpe_rot_delta1frame_deg"], n)
     # aligning rigidly first does not change the RPE beyond rounding
-    se3 = evaluate_files(EVO / "KITTI_00_ORB.txt", EVO / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
+    se3 = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
     assert se3.rpe.trans.rmse == pytest.approx(res.rpe.trans.rmse, rel=1e-9)
 
 
@@ -72,9 +81,9 @@ def test_evo_kitti00_rpe_10m_consecutive(evo_expected, kitti00):
                    res.trans.num)
 
 
-def test_evo_fr1_xyz_rgbdslam_se3(evo_expected):
+def test_evo_fr1_xyz_rgbdslam_se3(evo_expected, evo):
     x = evo_expected["freiburg1_xyz-rgbdslam.txt"]
-    res = evaluate_files(EVO / "freiburg1_xyz-rgbdslam.txt", EVO / "freiburg1_xyz-groundtruth.txt", fmt="tum",
+    res = evaluate_files(evo / "freiburg1_xyz-rgbdslam.txt", evo / "freiburg1_xyz-groundtruth.txt", fmt="tum",
                          protocol="se3", max_diff=0.01)
     assert res.matched == x["n_matched"] == 785
     assert_rounded(res.ate.to_dict(), x["ape_trans_m"], res.matched)
@@ -83,9 +92,9 @@ def test_evo_fr1_xyz_rgbdslam_se3(evo_expected):
     assert_rounded(res.rpe.rot_deg.to_dict(), x["rpe_rot_delta1frame_deg"], n)
 
 
-def test_evo_fr1_xyz_orb_mono_sim3(evo_expected):
+def test_evo_fr1_xyz_orb_mono_sim3(evo_expected, evo):
     x = evo_expected["freiburg1_xyz-ORB_kf_mono.txt"]
-    res = evaluate_files(EVO / "freiburg1_xyz-ORB_kf_mono.txt", EVO / "freiburg1_xyz-groundtruth.txt",
+    res = evaluate_files(evo / "freiburg1_xyz-ORB_kf_mono.txt", evo / "freiburg1_xyz-groundtruth.txt",
                          fmt="tum", protocol="sim3")
     assert res.matched == x["n_matched"] == 32
     assert_rounded(res.ate.to_dict(), x["ape_trans_m"], res.matched)
@@ -96,8 +105,8 @@ KOE_PROTOCOL = {"7dof": "sim3", "scale": "origin-scale", "none": "origin"}
 
 
 @pytest.fixture(scope="module")
-def koe_expected():
-    return json.loads((KOE / "expected_metrics.json").read_text())["example_0"]
+def koe_expected(koe):
+    return json.loads((koe / "expected_metrics.json").read_text())["example_0"]
 
 
 def _koe_figures(res):
@@ -112,10 +121,10 @@ def _koe_figures(res):
 
 @pytest.mark.parametrize("seq", ["09", "10"])
 @pytest.mark.parametrize("alignment", ["7dof", "scale", "none"])
-def test_kitti_odom_eval(koe_expected, seq, alignment):
+def test_kitti_odom_eval(koe_expected, seq, alignment, data, koe):
     """kitti-odom-eval re-expresses both trajectories relative to their first pose (np.linalg.inv) before any
     alignment: `--frame first` (the default of the origin protocols) reproduces it to ~1e-11."""
-    res = evaluate_files(KOE / "example_0" / f"{seq}.txt", DATA / "kitti_odom_gt_poses" / f"{seq}.txt",
+    res = evaluate_files(koe / "example_0" / f"{seq}.txt", data / "kitti_odom_gt_poses" / f"{seq}.txt",
                          fmt="kitti", protocol=KOE_PROTOCOL[alignment], kitti="devkit", rpe_angle="trace",
                          frame="first")
     x = koe_expected[alignment][seq]
@@ -125,10 +134,10 @@ def test_kitti_odom_eval(koe_expected, seq, alignment):
 
 @pytest.mark.parametrize("seq", ["09", "10"])
 @pytest.mark.parametrize("alignment", ["7dof", "scale", "none"])
-def test_kitti_odom_eval_in_world_frame(koe_expected, seq, alignment):
+def test_kitti_odom_eval_in_world_frame(koe_expected, seq, alignment, data, koe):
     """In the world frame the figures differ only by the precision of the KITTI ground-truth files (7
     significant digits: inv(G_0) G_i is not exactly rigid): within 1e-6 (measured <= 4.5e-7)."""
-    res = evaluate_files(KOE / "example_0" / f"{seq}.txt", DATA / "kitti_odom_gt_poses" / f"{seq}.txt",
+    res = evaluate_files(koe / "example_0" / f"{seq}.txt", data / "kitti_odom_gt_poses" / f"{seq}.txt",
                          fmt="kitti", protocol=KOE_PROTOCOL[alignment], kitti="devkit", rpe_angle="trace",
                          frame="world")
     x = koe_expected[alignment][seq]
@@ -138,8 +147,8 @@ def test_kitti_odom_eval_in_world_frame(koe_expected, seq, alignment):
 
 # ---------------------------------------------------------------------------------------------- TartanVO
 @pytest.fixture(scope="module")
-def tv_ref():
-    return torch.load(SHARED / "reference" / "tartanvo_eval_ref.pt", weights_only=True)
+def tv_ref(shared_dir):
+    return torch.load(shared_dir / "reference" / "tartanvo_eval_ref.pt", weights_only=True)
 
 
 def _t7(a):
@@ -177,8 +186,8 @@ def test_tartanvo_kitti_long_direct(tv_ref):
     assert res.t_rel == pytest.approx(float(ref["kitti_trans_ratio"]), rel=1e-9)
 
 
-def test_tartanvo_example_pair():
-    folder = DATA / "tartanvo_results"
+def test_tartanvo_example_pair(data):
+    folder = data / "tartanvo_results"
     expected = json.loads((folder / "expected_metrics.json").read_text())["tartanair_example"]
     res = evaluate_files(folder / "tartanair_example_pose_est.txt", folder / "tartanair_example_pose_gt.txt",
                          fmt="tartanair", protocol="tartanvo")

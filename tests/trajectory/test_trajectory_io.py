@@ -1,8 +1,5 @@
 """Trajectory readers/writers: round trips, conventions, the real data files, and every bad-input case."""
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -11,8 +8,10 @@ from cuvo.errors import DataFormatError, UserError
 from cuvo.geometry import so3_exp
 from cuvo.trajectory import Trajectory, io
 
-SHARED = Path(os.environ.get("CUVO_SHARED", Path(__file__).resolve().parents[2].parent / "shared"))
-DATA = SHARED / "data"
+
+@pytest.fixture(scope="module")
+def data(shared_dir):
+    return shared_dir / "data"
 
 
 def random_traj(n=20, seed=0, t0=1305031102.0, dt=0.033):
@@ -58,11 +57,11 @@ def test_tum_columns_and_quaternion_order(tmp_path):
     np.testing.assert_array_equal(traj.positions, [[1, 2, 3], [4, 5, 6]])
 
 
-def test_tartanair_is_ned_and_matches_tartanvo_ned2cam():
+def test_tartanair_is_ned_and_matches_tartanvo_ned2cam(shared_dir):
     """Reading TartanAir rows gives exactly TartanVO's `ned2cam` poses (stored in the reference file)."""
     from cuvo.geometry import quaternion_xyzw_to_matrix
 
-    ref = torch.load(SHARED / "reference" / "tartanvo_eval_ref.pt", weights_only=True)
+    ref = torch.load(shared_dir / "reference" / "tartanvo_eval_ref.pt", weights_only=True)
     traj = io.tartanair_array_to_trajectory(ref["gt_poses"].numpy())
     ned2cam = ref["ned2cam_gt_poses"].numpy()
     np.testing.assert_allclose(traj.positions, ned2cam[:, :3], atol=1e-12)
@@ -84,18 +83,18 @@ def test_tartanair_forward_motion_is_cv_z(tmp_path):
     np.testing.assert_allclose(np.loadtxt(tmp_path / "q.txt")[1], [1, 0, 0, 0, 0, 0, 1], atol=1e-15)
 
 
-def test_real_files_read():
-    assert io.read_kitti(DATA / "kitti_odom_gt_poses" / "00.txt").num_poses == 4541
-    kt = io.read_kitti(DATA / "kitti_odom_gt_poses" / "00.txt", DATA / "kitti_odom_gt_poses" / "00_times.txt")
+def test_real_files_read(data):
+    assert io.read_kitti(data / "kitti_odom_gt_poses" / "00.txt").num_poses == 4541
+    kt = io.read_kitti(data / "kitti_odom_gt_poses" / "00.txt", data / "kitti_odom_gt_poses" / "00_times.txt")
     assert kt.timestamps[1] == pytest.approx(0.1037359)
-    tum = io.read_tum(DATA / "evo_testdata" / "freiburg1_xyz-rgbdslam.txt")
+    tum = io.read_tum(data / "evo_testdata" / "freiburg1_xyz-rgbdslam.txt")
     assert tum.num_poses == 788
-    info = io.read_kitti_info(DATA / "kitti_odom_eval_examples" / "example_0" / "10.txt")
+    info = io.read_kitti_info(data / "kitti_odom_eval_examples" / "example_0" / "10.txt")
     assert info.timestamps_from == "index_column"
     assert info.trajectory.timestamps[0] == 4 and info.trajectory.timestamps[-1] == 1200
-    est = io.read_tartanair(DATA / "tartanvo_results" / "euroc_v102_tartanvo_1914.txt")
+    est = io.read_tartanair(data / "tartanvo_results" / "euroc_v102_tartanvo_1914.txt")
     assert est.num_poses == 1677
-    assert io.read_eth3d(DATA / "evo_testdata" / "freiburg1_desk-groundtruth.txt").num_poses > 2000
+    assert io.read_eth3d(data / "evo_testdata" / "freiburg1_desk-groundtruth.txt").num_poses > 2000
 
 
 def test_euroc_groundtruth_ns_and_T_BS(tmp_path):
@@ -124,15 +123,15 @@ def test_euroc_groundtruth_ns_and_T_BS(tmp_path):
         io.read_euroc_groundtruth(path, T_B_S=np.eye(3))
 
 
-def test_dispatch_and_guess(tmp_path):
+def test_dispatch_and_guess(tmp_path, data):
     with pytest.raises(UserError, match="unknown trajectory format"):
         io.read_trajectory(tmp_path / "x.txt", "bag")
-    assert io.guess_format(DATA / "kitti_odom_gt_poses" / "09.txt") == "kitti"
-    assert io.guess_format(DATA / "evo_testdata" / "freiburg1_xyz-groundtruth.txt") == "tum"
-    assert io.guess_format(DATA / "tartanvo_results" / "tartanair_example_pose_gt.txt") == "tartanair"
-    assert io.timestamps_are_frame_indices(DATA / "kitti_odom_gt_poses" / "09.txt", "kitti")
-    assert not io.timestamps_are_frame_indices(DATA / "kitti_odom_eval_examples" / "example_0" / "09.txt", "kitti")
-    assert not io.timestamps_are_frame_indices(DATA / "evo_testdata" / "freiburg1_xyz-groundtruth.txt", "tum")
+    assert io.guess_format(data / "kitti_odom_gt_poses" / "09.txt") == "kitti"
+    assert io.guess_format(data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt") == "tum"
+    assert io.guess_format(data / "tartanvo_results" / "tartanair_example_pose_gt.txt") == "tartanair"
+    assert io.timestamps_are_frame_indices(data / "kitti_odom_gt_poses" / "09.txt", "kitti")
+    assert not io.timestamps_are_frame_indices(data / "kitti_odom_eval_examples" / "example_0" / "09.txt", "kitti")
+    assert not io.timestamps_are_frame_indices(data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt", "tum")
 
 
 def test_write_error_is_user_error(tmp_path):

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import struct
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -26,12 +24,7 @@ from cuvo.data.flow_io import (
 )
 from cuvo.errors import DataFormatError, UserError
 
-REPO = Path(__file__).resolve().parents[3]
 SCENES = {"Dimetrodon": (388, 584), "Grove2": (480, 640), "RubberWhale": (388, 584), "Urban2": (480, 640)}
-
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
 
 
 def random_flow(height=7, width=9, seed=0) -> np.ndarray:
@@ -47,8 +40,8 @@ def backward_warp(image: np.ndarray, flow: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("scene", sorted(SCENES))
-def test_middlebury_ground_truth_aligns_frame11_to_frame10(scene):
-    folder = shared_dir() / "data" / "middlebury_flow_other" / scene
+def test_middlebury_ground_truth_aligns_frame11_to_frame10(scene, shared_dir):
+    folder = shared_dir / "data" / "middlebury_flow_other" / scene
     flow, valid = read_flow(folder / "flow10.flo")
     assert flow.shape == (2, *SCENES[scene]) and flow.dtype == np.float32
     assert 0.93 <= valid.mean() <= 1.0
@@ -142,8 +135,8 @@ def test_pfm_roundtrip_orientation_and_byte_order(tmp_path):
         read_pfm(tmp_path / "bad.pfm")
 
 
-def test_tartanair_npy_sample_and_roundtrip(tmp_path):
-    path = shared_dir() / "data" / "tartanair_v2_sample" / "flow_img.npy"
+def test_tartanair_npy_sample_and_roundtrip(tmp_path, shared_dir):
+    path = shared_dir / "data" / "tartanair_v2_sample" / "flow_img.npy"
     flow = read_tartanair_flow(path)
     raw = np.load(path)
     assert flow.shape == (2, 200, 200) and flow.dtype == np.float32

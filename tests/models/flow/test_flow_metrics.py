@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -13,15 +10,9 @@ from cuvo.data.flow_io import read_kitti_flow
 from cuvo.errors import UserError
 from cuvo.models.flow import endpoint_error, flow_metrics, kitti_fl_all
 
-REPO = Path(__file__).resolve().parents[3]
 
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
-
-
-def test_kitti_devkit_sample_figures():
-    folder = shared_dir() / "data" / "kitti_flow_devkit_sample"
+def test_kitti_devkit_sample_figures(shared_dir):
+    folder = shared_dir / "data" / "kitti_flow_devkit_sample"
     gt, valid = read_kitti_flow(folder / "flow_gt.png")
     estimate, _ = read_kitti_flow(folder / "flow_est.png")
     metrics = flow_metrics(estimate, gt, valid)

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -12,12 +9,6 @@ import torch
 from cuvo.data.flow_io import read_flow
 from cuvo.errors import UserError
 from cuvo.report.flow_viz import flow_to_rgb, make_colorwheel
-
-REPO = Path(__file__).resolve().parents[3]
-
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
 
 
 def test_colorwheel_segments():
@@ -55,8 +46,8 @@ def test_directions_magnitude_and_invalid():
         flow_to_rgb(np.zeros((4, 4, 2)))
 
 
-def test_middlebury_ground_truth_image():
-    flow, valid = read_flow(shared_dir() / "data" / "middlebury_flow_other" / "RubberWhale" / "flow10.flo")
+def test_middlebury_ground_truth_image(shared_dir):
+    flow, valid = read_flow(shared_dir / "data" / "middlebury_flow_other" / "RubberWhale" / "flow10.flo")
     rgb = flow_to_rgb(torch.from_numpy(flow), valid=torch.from_numpy(valid))
     assert rgb.shape == (388, 584, 3)
     assert np.all(rgb[~valid] == 0)

@@ -7,7 +7,6 @@ are checked with the plain modules and through the inference engine (`accelerate
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -19,12 +18,6 @@ from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.flow.config import config_from_official_args
 from cuvo.models.flow.corr import CorrelationPyramid, bilinear_sample
 
-REPO = Path(__file__).resolve().parents[3]
-
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
-
 
 def assert_close_to_ref(ours: torch.Tensor, ref: torch.Tensor, what: str) -> None:
     assert ours.shape == ref.shape, f"{what}: shape {tuple(ours.shape)} vs {tuple(ref.shape)}"
@@ -33,9 +26,9 @@ def assert_close_to_ref(ours: torch.Tensor, ref: torch.Tensor, what: str) -> Non
     assert error <= tolerance, f"{what}: max abs error {error:.3g} > {tolerance:.3g}"
 
 
-def read_key_list(name: str) -> list[tuple[str, tuple[int, ...]]]:
+def read_key_list(shared_dir: Path, name: str) -> list[tuple[str, tuple[int, ...]]]:
     entries = []
-    for line in (shared_dir() / "reference" / name).read_text().splitlines():
+    for line in (shared_dir / "reference" / name).read_text().splitlines():
         if not line.strip() or line.startswith("#"):
             continue
         key, shape = line.split()
@@ -48,8 +41,8 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def ref():
-    return torch.load(shared_dir() / "reference" / "searaft_S_ref.pt", weights_only=True)
+def ref(shared_dir):
+    return torch.load(shared_dir / "reference" / "searaft_S_ref.pt", weights_only=True)
 
 
 def model_from(ref, perturbed: bool) -> SEARAFT:
@@ -94,17 +87,17 @@ def record_intermediates(model: SEARAFT) -> tuple[dict, list]:
     return seen, handles
 
 
-def test_s_state_dict_matches_official_key_list(ref):
+def test_s_state_dict_matches_official_key_list(ref, shared_dir):
     model = SEARAFT("S")
-    expected = read_key_list("searaft_S_keys.txt")
+    expected = read_key_list(shared_dir, "searaft_S_keys.txt")
     assert [(k, tuple(v.shape)) for k, v in model.state_dict().items()] == expected
     assert sum(p.numel() for p in model.parameters()) == 8_883_460 == ref["num_params"]
     assert len(expected) == 276
 
 
-def test_m_builds_from_config_with_official_names_and_size():
+def test_m_builds_from_config_with_official_names_and_size(shared_dir):
     model = SEARAFT("M")
-    expected = read_key_list("searaft_M_keys.txt")
+    expected = read_key_list(shared_dir, "searaft_M_keys.txt")
     assert [(k, tuple(v.shape)) for k, v in model.state_dict().items()] == expected
     assert sum(p.numel() for p in model.parameters()) == 19_663_876
     assert len(expected) == 472

@@ -2,28 +2,19 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import pytest
 import torch
 
 from cuvo.errors import UserError
 from cuvo.models.flow import SEARAFT, StreamingFlow, sequence_flows
 
-REPO = Path(__file__).resolve().parents[3]
-
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
-
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def model():
-    ref = torch.load(shared_dir() / "reference" / "searaft_S_ref.pt", weights_only=True)
+def model(shared_dir):
+    ref = torch.load(shared_dir / "reference" / "searaft_S_ref.pt", weights_only=True)
     state_dict = dict(ref["state_dict"])
     state_dict.update(ref["perturbed"]["overrides"])
     net = SEARAFT("S")

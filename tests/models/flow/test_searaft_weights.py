@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import pickle
 from collections import OrderedDict
 from pathlib import Path
@@ -16,12 +15,7 @@ from cuvo.weights import load_searaft
 from cuvo.weights.safe_load import WeightsError
 from cuvo.weights.searaft import alias_pairs, fill_aliases, save_searaft_checkpoint
 
-REPO = Path(__file__).resolve().parents[3]
 MARKER_NAME = "pickled-code-ran.txt"
-
-
-def shared_dir() -> Path:
-    return Path(os.environ.get("CUVO_SHARED", REPO / ".." / "shared"))
 
 
 def write_marker(path):
@@ -44,8 +38,8 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def ref():
-    return torch.load(shared_dir() / "reference" / "searaft_S_ref.pt", weights_only=True)
+def ref(shared_dir):
+    return torch.load(shared_dir / "reference" / "searaft_S_ref.pt", weights_only=True)
 
 
 @pytest.fixture(scope="module")
