@@ -1,4 +1,4 @@
-"""Training losses of CUVO (paper §III-C, Eq. 19–24; DESIGN §5), as pure functions on the network encoding.
+"""Training losses of CUVO (paper §III-C, Eq. 19–24; docs/design.md §5), as pure functions on the network encoding.
 
 Poses are (B,6) `[T, R]` in the network encoding (`cuvo.models.pose.encoding`: NED axes divided by
 `POSE_STD`; the translation std is the same on all three axes, so the direction of `T` is the direction of the

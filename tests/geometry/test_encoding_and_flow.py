@@ -1,4 +1,4 @@
-"""The network encoding (DESIGN §2.1) and rigid-flow geometry."""
+"""The network encoding (docs/design.md §2.1) and rigid-flow geometry."""
 
 import torch
 from hypothesis import given, settings

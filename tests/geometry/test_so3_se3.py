@@ -1,4 +1,4 @@
-"""Property tests for SO(3)/SE(3), quaternions and frames (DESIGN §2)."""
+"""Property tests for SO(3)/SE(3), quaternions and frames (docs/design.md §2)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Analogy augmentation (paper §III-B, DESIGN §4): pose-aware transforms of training pairs.
+"""Analogy augmentation (paper §III-B, docs/design.md §4): pose-aware transforms of training pairs.
 
 Every image (or ground-truth flow) transform comes with the camera-motion transform that keeps the pair valid:
 

@@ -1,9 +1,9 @@
-"""The plain-tensor core of analogy augmentation (DESIGN §4): motions, flows, intrinsics, maps and images.
+"""The plain-tensor core of analogy augmentation (docs/design.md §4): motions, flows, intrinsics, maps and images.
 
 Everything is batched and stateless; the `PairSample` transforms (`reversal`, `mirror`, `rotation`) are thin
 wrappers around these functions, and external checks may call them directly.
 
-Conventions (DESIGN §2): `T` is (B,4,4) `T_c0_c1` (pose of camera 1 in camera 0) in the OpenCV frame
+Conventions (docs/design.md §2): `T` is (B,4,4) `T_c0_c1` (pose of camera 1 in camera 0) in the OpenCV frame
 (x right, y down, z forward); flow is (B,2,H,W) with channel 0 = u (along the width), `flow = x1 - x0` on
 frame 0's grid; intrinsics `K` are (B,4) `fx, fy, cx, cy` with pixel centres at integer coordinates;
 `size` is (H, W); `axis` is ``"horizontal"`` (mirror u: x -> W-1-x) or ``"vertical"`` (mirror v); angles are

@@ -1,4 +1,4 @@
-"""Geometric mirroring (paper §III-B, n = 3, 4; DESIGN §4).
+"""Geometric mirroring (paper §III-B, n = 3, 4; docs/design.md §4).
 
 A horizontal mirror of both images is what a camera with its x axis reflected would see: points map by
 M = diag(-1, 1, 1), so the motion maps by conjugation `M T M` (t -> (-tx, ty, tz), r -> (rx, -ry, -rz)),

@@ -1,4 +1,4 @@
-"""Temporal reversal (paper §III-B, n = 1; DESIGN §4): swap the two frames.
+"""Temporal reversal (paper §III-B, n = 1; docs/design.md §4): swap the two frames.
 
 - ``mode="exact"``: motion `T⁻¹`; backward flow on frame 1's grid, from depth of frame 1 when the sample has
   it (`rigid_flow(depth1, T⁻¹, K)`, occlusion-tested against depth 0), otherwise by splatting the forward flow

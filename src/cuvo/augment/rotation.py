@@ -1,4 +1,4 @@
-"""Rotation with the largest-inscribed-rectangle crop (paper §III-B, n = 2; DESIGN §4).
+"""Rotation with the largest-inscribed-rectangle crop (paper §III-B, n = 2; docs/design.md §4).
 
 Both images are turned by theta about a centre (the picture counter-clockwise as displayed for theta > 0),
 the largest axis-aligned rectangle of the output aspect ratio inside the turned image is cropped and resized

@@ -1,6 +1,6 @@
 """Optical-flow file formats.
 
-Every reader returns flow as a float32 numpy array of shape (2, H, W) (u along W first, DESIGN §2) and every
+Every reader returns flow as a float32 numpy array of shape (2, H, W) (u along W first, docs/design.md §2) and every
 writer takes that shape (numpy array or tensor). Formats:
 
 - Middlebury `.flo`: float32 tag 202021.25, int32 width, int32 height, then H x W x 2 float32 (u, v)

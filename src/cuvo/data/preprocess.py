@@ -1,4 +1,4 @@
-"""Preprocessing of pairs to the network (DESIGN §2.1): resize/crop with exact intrinsics, the flow network's
+"""Preprocessing of pairs to the network (docs/design.md §2.1): resize/crop with exact intrinsics, the flow network's
 448x640 input, the pose network's 1/4 inputs, and TartanVO's training-time random resize-crop.
 
 Geometry. A bilinear resize with scale factors (sx, sy) (cv2 `INTER_LINEAR` / torch `align_corners=False`)

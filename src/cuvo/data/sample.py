@@ -3,7 +3,7 @@
 One `PairSample` holds one training pair (unbatched shapes below); `collate_pairs` stacks a list of them into
 a batched `PairSample` (a leading batch dimension B on every tensor, `meta` becomes a list).
 
-All fields follow DESIGN §2: OpenCV camera frame, `T_c0_c1 = inv(T_w_c0) @ T_w_c1` (float64), flow u first,
+All fields follow docs/design.md §2: OpenCV camera frame, `T_c0_c1 = inv(T_w_c0) @ T_w_c1` (float64), flow u first,
 intrinsics `fx, fy, cx, cy` with pixel centres at integer coordinates.
 """
 
@@ -44,7 +44,7 @@ class PairSample:
     """(H,W) bool, True on pixels of independently moving objects (their flow is not rigid)."""
     intrinsics_layer: torch.Tensor | None = None
     """(2,h,w) float32 TartanVO intrinsics layer K^c at the pose-network resolution, when a preprocessing step
-    built it from the original camera (DESIGN §2.1); None means "build it from `intrinsics`"."""
+    built it from the original camera (docs/design.md §2.1); None means "build it from `intrinsics`"."""
     meta: dict[str, Any] = field(default_factory=dict)
     """dataset, sequence, indices (i, j), timestamps (t0, t1), and any augmentation parameters applied."""
 

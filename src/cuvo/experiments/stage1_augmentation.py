@@ -1,6 +1,6 @@
 """Table VIII / Fig. 10 analogue: stage-1 test loss against training-set size for each augmentation strategy.
 
-Rows (the paper's Table VIII, plus the reversal approximation of DESIGN §4):
+Rows (the paper's Table VIII, plus the reversal approximation of docs/design.md §4):
 
 | row | augmentation | how the views are used |
 |---|---|---|

@@ -1,6 +1,6 @@
 """SE(3) as 4x4 homogeneous matrices: build/split, inverse, compose, exp/log, pair motions.
 
-Naming (DESIGN §2): `T_a_b` maps points from frame b into frame a, i.e. it is the pose of b in a.
+Naming (docs/design.md §2): `T_a_b` maps points from frame b into frame a, i.e. it is the pose of b in a.
 A trajectory is `T_w_c` (N,4,4); the motion between consecutive frames is `T_c0_c1 = inv(T_w_c0) @ T_w_c1`.
 All functions are batched over leading dimensions and keep the input dtype.
 """

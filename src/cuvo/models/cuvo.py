@@ -8,8 +8,8 @@
     small = CUVOConfig(variant="full", image_size=(224, 320),
                        pose=PoseNetConfig.for_variant("full", width_multiplier=0.5))   # 1/2 -> 112x160
 
-Pose-network inputs from the SEA-RAFT outputs (DESIGN §2.1, §3.1), with d = `config.downscale` (the flow-network
-input `config.image_size` over the 112x160 pose input: 4 in the paper):
+Pose-network inputs from the SEA-RAFT outputs (docs/design.md §2.1, §3.1), with d = `config.downscale` (the
+flow-network input `config.image_size` over the 112x160 pose input: 4 in the paper):
 - flow: the final flow (B,2,H,W) resized bilinearly to 1/d (TartanVO's `DownscaleFlow` rule), × 0.05 (values
   stay pixels of the flow-network input × 0.05, so a model must run at the `image_size` it was trained at);
 - K^c: TartanVO's intrinsics layer for the (H,W) images, at 1/d;

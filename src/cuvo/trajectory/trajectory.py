@@ -1,6 +1,6 @@
 """The `Trajectory` type: timestamps (seconds, float64) + camera-to-world poses `T_w_c` (N,4,4) float64.
 
-Conventions (DESIGN §2): OpenCV camera axes, `T_w_c` maps camera points into the world frame, the motion
+Conventions (docs/design.md §2): OpenCV camera axes, `T_w_c` maps camera points into the world frame, the motion
 between poses i and j is `T_ci_cj = inv(T_w_ci) @ T_w_cj`.
 
 A `Trajectory` is validated when it is built and never changes afterwards: its arrays are read-only and

@@ -2,7 +2,7 @@
 
 COLMAP (`<out>/sparse/0/`, the layout COLMAP and nerfstudio's `colmap` data parser read):
 - `cameras.txt`: one `PINHOLE` camera `1 PINHOLE W H fx fy cx cy` (the frames' intrinsics; COLMAP's pixel
-  centres are at +0.5, so `cx, cy` are written +0.5 from ours, DESIGN §2: centres at integer coordinates);
+  centres are at +0.5, so `cx, cy` are written +0.5 from ours, docs/design.md §2: centres at integer coordinates);
 - `images.txt`: per frame `IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME` with the world-to-camera pose
   `T_c_w = inv(T_w_c)` (COLMAP's camera axes are OpenCV's), followed by an empty 2D-points line;
 - `points3D.txt`: empty (VO gives no points).

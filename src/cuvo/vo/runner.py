@@ -17,7 +17,7 @@ default), moves the intrinsics the same way, runs SEA-RAFT and the pose network 
 `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
 Sequence mode (`run`) computes each frame's SEA-RAFT feature-encoder output once and reuses it as the
-second image of one pair and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go
+second image of one pair and the first image of the next (docs/design.md §8); `batch_size` consecutive pairs go
 through the context encoder, the refinement and the pose network as one batch. The context encoder sees both
 images of a pair and cannot be shared. Streaming (`step`) reuses the previous frame's features the same way.
 Results are equal to calling the model pair by pair (up to float rounding of batched convolutions).

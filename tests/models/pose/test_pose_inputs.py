@@ -57,7 +57,7 @@ def test_batched_layer_equals_official_for_images_at_network_size(ref, camera):
 
 
 def test_kitti_recomputed_from_resized_intrinsics_is_off(ref):
-    """The reason for the official construction: rescaled intrinsics give sub-pixel offsets (DESIGN §2.1)."""
+    """The reason for the official construction: rescaled intrinsics give sub-pixel offsets (docs/design.md §2.1)."""
     w, h, fx, fy, cx, cy = ref["params"]["kitti10"].tolist()
     s = 448 / 370
     K = torch.tensor([[fx * s, fy * s, cx * s - 422, cy * s]])

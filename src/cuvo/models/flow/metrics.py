@@ -1,6 +1,6 @@
 """Optical-flow error metrics: end-point error and the KITTI 2015 Fl-all outlier rate.
 
-Flows are (..., 2, H, W) (u, v first, DESIGN §2) as torch tensors or numpy arrays; masks are (..., H, W),
+Flows are (..., 2, H, W) (u, v first, docs/design.md §2) as torch tensors or numpy arrays; masks are (..., H, W),
 1 = valid. Computed in float64.
 
 KITTI Fl (devkit `flow_error`): a valid ground-truth pixel is an outlier when its end-point error is

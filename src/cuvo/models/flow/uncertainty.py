@@ -1,4 +1,4 @@
-"""Per-pixel uncertainty from SEA-RAFT's Mixture-of-Laplace (MoL) head (CUVO paper Eq. 1, DESIGN §3.1).
+"""Per-pixel uncertainty from SEA-RAFT's Mixture-of-Laplace (MoL) head (CUVO paper Eq. 1, docs/design.md §3.1).
 
 The official head predicts, per pixel, two Laplace components for each flow coordinate: component 0 with
 log-scale `clamp(info[:,2], 0, var_max)` (the "large b" one) and component 1 with log-scale clamped to

@@ -1,4 +1,4 @@
-"""CUVO's pose network (DESIGN §3.2): TartanVO's encoder and global heads, context attention, U-Net local pose
+"""CUVO's pose network (docs/design.md §3.2): TartanVO's encoder and global heads, context attention, U-Net local pose
 with uncertainty selection, fusion; the network encoding and the pose-network inputs.
 
     from cuvo.models.pose import PoseNet, PoseNetConfig, intrinsics_layer, flow_input

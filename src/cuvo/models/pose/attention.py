@@ -1,4 +1,4 @@
-"""CUVO's context attention (paper §III-A, Fig. 2, Eq. 2–3; DESIGN §3.2).
+"""CUVO's context attention (paper §III-A, Fig. 2, Eq. 2–3; docs/design.md §3.2).
 
     F_CA   = CA(F + ReLU(Conv(C)))
     F_PACA = F + PA(F_CA)

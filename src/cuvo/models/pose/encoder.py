@@ -1,4 +1,4 @@
-"""TartanVO's CNN encoder: `firstconv` and the residual stages `layer1..layer5` (DESIGN §3.2).
+"""TartanVO's CNN encoder: `firstconv` and the residual stages `layer1..layer5` (docs/design.md §3.2).
 
 Input (B,4,H,W) = [flow u, flow v (×0.05, 1/4 resolution), K_x, K_y]; six stages of stride 2 each. TartanVO's
 widths (the defaults; other widths, e.g. `PoseNetConfig.for_variant(v, width_multiplier=0.5)`, keep the

@@ -1,4 +1,4 @@
-"""The network pose encoding (DESIGN §2.1), in one place.
+"""The network pose encoding (docs/design.md §2.1), in one place.
 
 TartanVO's pose network (and so ours, to load its weights unchanged) predicts a 6-vector
 `[tx, ty, tz, rx, ry, rz]`: the translation and rotation vector of the pair motion `T_c0_c1` expressed in NED

@@ -1,4 +1,4 @@
-"""The global pose heads `voflow_trans` / `voflow_rot` of TartanVO (DESIGN §3.2).
+"""The global pose heads `voflow_trans` / `voflow_rot` of TartanVO (docs/design.md §3.2).
 
 Each head: flatten(256x2x3 = 1536) -> Linear 128 + ReLU -> Linear 32 + ReLU -> Linear 3, laid out as
 `Sequential(Sequential(Linear, ReLU), Sequential(Linear, ReLU), Linear)` so the names match the official

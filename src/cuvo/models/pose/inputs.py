@@ -1,4 +1,4 @@
-"""Pose-network inputs (DESIGN §2.1): the intrinsics layer K^c, the 1/4-resolution flow and uncertainty.
+"""Pose-network inputs (docs/design.md §2.1): the intrinsics layer K^c, the 1/4-resolution flow and uncertainty.
 
 TartanVO builds K^c at the original image size, `K_x = (u - cx + 0.5)/fx`, `K_y = (v - cy + 0.5)/fy`, then
 transforms it exactly like the image: `CropCenter` to the network size (upscaling first with cv2 bilinear when

@@ -1,4 +1,4 @@
-"""CUVO's pose network (paper §III-A-2, Fig. 1; DESIGN §3.2), with the Table VI ablation switches.
+"""CUVO's pose network (paper §III-A-2, Fig. 1; docs/design.md §3.2), with the Table VI ablation switches.
 
     x        = [flow·0.05 @1/4, K^c @1/4]                      (B,4,112,160)
     F^1..F^6 = encoder(x), F_PACA at `context_stage` if +C       (TartanVO firstconv, layer1..layer5)

@@ -1,4 +1,4 @@
-"""CUVO's uncertainty selection over k x k patches (paper Eq. 4–5, Fig. 3; DESIGN §3.2).
+"""CUVO's uncertainty selection over k x k patches (paper Eq. 4–5, Fig. 3; docs/design.md §3.2).
 
 For pixel-wise values `P` (B,C,H,W) (the decoder's `T_P` or `R_P`) and their uncertainty `U^δ` (B,C,H,W):
 1. split both into N = (H/k)(W/k) patches of k x k pixels (k = 8: 14 x 20 = 280 patches at 112x160);

@@ -3,7 +3,7 @@
     net = TartanVOPoseNet()                    # or cuvo.weights.load_tartanvo_posenet("tartanvo_1914.pkl")
     pose = net(torch.cat([flow_quarter * 0.05, intrinsics_layer], dim=1))   # (B,4,112,160) -> (B,6)
 
-The output is `[tx, ty, tz, rx, ry, rz]` in the network encoding (NED axes / `POSE_STD`, DESIGN §2.1);
+The output is `[tx, ty, tz, rx, ry, rz]` in the network encoding (NED axes / `POSE_STD`, docs/design.md §2.1);
 `cuvo.models.pose.encoding.encoding_to_motion` turns it into `T_c0_c1`.
 """
 
