@@ -67,8 +67,8 @@ def _cpu(who) -> float:
 
 def measure(dataset, workers: int, batch: int, epochs: int = 1) -> dict:
     """Wall-clock pairs/s, and the CPU seconds the workers (finished child processes) and the main process
-    spent: `cpu_limited_pairs_per_s` = the rate if the workers had their cores to themselves (this machine's 2
-    cores are shared with other jobs, so the wall-clock rate depends on the load at the time)."""
+    spent: `cpu_limited_pairs_per_s` = the rate if the workers had their cores to themselves (on cores
+    shared with other jobs the wall-clock rate depends on the load at the time)."""
     pairs = 0
     start, child0, self0 = time.perf_counter(), _cpu(resource.RUSAGE_CHILDREN), _cpu(resource.RUSAGE_SELF)
     for epoch in range(epochs):

@@ -3,14 +3,14 @@
     .venv/bin/python benchmarks/bench_synthetic.py [--frames 20] [--items 200] [--no-tune] [--json out.json]
     .venv/bin/python benchmarks/bench_synthetic.py --figures docs/figures     # the docs' contact sheets
 
-Measures, on this machine's CPU:
+Measures, on the CPU it runs on:
 - rendering with depth and flow (image + depth + ids + flow + occlusion mask per frame; `iter_frames`) at
   640x480 for four scene/style combinations, in frames/s;
 - the whole `generate_sequence` to the TartanAir layout (PNG + .npy writing included);
 - `FlowSampler` at 448x640 (tartanair and kitti motion) in samples/s, in-process and with a 2-worker DataLoader.
 Wall-clock and process CPU time are both reported, with the load average, because the machine is shared:
 wall time includes waiting for other processes, CPU time is what the work costs.
-Targets (issue #3): rendering >= 5 frames/s; sampler >= 200 samples/s.
+Targets: rendering >= 5 frames/s; sampler >= 200 samples/s.
 """
 
 from __future__ import annotations

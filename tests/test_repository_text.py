@@ -4,7 +4,12 @@ the example commands read)."""
 
 from __future__ import annotations
 
+import ast
+import functools
+import io
+import os
 import re
+import tokenize
 from pathlib import Path
 
 THIS_FILE = Path(__file__).resolve()  # its examples are the patterns themselves
@@ -21,15 +26,16 @@ OUTSIDE_REFERENCES = re.compile(
 )
 
 
-def repository_text_files() -> list[Path]:
+@functools.cache
+def repository_text_files() -> tuple[Path, ...]:
     files = []
-    for path in REPO_ROOT.rglob("*"):
-        relative = path.relative_to(REPO_ROOT)
-        if any(part in SKIPPED_DIRS or part.endswith(".egg-info") for part in relative.parts[:-1]):
-            continue
-        if path.is_file() and (path.suffix in TEXT_SUFFIXES or path.name in TEXT_NAMES) and path != THIS_FILE:
-            files.append(path)
-    return files
+    for folder, dirs, names in os.walk(REPO_ROOT):
+        dirs[:] = [d for d in dirs if d not in SKIPPED_DIRS and not d.endswith(".egg-info")]
+        for name in names:
+            path = Path(folder) / name
+            if (path.suffix in TEXT_SUFFIXES or name in TEXT_NAMES) and path != THIS_FILE:
+                files.append(path)
+    return tuple(sorted(files))
 
 
 def findings(pattern: re.Pattern, files: list[Path]) -> list[str]:
@@ -71,3 +77,54 @@ def test_design_sections_referred_to_exist():
                             for s in re.findall(r"§(\d+(?:\.\d+)?)", match.group(1)) if s not in headings]
     assert {"2", "2.1", "3.1", "3.2", "4", "5", "8"} <= headings
     assert not missing, "\n".join(missing)
+
+
+# ------------------------------------------------------------------------------------------- a lean record
+DIARY = re.compile(
+    r"\bround[ -]?\d|\b(?:this|previous|next|last) release\b|\bdone[- ]when\b"  # release diaries, issue points
+    r"|\bthis machine\b|\bsessions?\b|\b(?:this morning|tonight|yesterday|today)\b"  # which run, which day
+    r"|\bissue #?\d+",  # the tracker is not part of the repository
+    re.IGNORECASE)
+"""Words of a lab notebook. Docs and docstrings say what holds now; history is in git, figures name their
+machine (docs/benchmarks/README.md)."""
+HISTORY_NAME = re.compile(r"round_?\d|previous|session|superseded|backup|_old\b|\bold_", re.IGNORECASE)
+
+
+def prose(path: Path) -> list[tuple[int, str]]:
+    """(line, text) of what a reader reads: a Markdown or YAML file whole, a Python file's docstrings (and
+    other bare string statements) and comments; not its code or its messages."""
+    text = path.read_text(errors="replace")
+    if path.suffix != ".py":
+        return list(enumerate(text.splitlines(), 1))
+    found = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+            found += [(node.lineno + i, line) for i, line in enumerate(node.value.value.splitlines())]
+    for token in tokenize.generate_tokens(io.StringIO(text).readline):
+        if token.type == tokenize.COMMENT:
+            found.append((token.start[0], token.string))
+    return found
+
+
+def test_the_diary_pattern():
+    for text in ("Round 5, this release", "round-3 figures", "against the Done-when point", "On this machine a",
+                 "measured in this session", "the target of issue 22", "issue #3"):
+        assert DIARY.search(text), text
+    for text in ("the official release", "a round trip", "rounded to 6 decimals", "ground 1.4 m below",
+                 "InferenceSession", "--rounds 2"):
+        assert not DIARY.search(text), text
+
+
+def test_docs_and_docstrings_describe_what_holds_now():
+    files = [p for p in repository_text_files() if p.suffix in {".md", ".yaml", ".yml", ".py"}]
+    found = [f"{path.relative_to(REPO_ROOT)}:{number}: {match.group(0)!r} in {line.strip()[:100]}"
+             for path in files for number, line in prose(path) for match in DIARY.finditer(line)]
+    assert not found, "\n".join(found)
+
+
+def test_benchmark_record_keeps_one_file_per_configuration():
+    folder = REPO_ROOT / "docs" / "benchmarks"
+    names = sorted(p.name for p in folder.iterdir())
+    assert [n for n in names if HISTORY_NAME.search(n)] == []
+    listed = (folder / "README.md").read_text()
+    assert [n for n in names if n.endswith(".json") and n not in listed] == []  # each file is described

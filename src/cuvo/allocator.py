@@ -2,10 +2,9 @@
 
 PyTorch's CPU tensors come from `malloc`. glibc serves large blocks (above its mmap threshold, at most 32 MB
 by default) with a fresh `mmap` and returns them with `munmap` on free, and trims the heap top back to the
-OS; the next tensor of that size then touches new pages, each a page fault plus zeroing. On this machine a
-fresh 18 MB tensor (SEA-RAFT's 1/2-resolution activations) costs ~6 ms of faults on top of the ~2.6 ms the
-arithmetic needs, and a SEA-RAFT-S forward at 448x640 is 7 % faster with freed memory kept
-(docs/searaft.md, Speed). `keep_freed_memory()` raises both thresholds so that freed blocks are reused.
+OS; the next tensor of that size then touches new pages, each a page fault plus zeroing, which for
+SEA-RAFT's large activations can cost more than their arithmetic (measured in docs/searaft.md, Speed).
+`keep_freed_memory()` raises both thresholds so that freed blocks are reused.
 
 It is process-wide: the `cuvo` command calls it once at start-up; library users opt in by calling it.
 The cost is that the process's resident memory stays at its peak instead of shrinking after it.

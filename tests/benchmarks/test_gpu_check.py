@@ -1,5 +1,5 @@
-"""`benchmarks/gpu_check.py` on the CPU (`--device cpu --quick`): its plumbing works before a GPU session
-spends its few device minutes on it. Every step must succeed and leave the JSON that the docs read."""
+"""`benchmarks/gpu_check.py` on the CPU (`--device cpu --quick`): its plumbing works before it runs on a
+GPU. Every step must succeed and leave the JSON that the docs read."""
 
 from __future__ import annotations
 

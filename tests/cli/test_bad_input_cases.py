@@ -1,4 +1,4 @@
-"""The defects of issue 24, one test each: silently wrong results, tracebacks and misleading messages.
+"""What the CLI must never do, one test each: silently wrong results, tracebacks and misleading messages.
 
 Output-folder safety is in test_output_safety.py, resume and progress in tests/train/test_resume_reporting.py.
 """

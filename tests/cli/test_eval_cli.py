@@ -367,7 +367,7 @@ def test_est_dir_without_ground_truth_is_one_line(tmp_path, capsys, data, evo):
     assert code == 1 and "give either --est FILE and --gt FILE, or --est-dir DIR and --gt-dir DIR" in err
 
 
-# ---------------------------------------------------------------------------------------------- issue 24 cases
+# ------------------------------------------------------------------------------ formats and ranges refused
 def test_euroc_format_on_a_tum_file_is_refused(capsys, evo):
     """Read as EuRoC, TUM's seconds were taken for nanoseconds and the quaternion reordered (786 matches,
     ATE 0.013394 instead of 785 and 0.013389, exit 0)."""

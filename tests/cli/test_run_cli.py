@@ -56,7 +56,7 @@ def test_run_on_kitti_frames_then_eval(kitti, tmp_path, capsys):
 
 
 def test_run_all_51_kitti_frames_with_the_bundled_model(kitti, tmp_path, capsys):
-    """The done-when check: the 51 real frames of the clip through the bundled model, intrinsics read from the
+    """The whole pipeline on real frames: the 51 frames of the clip through the bundled model, intrinsics read from the
     clip's calib.txt, KITTI output, `cuvo eval` ATE, a plot with both trajectories."""
     clip, intrinsics = kitti
     out = tmp_path / "run"

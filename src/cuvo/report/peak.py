@@ -4,7 +4,7 @@
     peak = measure_matmul_peak_gflops()              # GFLOP/s, float32, current thread count
 
 It times several large square matmuls (2*n^3 FLOPs each) and returns the best rate: the highest throughput
-the BLAS reaches on this machine, which a network of convolutions and matmuls cannot exceed.
+the BLAS reaches on the machine it runs on, which a network of convolutions and matmuls cannot exceed.
 """
 
 from __future__ import annotations

@@ -10,16 +10,14 @@ become 36 GEMMs of (tiles x C_in) @ (C_in x C_out):
     out     (16, P, C_out) = kron(A^T, A^T) @ product, + bias, ReLU, scattered back to (B, H, W, C_out)
 
 36 multiplies per 16 outputs and input channel instead of 144: the GEMMs do 4x fewer multiply-adds, and
-the transforms are small GEMMs and copies. On this machine that makes SEA-RAFT's wide 3x3 convolutions at
-1/8 and 1/4 resolution 1.0-1.8x faster than oneDNN's direct kernel (`benchmarks/bench_winograd.py`), and a
-whole pair about 12 % faster; narrow ones (64 channels, or 64 outputs) are about 0.7x, because the
-transformed tiles are 2.25x the input and the transforms are memory-bound (`winograd_applies`;
-measured here).
+the transforms are small GEMMs and copies. It pays off only for wide convolutions: the transformed tiles
+are 2.25x the input and the transforms are memory-bound, so narrow ones (64 channels, or 64 outputs) lose
+(`winograd_applies`; the measurements, `benchmarks/bench_winograd.py`, are in docs/searaft.md, Speed).
 
 The interpolation points are 0, +-1, +-1/2 and infinity instead of Lavin's 0, +-1, +-2: the transform
 coefficients stay small, which Barabasz et al. 2020 ("Error analysis and improving the accuracy of Winograd
 convolution for deep neural networks") found to lower the float32 error; on SEA-RAFT's shapes the two sets
-measured alike here (0.9-1.3e-5 of the output's scale per convolution, against 1e-6 for the direct
+give alike errors (0.9-1.3e-5 of the output's scale per convolution, against 1e-6 for the direct
 kernel). The official reference vectors still match within their 1e-4 tolerance
 (tests/models/flow/test_winograd.py). `direct_convolutions()` turns the path off.
 """
@@ -50,9 +48,8 @@ MIN_CHANNELS = 128
 """`winograd_applies`: both channel counts at least this (measured: 128 -> 64 and 64 -> 64 are slower)."""
 
 FASTER_ON_THIS_CPU = "AVX512" in torch.backends.cpu.get_cpu_capability()
-"""Whether Winograd is used at all: it was measured faster on an AVX-512 Xeon, and 2x slower per SEA-RAFT
-pair than oneDNN's direct kernel on an AVX2-only AMD EPYC (448x640, 2 threads: 13.7-14.5 s against
-6.4-6.5 s for the engine, under load)."""
+"""Whether Winograd is used at all: it was measured faster than oneDNN's direct kernel on an AVX-512 CPU and
+slower on an AVX2-only one (docs/searaft.md, Speed)."""
 
 _allowed: ContextVar[bool] = ContextVar("cuvo_winograd_allowed", default=True)
 
@@ -205,8 +202,7 @@ def _balanced(total: int, at_most: int) -> int:
 def _zero_padded_nhwc(x: torch.Tensor, bottom: int, right: int) -> torch.Tensor:
     """x (B, C, H, W) -> (B, 1 + H + bottom, 1 + W + right, C) contiguous: one zero row on top, one zero column
     on the left, `bottom` rows and `right` columns below and to the right. Only the border is zeroed
-    (`F.pad` fills the whole buffer first, and is slower on channels-last input: 2.1 against 1.4 ms at
-    128 x 112 x 160 on two threads)."""
+    (`F.pad` fills the whole buffer first, and is slower on channels-last input; docs/searaft.md, Speed)."""
     batch, channels, height, width = x.shape
     out = x.new_empty(batch, 1 + height + bottom, 1 + width + right, channels)
     out[:, 1:height + 1, 1:width + 1].copy_(x.permute(0, 2, 3, 1))
