@@ -5,6 +5,7 @@ the example commands read)."""
 from __future__ import annotations
 
 import ast
+import fnmatch
 import functools
 import io
 import os
@@ -128,3 +129,10 @@ def test_benchmark_record_keeps_one_file_per_configuration():
     assert [n for n in names if HISTORY_NAME.search(n)] == []
     listed = (folder / "README.md").read_text()
     assert [n for n in names if n.endswith(".json") and n not in listed] == []  # each file is described
+
+
+def test_no_package_module_looks_like_a_test_file():
+    """pytest collects `test_*.py` and `*_test.py`; a module of the package with such a name reads as a test."""
+    modules = [p.relative_to(REPO_ROOT) for p in (REPO_ROOT / "src").rglob("*.py")
+               if fnmatch.fnmatch(p.name, "test_*.py") or fnmatch.fnmatch(p.name, "*_test.py")]
+    assert modules == []

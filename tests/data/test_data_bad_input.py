@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from cuvo.data import euroc, folder, kitti, tartanair, tartanair_test, tum
+from cuvo.data import euroc, folder, kitti, tartanair, tartanair_testset, tum
 from cuvo.data.cameras import read_intrinsics_file
 from cuvo.data.images import decode_image
 from cuvo.errors import DataFormatError, UserError
@@ -103,7 +103,7 @@ def test_frame_pose_count_mismatch(tmp_path):
     gt = root / "mono_gt" / "ME000.txt"
     gt.write_text(gt.read_text() + "1 0 0 0 0 0 1\n")
     with pytest.raises(DataFormatError, match=rf"mono_gt/ME000.txt: has {N + 1} poses but .* has {N} frames"):
-        tartanair_test.open_sequence(root, "ME000")
+        tartanair_testset.open_sequence(root, "ME000")
 
 
 def test_corrupt_png(tmp_path):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from cuvo.data import eth3d, euroc, folder, kitti, tartanair, tartanair_test, tum, video
+from cuvo.data import eth3d, euroc, folder, kitti, tartanair, tartanair_testset, tum, video
 from cuvo.data.registry import dataset_names, get_adapter
 
 N = 6
@@ -272,8 +272,8 @@ def test_tartanair_gap_without_flow_files(tmp_path):
 
 def test_tartanair_test_folders(tmp_path):
     root = write_tartanair_test(tmp_path)
-    assert tartanair_test.list_sequences(root) == ["ME000", "MH001"]
-    seq = tartanair_test.open_sequence(root, "MH001")
+    assert tartanair_testset.list_sequences(root) == ["ME000", "MH001"]
+    seq = tartanair_testset.open_sequence(root, "MH001")
     _assert_forward(seq)
     np.testing.assert_array_equal(seq.timestamps, np.arange(N))
     np.testing.assert_array_equal(seq.intrinsics, [320, 320, 320, 240])
@@ -283,7 +283,7 @@ def test_tartanair_test_folders(tmp_path):
     for p in (root / "mono" / "ME000").iterdir():
         (alt / "ME003" / p.name).write_bytes(p.read_bytes())
     (alt / "ME003" / "pose_left.txt").write_text((root / "mono_gt" / "ME000.txt").read_text())
-    _assert_forward(tartanair_test.open_sequence(alt, "ME003"))
+    _assert_forward(tartanair_testset.open_sequence(alt, "ME003"))
 
 
 @pytest.mark.parametrize("camera", ["image_0", "image_2"])

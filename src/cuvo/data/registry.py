@@ -15,7 +15,7 @@ from cuvo.errors import UserError
 
 ADAPTERS = {
     "tartanair": "cuvo.data.tartanair",
-    "tartanair_test": "cuvo.data.tartanair_test",
+    "tartanair_test": "cuvo.data.tartanair_testset",
     "kitti": "cuvo.data.kitti",
     "tum": "cuvo.data.tum",
     "euroc": "cuvo.data.euroc",
