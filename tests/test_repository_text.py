@@ -136,3 +136,16 @@ def test_no_package_module_looks_like_a_test_file():
     modules = [p.relative_to(REPO_ROOT) for p in (REPO_ROOT / "src").rglob("*.py")
                if fnmatch.fnmatch(p.name, "test_*.py") or fnmatch.fnmatch(p.name, "*_test.py")]
     assert modules == []
+
+
+def test_tests_reach_shared_only_through_the_fixture():
+    """`tests/conftest.py`'s `shared_dir` is the one way to `../shared`, so that every test reading it skips
+    (or, under CUVO_REQUIRE_SHARED=1, fails) when it is absent."""
+    allowed = {REPO_ROOT / "tests" / "conftest.py", REPO_ROOT / "tests" / "test_shared_data.py",
+               REPO_ROOT / "tests" / "trajectory" / "evo_expected" / "make_expected.py"}  # a generator, run by hand
+    own_path = re.compile(r"CUVO_SHARED|[\"']shared[\"']")
+    found = [f"{path.relative_to(REPO_ROOT)}:{number}: {line.strip()[:100]}"
+             for path in repository_text_files() if path.suffix == ".py" and path.is_relative_to(REPO_ROOT / "tests")
+             and path not in allowed
+             for number, line in enumerate(path.read_text().splitlines(), 1) if own_path.search(line)]
+    assert not found, "\n".join(found)
