@@ -18,7 +18,7 @@ default), moves the intrinsics the same way, runs SEA-RAFT and the pose network 
 
 The runner reaches the model only through its pair API (`CUVO.encode`, `CUVO.pair`). Sequence mode (`run`)
 encodes each frame once (its SEA-RAFT feature-encoder output) and reuses it as the second image of one pair
-and the first image of the next (DESIGN §8); `batch_size` consecutive pairs go through the context encoder,
+and the first image of the next (docs/design.md §8); `batch_size` consecutive pairs go through the context encoder,
 the refinement and the pose network as one batch. The context encoder sees both images of a pair and cannot
 be shared. Streaming (`step`) reuses the previous frame's encoding the same way. Results are equal to calling
 the model pair by pair (up to float rounding of batched convolutions).
