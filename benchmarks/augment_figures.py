@@ -22,7 +22,7 @@ from cuvo.augment import MirrorParams, ReversalParams, RotationParams, apply_mir
 from cuvo.data.synthetic.world import SynthConfig, build_world, render_pair  # noqa: E402
 from cuvo.geometry import transform_to_pose6  # noqa: E402
 from cuvo.models.pose.encoding import motion_to_encoding  # noqa: E402
-from cuvo.report.flow_viz import flow_to_rgb  # noqa: E402
+from cuvo.flow_viz import flow_to_rgb  # noqa: E402
 
 
 def motion_text(T: torch.Tensor) -> str:

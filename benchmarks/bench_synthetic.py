@@ -101,7 +101,7 @@ def make_figures(out_dir: str) -> None:
 
     from cuvo.data.synthetic import FlowSampler, SynthConfig, generate_sequence, make_contact_sheet
     from cuvo.data.synthetic.contact_sheet import depth_to_rgb
-    from cuvo.report.flow_viz import flow_to_rgb
+    from cuvo.flow_viz import flow_to_rgb
 
     os.makedirs(out_dir, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

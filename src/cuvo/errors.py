@@ -10,6 +10,10 @@ class UserError(ValueError):
     """An error caused by user input; the message names the file, key or value at fault."""
 
 
+class WeightsError(UserError):
+    """A weights file or mapping does not fit the model, or cannot be read safely."""
+
+
 class DataFormatError(UserError):
     """A file exists but its content does not follow the expected format."""
 

@@ -11,6 +11,7 @@ from cuvo.models.flow import SEARAFT, mol_uncertainty
 from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
+from cuvo.weights.tartanvo import posenet_state_dict
 
 
 POSE_PARAMS = {"baseline": 15_135_142, "context": 15_210_559, "uncertainty": 19_848_128, "full": 19_923_545}
@@ -120,7 +121,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
         torch.save({"state_dict": stage1[variant].state_dict(), "epoch": 200}, tmp_path / f"stage1_{variant}.pt")
 
     baseline = CUVO(CUVOConfig(variant="baseline", flow_iters=0), flow_net=flow_net).eval()
-    baseline.init_pose_from(tmp_path / "stage1_baseline.pt")
+    baseline.init_pose_from(posenet_state_dict(tmp_path / "stage1_baseline.pt", extra="ignore"))
     with torch.no_grad():
         out = baseline(image0, image1, K)
         expected = stage1["baseline"](out.flow_input, out.intrinsics_layer).pose
@@ -129,7 +130,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
 
     full = CUVO(CUVOConfig(variant="full", flow_iters=0), flow_net=flow_net).eval()
     decoder_before = full.pose_net.decoder.head.weight.clone()
-    full.init_pose_from(tmp_path / "stage1_full.pt")
+    full.init_pose_from(posenet_state_dict(tmp_path / "stage1_full.pt", extra="ignore"))
     assert torch.equal(full.pose_net.decoder.head.weight, decoder_before)
     with torch.no_grad():
         got = full.pose_net(out.flow_input, out.intrinsics_layer).pose_global

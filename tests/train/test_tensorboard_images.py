@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from cuvo.report.flow_viz import flow_to_rgb
+from cuvo.flow_viz import flow_to_rgb
 from cuvo.report.maps import log_map_rgb
 from cuvo.train.config import load_config
 from cuvo.train.logging import HPARAM_METRICS

@@ -1,7 +1,7 @@
 """The full CUVO model (paper Fig. 1): frozen SEA-RAFT -> flow, uncertainty U, context C -> pose network.
 
     model = CUVO(CUVOConfig(variant="full"))                  # or flow_net=cuvo.weights.load_searaft(...)
-    model.init_pose_from("stage1.pt")                         # stage 2: encoder + global heads from stage 1
+    model.init_pose_from(posenet_state_dict("stage1.pt"))     # stage 2: encoder + global heads (cuvo.weights.tartanvo)
     out = model(image0, image1, intrinsics)                   # (B,3,448,640) in [0,255], (B,4)
     out.pose (B,6) network encoding; out.T_c0_c1 (B,4,4) OpenCV frame, translation up to scale
 
@@ -195,8 +195,8 @@ class CUVO(nn.Module):
         return self.pose_net.parameters()
 
     def init_pose_from(self, source) -> None:
-        """Stage-2 initialisation: encoder + global heads from a stage-1 checkpoint or TartanVO's weights (path
-        or mapping; see `PoseNet.load_global_from`). The new modules keep their initialisation."""
+        """Stage-2 initialisation: encoder + global heads from a stage-1 or TartanVO pose-network state dict
+        (see `PoseNet.load_global_from`). The new modules keep their initialisation."""
         self.pose_net.load_global_from(source)
 
     def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,

@@ -29,7 +29,6 @@ import io
 import json
 import os
 import random
-import re
 import shutil
 import subprocess
 import time
@@ -40,19 +39,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from cuvo.errors import UserError
-from cuvo.weights.safe_load import sha256_file
+from cuvo.weights.checkpoint_folders import (  # the folder layout lives in weights, which loads checkpoints too
+    CheckpointError,
+    checkpoint_name,
+    checkpoints_dir,
+    list_checkpoints,
+    resolve_checkpoint,
+)
+from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
 
 CHECKPOINT_FORMAT = 1
 """Version of the checkpoint layout above (recorded in meta.json)."""
 
 FILES = ("model.safetensors", "state.pt", "config.yaml", "meta.json")
 MANIFEST = "MANIFEST.json"
-_NAME = re.compile(r"^step-(\d{8,})$")
-
-
-class CheckpointError(UserError):
-    """A checkpoint is missing, incomplete, truncated or corrupt."""
 
 
 @dataclass
@@ -160,29 +160,6 @@ def _safetensors_bytes(state_dict: dict[str, torch.Tensor]) -> bytes:
 
     tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in state_dict.items()}
     return save(tensors, metadata={"format": "pt"})
-
-
-def checkpoint_name(step: int) -> str:
-    return f"step-{int(step):08d}"
-
-
-def _step_of(path: Path) -> int | None:
-    m = _NAME.match(path.name)
-    return int(m.group(1)) if m else None
-
-
-def list_checkpoints(directory: str | Path) -> list[Path]:
-    """Checkpoint folders (complete by construction: only renamed into place) under `directory`, oldest
-    first. Temporary `.tmp-*` folders of interrupted writes are ignored."""
-    directory = Path(directory)
-    if not directory.is_dir():
-        return []
-    found = [p for p in directory.iterdir() if p.is_dir() and _step_of(p) is not None]
-    return sorted(found, key=_step_of)
-
-
-def checkpoints_dir(run_dir: str | Path) -> Path:
-    return Path(run_dir) / "checkpoints"
 
 
 # ----------------------------------------------------------------------------------------------- save
@@ -293,21 +270,6 @@ def _good_alternatives(path: Path) -> str:
     return "; no other good checkpoint was found next to it"
 
 
-def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint folder from `path`: a checkpoint itself, a `checkpoints/` folder or a run folder (its
-    newest checkpoint). Raises `CheckpointError` when none is found."""
-    path = Path(path)
-    if _step_of(path) is not None and path.is_dir():
-        return path
-    for candidate_dir in (path, checkpoints_dir(path)):
-        found = list_checkpoints(candidate_dir)
-        if found:
-            return found[-1]
-    if not path.exists():
-        raise CheckpointError(f"{path}: no such checkpoint or run folder")
-    raise CheckpointError(f"{path}: no checkpoint found (expected step-NNNNNNNN folders here or in checkpoints/)")
-
-
 def load_checkpoint(path: str | Path, verify: bool = True) -> Checkpoint:
     """Load and verify a checkpoint (`path` as in `resolve_checkpoint`). Raises `CheckpointError` naming the
     bad file and the newest good checkpoint beside it when the chosen one is truncated or corrupt."""
@@ -334,8 +296,6 @@ def load_model_weights(path: str | Path) -> dict[str, torch.Tensor]:
     also be a bare `.safetensors` file."""
     path = Path(path)
     if path.is_file():
-        from cuvo.weights.safe_load import read_tensor_file, unwrap_state_dict
-
         return unwrap_state_dict(read_tensor_file(path))
     return load_checkpoint(path).model
 

@@ -81,13 +81,14 @@ def load_pose_init(pose_net: nn.Module, source: str, kind: str = "auto") -> None
     pose network when it fits, else its encoder + global heads) or TartanVO's released weights (encoder +
     global heads; `tartanvo_1914.pkl`)."""
     from cuvo.train.checkpoint import load_model_weights
-    from cuvo.weights.safe_load import load_strict
+    from cuvo.models.state_dict import load_strict
+    from cuvo.weights.tartanvo import posenet_state_dict
 
     path = Path(source)
     if not path.exists():
         raise UserError(f"init.checkpoint: {path} not found")
     if kind == "tartanvo" or (kind == "auto" and path.is_file() and path.suffix in (".pkl", ".pth", ".pt", ".tar")):
-        pose_net.load_global_from(path)
+        pose_net.load_global_from(posenet_state_dict(path, extra="ignore"))
         return
     weights = load_model_weights(path)
     if any(k.startswith("pose_net.") for k in weights):  # a stage-2 CUVO checkpoint
@@ -95,7 +96,7 @@ def load_pose_init(pose_net: nn.Module, source: str, kind: str = "auto") -> None
     if set(weights) == set(pose_net.state_dict()):
         load_strict(pose_net, weights, what="pose network")
     else:
-        pose_net.load_global_from(weights)
+        pose_net.load_global_from(posenet_state_dict(weights, extra="ignore"))
 
 
 def _as_config(config: TrainConfig | str | Path, overrides=()) -> TrainConfig:

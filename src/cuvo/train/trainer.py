@@ -251,7 +251,7 @@ class Trainer:
     def validate_checkpoint(self, checkpoint: str | Path) -> dict[str, float]:
         """The held-out metrics of a checkpoint (folder or run folder) with this config's held-out data and the
         current metric code, without training (single process)."""
-        from cuvo.weights.safe_load import load_strict
+        from cuvo.models.state_dict import load_strict
 
         ckpt = ckpt_io.load_checkpoint(checkpoint)
         model = self.task.build_model()
@@ -284,7 +284,7 @@ class Trainer:
         if resume_ckpt is None:
             self.task.init_weights(model)
         else:
-            from cuvo.weights.safe_load import load_strict
+            from cuvo.models.state_dict import load_strict
 
             load_strict(model, resume_ckpt.model, what=f"model of checkpoint {resume_ckpt.path}")
         model.to(self.device)

@@ -179,7 +179,7 @@ def evaluate_pose_net(checkpoint, held_out, batch_size: int = 64, device: str = 
             loss_kw = {"eps": cfg.loss.eps, "trans_weight": cfg.loss.trans_weight, "rot_weight": cfg.loss.rot_weight,
                        "trans_distance": cfg.loss.trans_distance}
         net = PoseNet(pose_config or PoseNetConfig.for_variant("baseline"))
-        from cuvo.weights.safe_load import load_strict
+        from cuvo.models.state_dict import load_strict
 
         load_strict(net, weights, what="pose network")
         network_size = network_size or (448, 640)

@@ -32,7 +32,7 @@ def _forward(model, batch: dict[str, torch.Tensor]):
 def pair_images(flow: torch.Tensor, output) -> dict[str, np.ndarray]:
     """{"flow", "flow_uncertainty" (when the output has SEA-RAFT's U), "uncertainty_T", "uncertainty_R" (+U)}
     as (H,W,3) uint8 images of one pair."""
-    from cuvo.report.flow_viz import flow_to_rgb
+    from cuvo.flow_viz import flow_to_rgb
     from cuvo.report.maps import log_map_rgb
 
     images = {"flow": flow_to_rgb(flow.detach().float().cpu())}

@@ -121,8 +121,8 @@ def fit_width(rgb: np.ndarray, width: int) -> np.ndarray:
 
 
 def flow_image(flow: np.ndarray, width: int = 480) -> np.ndarray:
-    """(2,H,W) flow (pixels) -> (h,width,3) uint8 in the Middlebury colour code (`cuvo.report.flow_viz`)."""
-    from cuvo.report.flow_viz import flow_to_rgb
+    """(2,H,W) flow (pixels) -> (h,width,3) uint8 in the Middlebury colour code (`cuvo.flow_viz`)."""
+    from cuvo.flow_viz import flow_to_rgb
 
     return fit_width(flow_to_rgb(flow), width)
 

@@ -23,9 +23,10 @@ from pathlib import Path
 
 from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig
+from cuvo.models.state_dict import load_strict
 from cuvo.weights import load_searaft
 from cuvo.weights.pretrained import WEIGHTS_FILE, convert_checkpoint, save_pretrained
-from cuvo.weights.safe_load import load_strict, read_tensor_file, sha256_file, unwrap_state_dict
+from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
 
 IMAGE_SIZE = (112, 160)
 """Flow-network input of the bundled model: 1/4 of the paper's 448x640 in each axis, so SEA-RAFT costs 1/16."""

@@ -31,9 +31,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
+import yaml
+from safetensors import safe_open
+from safetensors.torch import save_file
 
-from cuvo.errors import UserError
-from cuvo.weights.safe_load import WeightsError, load_strict, read_tensor_file, sha256_file, unwrap_state_dict
+from cuvo.errors import UserError, WeightsError
+from cuvo.models.cuvo import CUVO, CUVOConfig
+from cuvo.models.pose.config import PoseNetConfig
+from cuvo.models.state_dict import load_strict
+from cuvo.weights.checkpoint_folders import resolve_checkpoint
+from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
+from cuvo.weights.searaft import alias_pairs, fill_aliases, guess_variant, load_searaft
 
 CHECKPOINT_FORMAT = "cuvo.model"
 PREFIXES = ("module.", "_orig_mod.", "model.")
@@ -135,9 +143,6 @@ def config_to_dict(config) -> dict:
 
 def config_from_dict(data: Mapping):
     """dict (from `config_to_dict`) -> `CUVOConfig`; unknown keys are an error."""
-    from cuvo.models.cuvo import CUVOConfig
-    from cuvo.models.pose.config import PoseNetConfig
-
     data = dict(data)
     pose = data.pop("pose", None)
     try:
@@ -153,10 +158,6 @@ def save_cuvo_checkpoint(model, path: str | Path, metadata: Mapping[str, str] | 
 
     SEA-RAFT's shortcut BatchNorms have two names (`bn3.*` and `downsample.1.*`, one tensor); only `bn3.*` is
     stored (as in the official HF safetensors) and the alias is refilled at load."""
-    from safetensors.torch import save_file
-
-    from cuvo.weights.searaft import alias_pairs
-
     path = Path(path)
     aliases = {f"flow_net.{alias}" for _, alias in alias_pairs(model.flow_net)}  # refilled from bn3.* at load
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
@@ -178,8 +179,6 @@ def _read_checkpoint(path: Path) -> tuple[dict, dict]:
     if path.suffix == ".safetensors":
         state = read_tensor_file(path)
         try:
-            from safetensors import safe_open
-
             with safe_open(str(path), framework="pt") as handle:
                 metadata = dict(handle.metadata() or {})
         except Exception:  # already read above; a metadata problem only loses the config
@@ -210,17 +209,13 @@ def _checkpoint_model_file(folder: Path) -> Path:
     direct = folder / "model.safetensors"
     if direct.is_file():
         return direct
-    try:
-        from cuvo.train.checkpoint import resolve_checkpoint
-    except ImportError:  # pragma: no cover - training package absent
-        raise WeightsError(f"{folder}: a folder is not a weights file (no model.safetensors in it)") from None
     return resolve_checkpoint(folder) / "model.safetensors"
 
 
 def _hf_config(path: Path):
     """(CUVOConfig, network size, sha256) from the `config.json` beside a `model.safetensors` (the Hugging Face
     layout, `cuvo.weights.pretrained`), or None when there is none."""
-    from cuvo.weights.pretrained import CONFIG_FILE, MODEL_TYPE, WEIGHTS_FILE, read_config
+    from cuvo.weights.pretrained import CONFIG_FILE, MODEL_TYPE, WEIGHTS_FILE, read_config  # imports this module
 
     config_file = path.parent / CONFIG_FILE
     if path.name != WEIGHTS_FILE or not config_file.is_file():
@@ -244,26 +239,22 @@ def _parse_size(value) -> tuple[int, int] | None:
 
 
 def _training_config(path: Path, network_size):
-    """(CUVOConfig, network size) from the `config.yaml` of a training checkpoint beside `path`, else (None, size)."""
+    """(CUVOConfig, network size) from `model.cuvo` of the training `config.yaml` (`cuvo.train.config`) beside
+    `path`, else (None, size). The size is the model's `image_size`, which stage 2 trains at."""
     config_file = path.with_name("config.yaml")
     if not config_file.is_file():
         return None, network_size
     try:
-        from cuvo.train.config import config_from_yaml_text
-
-        cfg = config_from_yaml_text(config_file.read_text(encoding="utf-8"), where=str(config_file))
+        model = (yaml.safe_load(config_file.read_text(encoding="utf-8")) or {}).get("model") or {}
+        config = CUVOConfig.from_dict(model.get("cuvo") or {})
     except Exception:  # an unreadable training config only loses the stored settings; keys still decide
         return None, network_size
-    size = cfg.model.stage2_size or cfg.model.network_size
-    return cfg.model.cuvo, network_size or _parse_size(size)
+    return config, network_size or config.image_size
 
 
 def infer_config(state_dict: Mapping[str, torch.Tensor]):
     """A `CUVOConfig` guessed from checkpoint keys (variant from the pose-network modules present, SEA-RAFT
     variant from its block names)."""
-    from cuvo.models.cuvo import CUVOConfig
-    from cuvo.weights.searaft import guess_variant
-
     has_context = any(k.startswith("pose_net.context_attention.") for k in state_dict)
     has_local = any(k.startswith("pose_net.decoder.") for k in state_dict)
     variant = {(False, False): "baseline", (True, False): "context", (False, True): "uncertainty",
@@ -289,8 +280,6 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
     Raises:
         WeightsError (a `UserError`): missing file, hash mismatch, unsafe pickle, keys that do not fit.
     """
-    from cuvo.models.cuvo import CUVO, CUVOConfig
-
     text = str(source)
     if expected_sha256 is not None and text == RANDOM:
         raise WeightsError("--weights-sha256: random weights have no file to check")
@@ -353,8 +342,6 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
         except WeightsError as exc:
             raise WeightsError(f"{path}: {exc}") from None
         if flow_state:
-            from cuvo.weights.searaft import fill_aliases
-
             try:
                 load_strict(model.flow_net, fill_aliases(flow_state, model.flow_net), what="SEA-RAFT flow network")
             except WeightsError as exc:
@@ -366,8 +353,6 @@ def load_cuvo(source: str | Path = DEFAULT_BUNDLED, flow_weights: str | Path | N
         if network_size is not None:
             model.weights_info["network_size"] = list(network_size)
     if flow_weights is not None:
-        from cuvo.weights import load_searaft
-
         flow_net = load_searaft(flow_weights, variant=model.config.flow_variant)
         model.flow_net.load_state_dict(flow_net.state_dict(), strict=True)
         model.weights_info["flow_weights"] = {"source": str(flow_weights), "sha256": sha256_file(flow_weights)}

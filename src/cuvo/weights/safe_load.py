@@ -1,10 +1,9 @@
-"""Safe, strict loading of state dicts from files and mappings.
+"""Safe reading of state dicts from files and mappings.
 
 Shared by every weight loader (SEA-RAFT, TartanVO, our checkpoints):
 - pickles are read with `torch.load(weights_only=True)`, so a file that carries code is refused;
-- safetensors files are read with `safetensors.torch.load_file`;
-- loading into a module is strict: missing and unexpected keys and shape mismatches raise `WeightsError`
-  listing them (never `strict=False`), and so are NaN or infinite values.
+- safetensors files are read with `safetensors.torch.load_file`.
+Loading into a module is strict (`cuvo.models.state_dict.load_strict`).
 """
 
 from __future__ import annotations
@@ -16,11 +15,7 @@ from pathlib import Path
 
 import torch
 
-from cuvo.errors import UserError
-
-
-class WeightsError(UserError):
-    """A weights file or mapping does not fit the model, or cannot be read safely."""
+from cuvo.errors import WeightsError
 
 
 def sha256_file(path: str | Path) -> str:
@@ -88,30 +83,3 @@ def unwrap_state_dict(obj, keys: Iterable[str] = ("state_dict", "model", "model_
 def strip_prefix(state_dict: Mapping[str, torch.Tensor], prefix: str) -> dict:
     """Keys starting with `prefix`, with the prefix removed; other keys are dropped."""
     return {k[len(prefix):]: v for k, v in state_dict.items() if k.startswith(prefix)}
-
-
-def load_strict(module: torch.nn.Module, state_dict: Mapping[str, torch.Tensor], what: str = "model") -> None:
-    """Copy `state_dict` into `module`, failing loudly on any missing/unexpected key or shape mismatch.
-
-    The error lists up to 10 offending names of each kind and their total counts.
-    """
-    expected = module.state_dict()
-    missing = sorted(set(expected) - set(state_dict))
-    unexpected = sorted(set(state_dict) - set(expected))
-    mismatched = sorted(
-        f"{k}: file {tuple(state_dict[k].shape)} vs model {tuple(expected[k].shape)}"
-        for k in set(expected) & set(state_dict)
-        if tuple(state_dict[k].shape) != tuple(expected[k].shape)
-    )
-    problems = []
-    for label, names in (("missing keys", missing), ("unexpected keys", unexpected), ("shape mismatches", mismatched)):
-        if names:
-            shown = ", ".join(names[:10]) + (f", ... ({len(names) - 10} more)" if len(names) > 10 else "")
-            problems.append(f"{len(names)} {label}: {shown}")
-    if problems:
-        raise WeightsError(f"weights do not fit the {what}: " + "; ".join(problems))
-    bad = sorted(k for k, v in state_dict.items() if v.is_floating_point() and not torch.isfinite(v).all())
-    if bad:
-        shown = ", ".join(bad[:5]) + (f", ... ({len(bad) - 5} more)" if len(bad) > 5 else "")
-        raise WeightsError(f"weights for the {what} hold NaN or infinite values in {len(bad)} tensor(s): {shown}")
-    module.load_state_dict(dict(state_dict), strict=True)

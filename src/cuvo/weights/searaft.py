@@ -22,10 +22,11 @@ from pathlib import Path
 
 import torch
 
-from cuvo.errors import UserError
+from cuvo.errors import UserError, WeightsError
 from cuvo.models.flow.config import SEARAFTConfig, searaft_config
 from cuvo.models.flow.searaft import SEARAFT
-from cuvo.weights.safe_load import WeightsError, load_strict, read_tensor_file, strip_prefix, unwrap_state_dict
+from cuvo.models.state_dict import load_strict
+from cuvo.weights.safe_load import read_tensor_file, strip_prefix, unwrap_state_dict
 
 CHECKPOINT_FORMAT = "cuvo.searaft"
 WRAPPER_PREFIXES = ("module.", "_orig_mod.")

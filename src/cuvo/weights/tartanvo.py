@@ -19,14 +19,13 @@ from pathlib import Path
 
 import torch
 
-from cuvo.weights.safe_load import WeightsError, load_strict, read_tensor_file, strip_prefix, unwrap_state_dict
+from cuvo.errors import WeightsError
+from cuvo.models.pose.tartanvo import GLOBAL_PREFIXES, TartanVOPoseNet
+from cuvo.models.state_dict import load_strict
+from cuvo.weights.safe_load import read_tensor_file, strip_prefix, unwrap_state_dict
 
 ANCHOR_KEY = "firstconv.0.0.weight"
 """The entry whose name locates the pose network inside a larger checkpoint."""
-
-GLOBAL_PREFIXES = ("firstconv.", "layer1.", "layer2.", "layer3.", "layer4.", "layer5.", "voflow_trans.", "voflow_rot.")
-"""Prefixes of TartanVO's pose-network entries (encoder + global heads)."""
-
 
 def _as_state_dict(source) -> dict[str, torch.Tensor]:
     if isinstance(source, (str, Path)):
@@ -73,8 +72,6 @@ def load_tartanvo_posenet(source):
     `[flow·0.05 @1/4, K^c @1/4]` to (B,6) in the network encoding. Raises `WeightsError` when the weights do not
     fit (the message lists missing/unexpected/mis-shaped names) or cannot be read safely.
     """
-    from cuvo.models.pose.tartanvo import TartanVOPoseNet
-
     net = TartanVOPoseNet()
     entries = posenet_state_dict(source, extra="error")
     entries = {k: v.to(torch.float32) if v.is_floating_point() else v for k, v in entries.items()}

@@ -11,7 +11,7 @@ import torch
 
 from cuvo.data.flow_io import read_flow
 from cuvo.errors import UserError
-from cuvo.report.flow_viz import flow_to_rgb, make_colorwheel
+from cuvo.flow_viz import flow_to_rgb, make_colorwheel
 
 REPO = Path(__file__).resolve().parents[3]
 

@@ -8,7 +8,8 @@ import torch
 from cuvo.errors import UserError
 from cuvo.models.pose import PoseNet, PoseNetConfig, TartanVOPoseNet, UNetDecoder, UncertaintyMaps
 from cuvo.models.pose.selection import select_by_uncertainty
-from cuvo.weights.safe_load import WeightsError
+from cuvo.errors import WeightsError
+from cuvo.weights.tartanvo import posenet_state_dict
 
 H, W = 112, 160
 
@@ -175,7 +176,7 @@ def test_stage2_initialisation_from_stage1_checkpoint(tmp_path):
     torch.manual_seed(1)
     stage2 = PoseNet(PoseNetConfig.for_variant("full"))
     fresh = {n: t.clone() for n, t in stage2.state_dict().items()}
-    stage2.load_global_from(tmp_path / "stage1.pt")
+    stage2.load_global_from(posenet_state_dict(tmp_path / "stage1.pt", extra="ignore"))
     with torch.no_grad():
         expected = stage1(flow, k, uncertainty=uncertainty).pose_global
         got = stage2(flow, k, uncertainty=uncertainty).pose_global
@@ -187,19 +188,22 @@ def test_stage2_initialisation_from_stage1_checkpoint(tmp_path):
             assert torch.equal(value, stage1.state_dict()[name]), name
 
     base = PoseNet(PoseNetConfig.for_variant("baseline"))
-    base.load_global_from({f"pose_net.{n}": t for n, t in stage1.state_dict().items()})  # a CUVO checkpoint
+    cuvo_checkpoint = {f"pose_net.{n}": t for n, t in stage1.state_dict().items()}
+    base.load_global_from(posenet_state_dict(cuvo_checkpoint, extra="ignore"))
     with torch.no_grad():
         assert torch.allclose(base(flow, k).pose, expected, atol=1e-6)
 
     partial = {n: t for n, t in stage1.state_dict().items() if not n.startswith("layer5.2.")}
     with pytest.raises(WeightsError, match="missing keys: layer5.2.conv1.0.bias"):
         base.load_global_from(partial)
+    with pytest.raises(WeightsError, match="takes a state dict .* got PosixPath"):
+        base.load_global_from(tmp_path / "stage1.pt")  # files are read in cuvo.weights, not by the network
 
 
 def test_stage2_initialisation_from_tartanvo_reference(shared_dir):
     ref = torch.load(shared_dir / "reference" / "tartanvo_posenet_ref.pt", weights_only=True)
     net = PoseNet(PoseNetConfig.for_variant("full")).eval()
-    net.load_global_from({f"module.flowPoseNet.{n}": t for n, t in ref["state_dict"].items()})
+    net.load_global_from(posenet_state_dict({f"module.flowPoseNet.{n}": t for n, t in ref["state_dict"].items()}))
     x = ref["input"]
     with torch.no_grad():
         out = net(x[:, :2], x[:, 2:])

@@ -12,7 +12,8 @@ from cuvo.errors import UserError
 from cuvo.models.pose import PoseNet, PoseNetConfig, TartanVOPoseNet, pose_downscale, scaled_widths
 from cuvo.models.pose.attention import ContextAttention, fitting_stride
 from cuvo.models.summary import config_summary, model_summary
-from cuvo.weights.safe_load import WeightsError
+from cuvo.errors import WeightsError
+from cuvo.weights.tartanvo import posenet_state_dict
 
 H, W = 112, 160
 SMALL_POSE_PARAMS = 5_107_773  # full variant, width multiplier 0.5
@@ -109,14 +110,14 @@ def test_tartanvo_weights_refuse_other_widths(shared_dir):
     ref = torch.load(shared_dir / "reference" / "tartanvo_posenet_ref.pt", weights_only=True)
     net = PoseNet(small_config())
     with pytest.raises(WeightsError, match=r"shape mismatches: .*TartanVO's weights fit only TartanVO's widths"):
-        net.load_global_from({f"module.flowPoseNet.{n}": t for n, t in ref["state_dict"].items()})
+        net.load_global_from(posenet_state_dict({f"module.flowPoseNet.{n}": t for n, t in ref["state_dict"].items()}))
     fewer_blocks = PoseNet(PoseNetConfig.for_variant("baseline", stage_blocks=(3, 4, 6, 6, 3)))
     with pytest.raises(WeightsError, match="unexpected keys: layer4.6"):
         fewer_blocks.load_global_from(ref["state_dict"])
     small_tartanvo = TartanVOPoseNet(**small_config().encoder_layout())
     assert not small_tartanvo.is_tartanvo_layout and TartanVOPoseNet().is_tartanvo_layout
     with pytest.raises(WeightsError, match="shape mismatches"):
-        from cuvo.weights.safe_load import load_strict
+        from cuvo.models.state_dict import load_strict
         load_strict(small_tartanvo, ref["state_dict"])
 
 
@@ -124,7 +125,7 @@ def test_stage2_init_between_small_networks():
     torch.manual_seed(0)
     stage1 = PoseNet(small_config("baseline"))
     stage2 = PoseNet(small_config("full"))
-    stage2.load_global_from({"state_dict": stage1.state_dict()})
+    stage2.load_global_from(posenet_state_dict({"state_dict": stage1.state_dict()}, extra="ignore"))
     for name, value in stage1.state_dict().items():
         assert torch.equal(stage2.state_dict()[name], value), name
 

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.flow_viz import flow_to_rgb
 
 _MASK_COLOURS = {0: (235, 235, 235), 1: (220, 40, 40), 10: (255, 160, 0), 100: (40, 90, 220)}
 
@@ -56,8 +57,6 @@ def _label(image: np.ndarray, text: str) -> np.ndarray:
 
 def make_contact_sheet(seq_dir, out_png, rows: int = 4, tile_width: int = 320) -> Path:
     """Write the contact sheet PNG of a TartanAir-layout folder; returns its path."""
-    from cuvo.report.flow_viz import flow_to_rgb
-
     seq_dir = Path(seq_dir)
     image_dir = seq_dir / "image_left"
     if not image_dir.is_dir():

@@ -22,11 +22,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
-from cuvo.errors import UserError
+from cuvo.errors import UserError, WeightsError
 from cuvo.models.pose.attention import ContextAttention
 from cuvo.models.pose.config import PoseNetConfig
 from cuvo.models.pose.decoder import UNetDecoder
@@ -35,10 +34,9 @@ from cuvo.models.pose.fusion import fuse_poses
 from cuvo.models.pose.heads import global_pose
 from cuvo.models.pose.init import init_pose_weights
 from cuvo.models.pose.selection import select_by_uncertainty
-from cuvo.models.pose.tartanvo import TartanVOPoseNet, check_pose_input
+from cuvo.models.pose.tartanvo import GLOBAL_PREFIXES, TartanVOPoseNet, check_pose_input
 from cuvo.models.pose.uncertainty import UncertaintyMaps
-from cuvo.weights.safe_load import WeightsError, load_strict
-from cuvo.weights.tartanvo import GLOBAL_PREFIXES, posenet_state_dict
+from cuvo.models.state_dict import load_strict
 
 
 @dataclass
@@ -182,16 +180,21 @@ class PoseNet(TartanVOPoseNet):
         """The encoder + global-head entries of the state dict (TartanVO's names)."""
         return {k: v for k, v in self.state_dict().items() if k.startswith(GLOBAL_PREFIXES)}
 
-    def load_global_from(self, source: Mapping[str, torch.Tensor] | str | Path) -> None:
-        """Stage-2 initialisation: copy the encoder and global heads from a stage-1 checkpoint (our `PoseNet` or
-        `CUVO` state dict, possibly nested under `state_dict`/`model` and prefixed) or a TartanVO checkpoint
-        (official names, or `tartanvo_1914.pkl` with its `module.flowPoseNet.` prefix). Every encoder/head
-        entry must be present (strict, `WeightsError` otherwise); the context attention, decoder and
-        uncertainty convolutions keep their current (initial) values.
+    def load_global_from(self, state_dict: Mapping[str, torch.Tensor]) -> None:
+        """Stage-2 initialisation: copy the encoder and global heads from `state_dict`, a pose-network state
+        dict with TartanVO's names (a stage-1 `PoseNet`, or TartanVO's `VOFlowRes`; entries outside the encoder
+        and global heads are ignored). Files and prefixed checkpoints go through
+        `cuvo.weights.tartanvo.posenet_state_dict` first. Every encoder/head entry must be present (strict,
+        `WeightsError` otherwise); the context attention, decoder and uncertainty convolutions keep their
+        current (initial) values.
         """
+        if not isinstance(state_dict, Mapping):
+            raise WeightsError(f"load_global_from takes a state dict (a mapping of names to tensors), got "
+                               f"{type(state_dict).__name__}; read files with cuvo.weights.tartanvo.posenet_state_dict")
         donor = TartanVOPoseNet(**self.encoder_layout())
+        entries = {k: v for k, v in state_dict.items() if k.startswith(GLOBAL_PREFIXES)}
         try:
-            load_strict(donor, posenet_state_dict(source, extra="ignore"), what="encoder and global pose heads")
+            load_strict(donor, entries, what="encoder and global pose heads")
         except WeightsError as exc:
             if self.is_tartanvo_layout:
                 raise

@@ -24,6 +24,9 @@ from cuvo.models.pose.encoder import (
 )
 from cuvo.models.pose.heads import HEAD_FEATURE_SHAPE, HEAD_GRID, PoseHead, check_pose_input_size, global_pose
 
+GLOBAL_PREFIXES = ("firstconv.", "layer1.", "layer2.", "layer3.", "layer4.", "layer5.", "voflow_trans.", "voflow_rot.")
+"""Prefixes of TartanVO's pose-network entries (encoder + global heads): the part stage 2 takes from stage 1."""
+
 
 def check_pose_input(x: torch.Tensor, channels: int = INPUT_CHANNELS, name: str = "pose input",
                      head_channels: int = HEAD_FEATURE_SHAPE[0]) -> None:

@@ -1,0 +1,106 @@
+"""Layers only point down: no module imports a top-level package of `cuvo` from a higher (or its own) layer.
+
+The order lives in `cuvo._layers.LAYERS`. Imports are read from the source (AST), including the ones inside
+functions and `TYPE_CHECKING` blocks, so a lazy import cannot hide an upward dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import cuvo
+from cuvo._layers import LAYERS, ROOT_NAMES
+
+PACKAGE = Path(cuvo.__file__).resolve().parent
+
+
+def layer_of() -> dict[str, int]:
+    return {name: index for index, names in enumerate(LAYERS) for name in names}
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = ("cuvo",) + path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported_modules(path: Path, root: Path) -> list[tuple[int, str, tuple[str, ...]]]:
+    """(line, absolute module name, imported names) of every import statement in the file."""
+    name = module_name(path, root)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name, ()) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.append((node.lineno, module, tuple(alias.name for alias in node.names)))
+    return found
+
+
+def top_level(path: Path, root: Path) -> str:
+    rel = path.relative_to(root)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def upward_imports(root: Path = PACKAGE) -> list[str]:
+    layers = layer_of()
+    problems = []
+    for path in sorted(root.rglob("*.py")):
+        if path == root / "__init__.py":
+            continue  # the root re-exports the public API (lazily) from the top
+        own = top_level(path, root)
+        for line, module, names in imported_modules(path, root):
+            parts = module.split(".")
+            if parts[0] != "cuvo":
+                continue
+            where = f"{path.relative_to(root.parent)}:{line}"
+            if len(parts) == 1:
+                extra = sorted(set(names) - set(ROOT_NAMES))
+                if extra:
+                    problems.append(f"{where}: imports {extra} from the root package; import the defining module")
+                continue
+            target = parts[1]
+            if target == own:
+                continue
+            if target not in layers:
+                problems.append(f"{where}: cuvo.{target} is in no layer of cuvo._layers.LAYERS")
+            elif layers[target] >= layers[own]:
+                problems.append(f"{where}: cuvo.{own} (layer {layers[own]}) imports cuvo.{target} "
+                                f"(layer {layers[target]})")
+    return problems
+
+
+def test_every_top_level_package_has_a_layer():
+    names = {p.stem if p.is_file() else p.name for p in PACKAGE.iterdir()
+             if (p.suffix == ".py" and p.name != "__init__.py") or (p / "__init__.py").is_file()}
+    listed = [n for layer in LAYERS for n in layer]
+    assert len(listed) == len(set(listed)), "a package is listed twice in LAYERS"
+    assert sorted(names - set(listed)) == [], "top-level packages missing from cuvo._layers.LAYERS"
+    assert sorted(set(listed) - names) == [], "LAYERS names packages that do not exist"
+
+
+def test_imports_only_point_down():
+    assert upward_imports() == []
+
+
+def test_the_check_sees_upward_and_lazy_imports(tmp_path):
+    """The checker itself: an upward import inside a function, a relative one and a root import are found."""
+    root = tmp_path / "cuvo"
+    (root / "models").mkdir(parents=True)
+    (root / "train").mkdir()
+    for package in (root, root / "models", root / "train"):
+        (package / "__init__.py").write_text("")
+    (root / "models" / "net.py").write_text("def f():\n    from cuvo.train.config import X\n")
+    (root / "models" / "rel.py").write_text("from ..train import config\nfrom . import net\n")
+    (root / "models" / "root.py").write_text("from cuvo import __version__, VO\n")
+    (root / "train" / "ok.py").write_text("import cuvo.models.net\nfrom cuvo.errors import UserError\n")
+    assert upward_imports(root) == [
+        "cuvo/models/net.py:2: cuvo.models (layer 4) imports cuvo.train (layer 10)",
+        "cuvo/models/rel.py:1: cuvo.models (layer 4) imports cuvo.train (layer 10)",
+        "cuvo/models/root.py:1: imports ['VO'] from the root package; import the defining module",
+    ]
