@@ -130,16 +130,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--items", type=int, default=200)
-    parser.add_argument("--no-tune", action="store_true", help="do not call tune_allocator() (glibc mallopt)")
+    parser.add_argument("--no-tune", action="store_true", help="do not call cuvo.allocator.keep_freed_memory() (glibc mallopt)")
     parser.add_argument("--json", default=None, help="also write the results here")
     parser.add_argument("--figures", default=None, metavar="DIR", help="write the docs' figures instead")
     args = parser.parse_args(argv)
-    from cuvo.data.synthetic import tune_allocator
+    from cuvo.allocator import keep_freed_memory
 
     if args.figures:
         make_figures(args.figures)
         return 0
-    tuned = False if args.no_tune else tune_allocator()
+    tuned = False if args.no_tune else keep_freed_memory()
     load0 = os.getloadavg()
     rows = bench_render(args.frames) + [bench_generate(args.frames)] + bench_sampler(args.items)
     load1 = os.getloadavg()

@@ -7,8 +7,11 @@ fresh 18 MB tensor (SEA-RAFT's 1/2-resolution activations) costs ~6 ms of faults
 arithmetic needs, and a SEA-RAFT-S forward at 448x640 is 7 % faster with freed memory kept
 (docs/searaft.md, Speed). `keep_freed_memory()` raises both thresholds so that freed blocks are reused.
 
-It is process-wide: the `cuvo` command calls it once at start-up; library users opt in by calling it.
-The cost is that the process's resident memory stays at its peak instead of shrinking after it.
+It is process-wide: the `cuvo` command calls it once at start-up (for every subcommand: inference, training,
+and the synthetic renderer, whose many frame-sized temporaries fault the same way); library users opt in by
+calling it. The cost is that the process's resident memory stays at its peak instead of shrinking after it.
+The thresholds are set above every block the package allocates, not tuned to one workload: 1 GiB keeps even a
+300 MB block (a correlation volume above 448x640) in the heap, where 256 MiB would `mmap` it afresh each time.
 Same effect from outside: `MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483648`, or a
 caching allocator such as jemalloc or tcmalloc through `LD_PRELOAD`.
 """
@@ -26,7 +29,7 @@ M_MMAP_THRESHOLD = -3
 MMAP_THRESHOLD_BYTES = 1 << 30
 """Blocks below 1 GiB come from the heap (SEA-RAFT's largest, the 448x640 correlation volume, is 80 MB)."""
 TRIM_THRESHOLD_BYTES = 1 << 31
-"""Free heap space up to 2 GiB is kept for reuse."""
+"""Free heap space up to 2 GiB is kept for reuse (twice the largest heap block, so freeing one never trims)."""
 
 _applied: bool | None = None
 

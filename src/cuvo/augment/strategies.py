@@ -28,7 +28,21 @@ from cuvo.augment.rotation import Rotation, apply_rotation
 from cuvo.data.sample import PairSample
 from cuvo.errors import UserError
 
-STRATEGY_NAMES = ("none", "reversal", "hmirror", "vmirror", "rotation", "full")
+STRATEGY_TRANSFORMS: dict[str, tuple[str, ...]] = {
+    "none": (),
+    "reversal": ("reversal",),
+    "hmirror": ("hmirror",),
+    "vmirror": ("vmirror",),
+    "rotation": ("rotation",),
+    "full": ("reversal", "hmirror", "rotation"),
+}
+"""Strategy -> its transforms, in view order (view 0, the original, is not listed): the one table of strategies."""
+
+STRATEGY_NAMES = tuple(STRATEGY_TRANSFORMS)
+"""The strategy names."""
+
+TRANSFORM_NAMES = ("reversal", "hmirror", "vmirror", "rotation")
+"""The analogy transforms, by the names the strategies and the loss weights (`augment.weights`) use."""
 
 
 def make_transforms(
@@ -40,7 +54,7 @@ def make_transforms(
     out_size: tuple[int, int] | None = None,
     **rotation_options,
 ) -> list[AnalogyTransform]:
-    """The transform list of a named strategy (see the module table).
+    """The transform list of a named strategy (`STRATEGY_TRANSFORMS`).
 
     Args:
         reversal_mode: ``"exact"`` or ``"paper"``.
@@ -48,20 +62,15 @@ def make_transforms(
         out_size: rotation output (H, W) (None = the input size).
         rotation_options: further `Rotation` options (center, crop, anisotropic, flow_edge_px, depth_edge).
     """
-    def rotation():
-        return Rotation(rotation_angles, rotation_range, out_size=out_size, **rotation_options)
-
-    table = {
-        "none": lambda: [],
-        "reversal": lambda: [TemporalReversal(reversal_mode)],
-        "hmirror": lambda: [HorizontalMirror()],
-        "vmirror": lambda: [VerticalMirror()],
-        "rotation": lambda: [rotation()],
-        "full": lambda: [TemporalReversal(reversal_mode), HorizontalMirror(), rotation()],
+    build = {
+        "reversal": lambda: TemporalReversal(reversal_mode),
+        "hmirror": HorizontalMirror,
+        "vmirror": VerticalMirror,
+        "rotation": lambda: Rotation(rotation_angles, rotation_range, out_size=out_size, **rotation_options),
     }
-    if name not in table:
+    if name not in STRATEGY_TRANSFORMS:
         raise UserError(f"unknown augmentation strategy {name!r}; choose one of {', '.join(STRATEGY_NAMES)}")
-    return table[name]()
+    return [build[transform]() for transform in STRATEGY_TRANSFORMS[name]]
 
 
 class Strategy:
@@ -125,4 +134,4 @@ def replay(sample: PairSample, records: Sequence[Params | dict] | Params | dict)
     return out
 
 
-__all__ = ["STRATEGY_NAMES", "Mirror", "Strategy", "apply_params", "build_views", "make_transforms", "replay"]
+__all__ = ["STRATEGY_NAMES", "STRATEGY_TRANSFORMS", "TRANSFORM_NAMES", "Mirror", "Strategy", "apply_params", "build_views", "make_transforms", "replay"]

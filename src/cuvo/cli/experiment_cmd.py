@@ -40,7 +40,7 @@ def _named_weights(text: str) -> tuple[str, str]:
 
 def register(subparsers) -> None:
     from cuvo.cli.argtypes import positive_int
-    from cuvo.experiments.stage1_augmentation import CONFIG, ROWS
+    from cuvo.experiments.stage1_augmentation import CONFIG, ROWS, TABLE8_ROWS
 
     p = subparsers.add_parser("experiment", help="re-runnable experiments (docs/experiments.md)",
                               description="Re-runnable experiments at a reduced scale (docs/experiments.md).")
@@ -53,8 +53,8 @@ def register(subparsers) -> None:
                                    "training-set sizes and seeds (a resumable grid of `cuvo train` runs).")
     a.add_argument("--config", default=CONFIG, help="base stage-1 config (default: %(default)s)")
     a.add_argument("--sizes", type=_int_list, default=[300, 3000], help="training pairs (default 300,3000)")
-    a.add_argument("--rows", default="none,reversal,hmirror,vmirror,rotation,analogy,analogy_loss",
-                   help=f"strategies, from: {', '.join(ROWS)}")
+    a.add_argument("--rows", default=",".join(TABLE8_ROWS),
+                   help=f"strategies, from: {', '.join(ROWS)} (default: the Table VIII rows, %(default)s)")
     _add_grid_arguments(a, [0, 1, 2], "runs/experiments/stage1_augmentation")
     a.set_defaults(func=run_stage1_augmentation)
 

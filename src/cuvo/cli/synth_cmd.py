@@ -70,7 +70,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from cuvo.data.synthetic import SynthConfig, generate_sequence, make_contact_sheet, tune_allocator
+    from cuvo.data.synthetic import SynthConfig, generate_sequence, make_contact_sheet
     from cuvo.data.synthetic.writer import LAYOUTS
 
     height, width = args.size
@@ -91,7 +91,6 @@ def run(args) -> int:
         raise UserError(f"{out}: output path exists and is not a folder")
     if not args.overwrite:
         refuse_non_empty(out, "cuvo synth")  # before the world is built
-    tune_allocator()
     start = time.perf_counter()
     seq_dir = generate_sequence(out, config, layout=args.layout, overwrite=args.overwrite, sequence=args.sequence,
                                 progress=not args.quiet)

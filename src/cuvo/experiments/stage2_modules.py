@@ -7,9 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from cuvo.experiments.grid import GridRun, check_rows
+from cuvo.models.pose.config import VARIANTS
 
 CONFIG = "configs/experiments/stage2_small.yaml"
-ROWS = {"baseline": "baseline", "context": "context", "uncertainty": "uncertainty", "full": "full"}
+ROWS = {variant: variant for variant in VARIANTS}
 """Row name -> `model.cuvo.variant`."""
 PAPER_LABELS = {"baseline": "Baseline", "context": "+C", "uncertainty": "+U", "full": "+C +U (full)"}
 

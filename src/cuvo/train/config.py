@@ -22,9 +22,10 @@ from typing import Any, Literal
 
 import yaml
 
+from cuvo.augment.strategies import STRATEGY_NAMES, STRATEGY_TRANSFORMS, TRANSFORM_NAMES
 from cuvo.errors import UserError
 from cuvo.models.cuvo import CUVOConfig
-from cuvo.models.pose.config import PoseNetConfig
+from cuvo.models.pose.config import SWITCHES, PoseNetConfig
 from cuvo.train.schema import (
     ConfigError,
     commented_yaml,
@@ -150,7 +151,7 @@ class InitConfig:
 class AugmentConfig:
     """Analogy augmentation (paper §III-B) and how its views enter the loss (§III-C)."""
 
-    strategy: Literal["none", "reversal", "hmirror", "vmirror", "rotation", "full"] = "none"
+    strategy: Literal[STRATEGY_NAMES] = "none"  # the names of cuvo.augment.strategies.STRATEGY_TRANSFORMS
     """Augmentations: "none", one of "reversal" / "hmirror" / "vmirror" / "rotation", or "full" = reversal +
     hmirror + rotation (the paper's analogy augmentation; vertical mirroring excluded)."""
     loss_mode: Literal["analogous", "separate", "random"] = "analogous"
@@ -346,17 +347,6 @@ class TrainConfig:
         return dump_yaml(self)
 
 
-STRATEGY_TRANSFORMS = {
-    "none": (),
-    "reversal": ("reversal",),
-    "hmirror": ("hmirror",),
-    "vmirror": ("vmirror",),
-    "rotation": ("rotation",),
-    "full": ("reversal", "hmirror", "rotation"),
-}
-"""The augmentations of each strategy, in view order (view 0 is always the original)."""
-
-
 def augment_names(strategy: str) -> tuple[str, ...]:
     """The augmented views of a strategy (without the original)."""
     try:
@@ -366,7 +356,7 @@ def augment_names(strategy: str) -> tuple[str, ...]:
                           f"{', '.join(STRATEGY_TRANSFORMS)}") from None
 
 
-VIEW_NAMES = ("original", "reversal", "hmirror", "vmirror", "rotation")
+VIEW_NAMES = ("original",) + TRANSFORM_NAMES
 """Names of the views in `augment.weights`."""
 
 
@@ -460,8 +450,7 @@ def _fill_cuvo_switches(data: dict) -> None:
     if not isinstance(cuvo, dict) or not isinstance(cuvo.get("pose"), dict):
         return
     variant = cuvo.get("variant", CUVOConfig.variant)
-    switches = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True),
-                "full": (True, True)}.get(variant)
+    switches = SWITCHES.get(variant)
     if switches is None:
         return  # CUVOConfig reports the unknown variant
     pose = dict(cuvo["pose"])

@@ -37,7 +37,7 @@ from safetensors.torch import save_file
 
 from cuvo.errors import UserError, WeightsError
 from cuvo.models.cuvo import CUVO, CUVOConfig
-from cuvo.models.pose.config import PoseNetConfig
+from cuvo.models.pose.config import PoseNetConfig, variant_of
 from cuvo.models.state_dict import load_strict
 from cuvo.weights.checkpoint_folders import resolve_checkpoint
 from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
@@ -257,8 +257,7 @@ def infer_config(state_dict: Mapping[str, torch.Tensor]):
     variant from its block names)."""
     has_context = any(k.startswith("pose_net.context_attention.") for k in state_dict)
     has_local = any(k.startswith("pose_net.decoder.") for k in state_dict)
-    variant = {(False, False): "baseline", (True, False): "context", (False, True): "uncertainty",
-               (True, True): "full"}[(has_context, has_local)]
+    variant = variant_of(use_context=has_context, use_uncertainty=has_local)
     flow_keys = {k[len("flow_net."):]: v for k, v in state_dict.items() if k.startswith("flow_net.")}
     flow_variant = guess_variant(flow_keys) or "S"
     return CUVOConfig(variant=variant, flow_variant=flow_variant)

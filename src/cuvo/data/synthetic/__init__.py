@@ -24,7 +24,6 @@ from cuvo.data.synthetic.render import (
     decode_mask,
     pair_flow,
     render_view,
-    tune_allocator,
 )
 from cuvo.data.synthetic.scene import SCENE_PRESETS, Scene, build_scene
 from cuvo.data.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
@@ -45,7 +44,7 @@ __all__ = [
     "MASK_SELF_OCCLUSION", "MASK_VALID", "MOTIONS", "MOTION_STYLES", "MovingObject", "SCENE_PRESETS", "SKY_DEPTH",
     "Scene", "SynthConfig", "SyntheticSequence", "View", "World", "build_scene", "build_world", "decode_mask",
     "generate_sequence", "iter_frames", "make_contact_sheet", "make_trajectory", "pair_flow", "render_pair",
-    "render_sequence", "render_view", "render_views", "sample_intrinsics", "sample_motion", "tune_allocator",
+    "render_sequence", "render_view", "render_views", "sample_intrinsics", "sample_motion",
 ]
 
 

@@ -548,26 +548,3 @@ def pair_flow(scene: Scene, view0: View, view1: View,
     mask.masked_fill_(out, MASK_OUT_OF_VIEW)
     mask[moving] |= MASK_MOVING
     return flow, mask.view(H, W).numpy()
-
-
-_TUNED = False
-
-
-def tune_allocator() -> bool:
-    """Opt-in speed-up for this process (glibc only): keep freed large blocks in the heap instead of returning
-    them to the OS (`mallopt` M_MMAP_THRESHOLD = 256 MiB, M_TRIM_THRESHOLD = 512 MiB). The renderer allocates
-    many frame-sized temporaries; on a virtual machine each fresh page costs a fault, which this avoids. The
-    process then keeps its peak heap. Returns True if applied. Called by `cuvo synth` and the benchmark."""
-    global _TUNED
-    if _TUNED:
-        return True
-    try:
-        import ctypes
-        import ctypes.util
-
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        ok = libc.mallopt(-3, 256 << 20) == 1 and libc.mallopt(-1, 512 << 20) == 1  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
-        return False
-    _TUNED = bool(ok)
-    return _TUNED

@@ -16,17 +16,22 @@ from cuvo.models.pose.encoder import (
     check_widths,
 )
 
-VARIANTS = ("baseline", "context", "uncertainty", "full")
-"""Table VI: Baseline (TartanVO pose network), +C (context attention), +U (uncertainty selection), full."""
+SWITCHES = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True), "full": (True, True)}
+"""Table VI variant -> (use_context, use_uncertainty): Baseline (TartanVO pose network), +C (context attention),
++U (uncertainty selection), full. The one table of the variants; everything else derives from it."""
+
+VARIANTS = tuple(SWITCHES)
+"""The Table VI variant names, in the table's order."""
+
+
+def variant_of(use_context: bool, use_uncertainty: bool) -> str:
+    """The Table VI name of a +C/+U switch combination."""
+    return next(name for name, switches in SWITCHES.items() if switches == (bool(use_context), bool(use_uncertainty)))
 
 DEFAULT_DECODER_CHANNELS = (288, 288, 128, 64, 32)
 """The decoder widths of the paper-size model. The paper gives only the pose network's total (19.92 M, Table V);
 these widths give 19,923,545 parameters for the full variant. Checkpoints store their widths, so models trained
 with other widths (e.g. the earlier guess 256, 256, 128, 64, 32) still load."""
-
-SWITCHES = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True), "full": (True, True)}
-"""Variant -> (use_context, use_uncertainty)."""
-
 
 def _scale(channels: int, multiplier: float, divisor: int) -> int:
     return max(divisor, int(round(channels * multiplier / divisor)) * divisor)
@@ -158,8 +163,7 @@ class PoseNetConfig:
     @property
     def variant(self) -> str:
         """The Table VI name of this switch combination."""
-        return {(False, False): "baseline", (True, False): "context", (False, True): "uncertainty",
-                (True, True): "full"}[(self.use_context, self.use_uncertainty)]
+        return variant_of(self.use_context, self.use_uncertainty)
 
     @property
     def is_tartanvo_layout(self) -> bool:
