@@ -11,12 +11,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 import torch
 from safetensors.torch import save_file
 
+from cuvo.errors import UserError
 from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig
-from cuvo.train.config import config_from_yaml_text, dump_yaml
+from cuvo.train.config import ConfigError, config_from_yaml_text, dump_yaml
 from cuvo.weights.bundled import CHECKPOINT_FORMAT, config_from_dict, load_cuvo
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -82,3 +84,20 @@ def test_bundled_model_loads():
     assert model.config.pose == PoseNetConfig.for_variant("baseline", **{
         k: getattr(model.config.pose, k) for k in ("firstconv_channels", "stage_channels", "decoder_channels",
                                                    "stage_blocks")})
+
+
+def test_derived_values_are_computed_not_stored():
+    text = (FIXTURES / "train_config_schema1_stage2.yaml").read_text()
+    cfg = config_from_yaml_text(text)
+    saved = cfg.to_dict()["model"]
+    assert "stage2_size" not in saved and cfg.model.stage2_size == (224, 320)
+    # older configs that stored model.stage2_size still load, and a disagreeing one is refused
+    legacy = text.replace("  flow_weights: null\n", "  flow_weights: null\n  stage2_size: [224, 320]\n")
+    assert legacy != text and config_from_yaml_text(legacy) == cfg
+    with pytest.raises(ConfigError, match=r"model.stage2_size \[448, 640\] differs from model.cuvo.image_size"):
+        config_from_yaml_text(legacy.replace("stage2_size: [224, 320]", "stage2_size: [448, 640]"), "old.yaml")
+    # the +C/+U switches follow model.cuvo.variant: an override of the saved config just works
+    changed = config_from_yaml_text(text.replace("variant: uncertainty", "variant: full"))
+    assert (changed.model.cuvo.pose.use_context, changed.model.cuvo.pose.use_uncertainty) == (True, True)
+    with pytest.raises(UserError, match="pose config is the 'baseline' variant but the model is 'full'"):
+        CUVOConfig(variant="full", pose=PoseNetConfig.for_variant("baseline"))

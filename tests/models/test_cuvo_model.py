@@ -197,7 +197,7 @@ def test_image_size_must_give_an_integer_downscale():
     for bad in ((300, 400), (224, 640), (448, 320), (56, 80)):
         with pytest.raises(UserError, match=r"must be the 112x160 pose input times one integer d >= 1"):
             CUVOConfig(image_size=bad)
-    with pytest.raises(UserError, match=r"image_size must be \(H, W\)"):
+    with pytest.raises(UserError, match=r"image_size: expected list of 2 \(integer, integer\), got 1 values"):
         CUVOConfig(image_size=(224,))
     assert CUVOConfig(image_size=[224, 320]).image_size == (224, 320)
     assert CUVOConfig(image_size=(112, 160)).downscale == 1
@@ -224,7 +224,11 @@ def test_config_dict_round_trip():
     config = CUVOConfig.from_dict({"variant": "context", "image_size": [224, 320],
                                    "pose": {"stage_channels": [32, 64, 64, 128, 128]}})
     assert config.pose.variant == "context" and config.pose.stage_channels == (32, 64, 64, 128, 128)
-    with pytest.raises(UserError, match="unknown CUVOConfig key 'imagesize'"):
+    with pytest.raises(UserError, match="unknown key 'imagesize' \\(did you mean 'image_size'\\?\\)"):
         CUVOConfig.from_dict({"imagesize": [224, 320]})
-    with pytest.raises(UserError, match="unknown PoseNetConfig key 'width'"):
+    with pytest.raises(UserError, match="unknown key 'pose.width'"):
         CUVOConfig.from_dict({"pose": {"width": 0.5}})
+    with pytest.raises(UserError, match="variant: expected one of 'baseline', 'context', 'uncertainty', 'full', got 'huge'"):
+        CUVOConfig(variant="huge")  # built in code: the same check as a file
+    with pytest.raises(UserError, match="pose.weighting: expected one of 'negated', 'paper', got 'softmax'"):
+        CUVOConfig.from_dict({"pose": {"weighting": "softmax"}})

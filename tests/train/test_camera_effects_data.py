@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from cuvo.train.schema import ConfigError
+from cuvo.schema import ConfigError
 from cuvo.train.config import load_config
 from cuvo.train.data import KeyedViews
 from cuvo.train.datasets import build_pairs

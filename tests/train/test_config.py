@@ -97,7 +97,7 @@ def test_file_errors_name_the_file_and_key(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         load_config(tmp_path / "missing.yaml")
     bad.write_text("model:\n  cuvo:\n    variant: huge\n")
-    with pytest.raises(ConfigError, match="unknown CUVO variant 'huge'"):
+    with pytest.raises(ConfigError, match="model.cuvo.variant: expected one of 'baseline', 'context', 'uncertainty', 'full', got 'huge'"):
         load_config(bad)
 
 

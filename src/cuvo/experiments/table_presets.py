@@ -47,7 +47,7 @@ OURS_INIT = {"runs/stage1": "runs/stage1_exact"}
 
 
 def _nested(dotted: dict) -> dict:
-    from cuvo.train.schema import set_dotted
+    from cuvo.schema import set_dotted
 
     data: dict = {}
     for key, value in dotted.items():

@@ -21,15 +21,15 @@ SEA-RAFT runs under `torch.no_grad()` with `requires_grad=False` parameters and 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Literal
 
 import torch
 from torch import nn
 
 from cuvo.errors import UserError
-from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig, dataclass_from_dict, to_plain
+from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import (
     NETWORK_SIZE,
@@ -39,6 +39,7 @@ from cuvo.models.pose.inputs import (
     uncertainty_input,
 )
 from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
+from cuvo.schema import checked_fields, from_dict, to_dict
 
 CONTEXT_SOURCES = ("hidden", "context")
 UNCERTAINTY_MODES = ("paper", "exact")
@@ -48,15 +49,15 @@ UNCERTAINTY_MODES = ("paper", "exact")
 class CUVOConfig:
     """The full CUVO model."""
 
-    variant: str = "full"
+    variant: Literal[VARIANTS] = "full"
     """Table VI variant: "baseline", "context" (+C), "uncertainty" (+U) or "full"."""
     flow_variant: str = "S"
     """SEA-RAFT variant ("S": the paper's 8.8 M flow network, or "M")."""
     flow_iters: int = 4
     """SEA-RAFT refinement iterations."""
-    uncertainty_mode: str = "paper"
+    uncertainty_mode: Literal[UNCERTAINTY_MODES] = "paper"
     """U from the MoL head: "paper" (Eq. 1 as written) or "exact" (mixture variance)."""
-    context_source: str = "hidden"
+    context_source: Literal[CONTEXT_SOURCES] = "hidden"
     """C: "hidden" (SEA-RAFT's final recurrent state, the paper's "final output feature") or "context"."""
     image_size: tuple[int, int] = NETWORK_SIZE
     """(H, W) of the flow-network input (the paper: 448x640). It must be the 112x160 pose input times one integer
@@ -66,23 +67,13 @@ class CUVOConfig:
     """Pose-network options; None = `PoseNetConfig.for_variant(variant)`. Its +C/+U switches must match."""
 
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise UserError(f"unknown CUVO variant {self.variant!r}; choose one of {VARIANTS}")
-        if self.context_source not in CONTEXT_SOURCES:
-            raise UserError(f"context_source must be one of {CONTEXT_SOURCES}, got {self.context_source!r}")
-        if self.uncertainty_mode not in UNCERTAINTY_MODES:
-            raise UserError(f"uncertainty_mode must be one of {UNCERTAINTY_MODES}, got {self.uncertainty_mode!r}")
-        if isinstance(self.image_size, (str, bytes)) or not hasattr(self.image_size, "__iter__") \
-                or len(tuple(self.image_size)) != 2:
-            raise UserError(f"image_size must be (H, W), got {self.image_size!r}")
-        pose_downscale(tuple(self.image_size))
-        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
+        if isinstance(self.pose, Mapping):
+            object.__setattr__(self, "pose", self.implied({"variant": self.variant, "pose": self.pose})["pose"])
+        for name, value in checked_fields(self).items():  # types and choices, as for a config file
+            object.__setattr__(self, name, value)
+        pose_downscale(self.image_size)
         if self.pose is None:
             object.__setattr__(self, "pose", PoseNetConfig.for_variant(self.variant))
-        elif isinstance(self.pose, Mapping):
-            object.__setattr__(self, "pose", PoseNetConfig.from_dict(self.pose))
-        if not isinstance(self.pose, PoseNetConfig):
-            raise UserError(f"pose must be a PoseNetConfig, got {type(self.pose).__name__}")
         if self.pose.variant != self.variant:
             raise UserError(f"pose config is the {self.pose.variant!r} variant but the model is {self.variant!r}")
 
@@ -96,26 +87,27 @@ class CUVOConfig:
         """(H, W) of the pose input at `image_size`: always 112x160."""
         return (self.image_size[0] // self.downscale, self.image_size[1] // self.downscale)
 
+    @classmethod
+    def implied(cls, data: dict) -> dict:
+        """`data` with what `variant` implies filled in: the pose network's `use_context`/`use_uncertainty`
+        when `pose` is a mapping that leaves them out (`cuvo.schema` calls this before checking a mapping)."""
+        pose, switches = data.get("pose"), SWITCHES.get(data.get("variant", cls.variant))
+        if isinstance(pose, Mapping) and switches is not None:
+            data = {**data, "pose": {"use_context": switches[0], "use_uncertainty": switches[1], **pose}}
+        return data
+
     def to_dict(self) -> dict:
         """A plain (JSON/YAML-able) dict of every field, the pose config nested under "pose" (`from_dict`
         reverses it)."""
-        return to_plain(dataclasses.asdict(self))
+        return to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> CUVOConfig:
+    def from_dict(cls, data: Mapping, prefix: str = "") -> CUVOConfig:
         """The config from a dict of its fields (missing ones take their defaults, lists are accepted for
-        tuples). `pose` may be a dict of `PoseNetConfig` fields; its `use_context`/`use_uncertainty` default to
-        the `variant`'s. An unknown key, here or in `pose`, is a `UserError` naming it."""
-        kwargs = dataclass_from_dict(cls, data, "CUVOConfig")
-        pose = data.get("pose")
-        if pose is not None:
-            if not isinstance(pose, Mapping):
-                raise UserError(f"CUVOConfig pose must be a mapping of PoseNetConfig fields, got {type(pose).__name__}")
-            switches = SWITCHES.get(kwargs.get("variant", cls.variant))
-            if switches is not None:
-                pose = {"use_context": switches[0], "use_uncertainty": switches[1], **pose}
-            kwargs["pose"] = PoseNetConfig.from_dict(pose)
-        return cls(**kwargs)
+        tuples), checked by `cuvo.schema`. `pose` may be a dict of `PoseNetConfig` fields; its
+        `use_context`/`use_uncertainty` default to the `variant`'s (`implied`). An unknown key or a wrong type,
+        here or in `pose`, is a `ConfigError` naming it."""
+        return from_dict(cls, data, prefix)
 
 
 @dataclass

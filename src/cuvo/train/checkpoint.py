@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors.torch import load_file, save
 
 from cuvo.weights.checkpoint_folders import (  # the folder layout lives in weights, which loads checkpoints too
     CheckpointError,
@@ -156,8 +157,6 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 def _safetensors_bytes(state_dict: dict[str, torch.Tensor]) -> bytes:
-    from safetensors.torch import save
-
     tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in state_dict.items()}
     return save(tensors, metadata={"format": "pt"})
 
@@ -277,8 +276,6 @@ def load_checkpoint(path: str | Path, verify: bool = True) -> Checkpoint:
     try:
         if verify:
             verify_checkpoint(ckpt)
-        from safetensors.torch import load_file
-
         model = dict(load_file(str(ckpt / "model.safetensors"), device="cpu"))
         state = torch.load(str(ckpt / "state.pt"), map_location="cpu", weights_only=True)
         config_yaml = (ckpt / "config.yaml").read_text(encoding="utf-8")

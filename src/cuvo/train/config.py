@@ -15,6 +15,7 @@ objects; loading it again gives the same config.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,8 +26,8 @@ import yaml
 from cuvo.augment.strategies import STRATEGY_NAMES, STRATEGY_TRANSFORMS, TRANSFORM_NAMES
 from cuvo.errors import UserError
 from cuvo.models.cuvo import CUVOConfig
-from cuvo.models.pose.config import SWITCHES, PoseNetConfig
-from cuvo.train.schema import (
+from cuvo.models.pose.config import PoseNetConfig
+from cuvo.schema import (
     ConfigError,
     commented_yaml,
     field_docs,
@@ -36,6 +37,7 @@ from cuvo.train.schema import (
     set_dotted,
     to_dict,
 )
+from cuvo.train.checkpoint import atomic_write_text
 
 SCHEMA_VERSION = 1
 """Version of the config schema; files with another version are refused with a clear message."""
@@ -121,18 +123,27 @@ class ModelConfig:
     network_size: tuple[int, int] = (448, 640)
     """Stage 1: (H, W) of the flow-network input the flow is declared at; the pose input is the 112x160 that
     divides it (448x640 / 4, the paper; 112x160 / 1 for a 112x160 network). Stage 2 uses `cuvo.image_size`."""
-    stage2_size: tuple[int, int] | None = None
-    """Stage 2: (H, W) of the images CUVO sees = `cuvo.image_size` (null = take it from there; the resolved config
-    holds it). The pose input is 112x160, so the size is 112x160 times an integer d (448x640: d = 4; smoke runs
-    use 224x320, d = 2)."""
 
-    def __post_init__(self):
-        size = tuple(self.cuvo.image_size)
-        if self.stage2_size is None:
-            self.stage2_size = size
-        elif tuple(self.stage2_size) != size:
-            raise ConfigError(f"model.stage2_size {list(self.stage2_size)} differs from model.cuvo.image_size "
+    @property
+    def stage2_size(self) -> tuple[int, int]:
+        """Stage 2: (H, W) of the images CUVO sees, `cuvo.image_size`. The pose input is 112x160, so the size is
+        112x160 times an integer d (448x640: d = 4; smoke runs use 224x320, d = 2)."""
+        return self.cuvo.image_size
+
+    @classmethod
+    def implied(cls, data: dict) -> dict:
+        """`data` without the `stage2_size` key of older configs (it is derived), after checking that it
+        agrees with `cuvo.image_size` (`cuvo.schema` calls this before checking the mapping)."""
+        if "stage2_size" not in data:
+            return data
+        data = dict(data)
+        stored = data.pop("stage2_size")
+        cuvo = data.get("cuvo")
+        size = cuvo.get("image_size", CUVOConfig.image_size) if isinstance(cuvo, dict) else CUVOConfig.image_size
+        if stored is not None and list(stored) != list(size):
+            raise ConfigError(f"model.stage2_size {list(stored)} differs from model.cuvo.image_size "
                               f"{list(size)}: CUVO runs at the size it is built for; set model.cuvo.image_size")
+        return data
 
 
 @dataclass
@@ -430,7 +441,6 @@ def config_from_dict(data: dict, where: str = "config", overrides: list[str] | t
             raise ConfigError(f"{exc}") from None  # it names the override
         set_dotted(data, key, value)
         keys[key] = text
-    _fill_cuvo_switches(data)
     try:
         return from_dict(TrainConfig, data)
     except ConfigError as exc:
@@ -441,23 +451,6 @@ def config_from_dict(data: dict, where: str = "config", overrides: list[str] | t
 
 
 _SWITCHES = ("use_context", "use_uncertainty")
-
-
-def _fill_cuvo_switches(data: dict) -> None:
-    """`model.cuvo.variant` decides the pose network's +C/+U switches: fill them in when `model.cuvo.pose`
-    does not give them (the saved YAML leaves them out, so a `model.cuvo.variant=...` override just works)."""
-    cuvo = (data.get("model") or {}).get("cuvo") if isinstance(data.get("model"), dict) else None
-    if not isinstance(cuvo, dict) or not isinstance(cuvo.get("pose"), dict):
-        return
-    variant = cuvo.get("variant", CUVOConfig.variant)
-    switches = SWITCHES.get(variant)
-    if switches is None:
-        return  # CUVOConfig reports the unknown variant
-    pose = dict(cuvo["pose"])
-    for name, value in zip(_SWITCHES, switches):
-        pose.setdefault(name, value)
-    data["model"] = dict(data["model"])
-    data["model"]["cuvo"] = dict(cuvo, pose=pose)
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
@@ -494,8 +487,6 @@ def resolve_preset(name: str | Path) -> Path:
     candidate = PRESETS_DIR / f"{text}.yaml"
     if text and candidate.is_file():
         return candidate
-    import difflib
-
     close = difflib.get_close_matches(text, preset_names(), n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else " (`cuvo train --list-presets` lists the presets)"
     raise ConfigError(f"{name}: config file not found, and not a preset name{hint}")
@@ -527,9 +518,9 @@ def _preset_description(name: str) -> str:
 
 def dump_yaml(cfg: TrainConfig) -> str:
     """The resolved config as plain YAML (what every run saves). `model.cuvo.pose` leaves out the +C/+U
-    switches, which `model.cuvo.variant` implies, and `model.stage2_size`, which `model.cuvo.image_size` gives."""
+    switches, which `model.cuvo.variant` implies (`CUVOConfig.implied` fills them in again on loading), so a
+    `model.cuvo.variant=...` override of a saved config just works."""
     data = to_dict(cfg)
-    data["model"].pop("stage2_size", None)  # = model.cuvo.image_size, filled in again on loading
     pose = data["model"]["cuvo"].get("pose")
     if isinstance(pose, dict):
         for name in _SWITCHES:
@@ -539,8 +530,6 @@ def dump_yaml(cfg: TrainConfig) -> str:
 
 def save_config(cfg: TrainConfig, path: str | Path) -> None:
     """Write the resolved config as plain YAML (atomically)."""
-    from cuvo.train.checkpoint import atomic_write_text
-
     atomic_write_text(path, dump_yaml(cfg))
 
 

@@ -9,18 +9,7 @@ Every loader is strict (missing/unexpected keys are an error that lists them) an
 
 from __future__ import annotations
 
+from cuvo.weights.searaft import load_searaft
+from cuvo.weights.tartanvo import load_tartanvo_posenet
 
-def load_searaft(source, variant: str = "S"):
-    """SEA-RAFT in eval mode from an official `.pth`, an HF `model.safetensors`, a `module.`-prefixed
-    state dict, one of our checkpoints, or a mapping with the official names. See `cuvo.weights.searaft`."""
-    from cuvo.weights.searaft import load_searaft as _load
-
-    return _load(source, variant=variant)
-
-
-def load_tartanvo_posenet(source):
-    """TartanVO's pose network (VOFlowRes) in eval mode from a mapping with the official names or a path
-    (including the official `tartanvo_1914.pkl`). See `cuvo.weights.tartanvo`."""
-    from cuvo.weights.tartanvo import load_tartanvo_posenet as _load
-
-    return _load(source)
+__all__ = ["load_searaft", "load_tartanvo_posenet"]

@@ -23,7 +23,6 @@ the variant is inferred from the keys. A checkpoint without `flow_net.*` entries
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 from collections.abc import Mapping
@@ -37,7 +36,7 @@ from safetensors.torch import save_file
 
 from cuvo.errors import UserError, WeightsError
 from cuvo.models.cuvo import CUVO, CUVOConfig
-from cuvo.models.pose.config import PoseNetConfig, variant_of
+from cuvo.models.pose.config import variant_of
 from cuvo.models.state_dict import load_strict
 from cuvo.weights.checkpoint_folders import resolve_checkpoint
 from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
@@ -136,19 +135,16 @@ def resolve_bundled(name: str = DEFAULT_BUNDLED) -> Path:
 # -- checkpoints ------------------------------------------------------------------------------------
 
 
-def config_to_dict(config) -> dict:
-    """`CUVOConfig` -> JSON-able dict (the nested `PoseNetConfig` under "pose")."""
-    return json.loads(json.dumps(dataclasses.asdict(config)))
+def config_to_dict(config: CUVOConfig) -> dict:
+    """`CUVOConfig` -> JSON-able dict (the nested `PoseNetConfig` under "pose", every field stored)."""
+    return config.to_dict()
 
 
-def config_from_dict(data: Mapping):
-    """dict (from `config_to_dict`) -> `CUVOConfig`; unknown keys are an error."""
-    data = dict(data)
-    pose = data.pop("pose", None)
+def config_from_dict(data: Mapping) -> CUVOConfig:
+    """dict (from `config_to_dict`) -> `CUVOConfig`; an unknown key or a wrong value is a `WeightsError`."""
     try:
-        pose_config = PoseNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in pose.items()}) if pose else None
-        return CUVOConfig(**data, pose=pose_config)
-    except TypeError as exc:
+        return CUVOConfig.from_dict(data)
+    except UserError as exc:
         raise WeightsError(f"checkpoint configuration does not fit this version of cuvo ({exc})") from None
 
 

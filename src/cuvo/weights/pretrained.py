@@ -23,8 +23,12 @@ import os
 import shutil
 from pathlib import Path
 
-from cuvo.errors import UserError
-from cuvo.weights.safe_load import WeightsError, sha256_file
+import yaml
+
+from cuvo import __version__
+from cuvo.errors import UserError, WeightsError
+from cuvo.weights.bundled import CHECKPOINT_FORMAT, config_from_dict, config_to_dict, load_cuvo, save_cuvo_checkpoint
+from cuvo.weights.safe_load import sha256_file
 
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
@@ -45,9 +49,6 @@ def is_pretrained_folder(path: str | os.PathLike) -> bool:
 
 def config_record(config, network_size=None, weights_sha256: str | None = None, extra: dict | None = None) -> dict:
     """The `config.json` content for a `CUVOConfig`."""
-    from cuvo import __version__
-    from cuvo.weights.bundled import CHECKPOINT_FORMAT, config_to_dict
-
     record = {"model_type": MODEL_TYPE, "format": CHECKPOINT_FORMAT, "cuvo_version": __version__,
               "cuvo_config": config_to_dict(config),
               "network_size": list(network_size) if network_size else list(config.image_size)}
@@ -59,8 +60,6 @@ def config_record(config, network_size=None, weights_sha256: str | None = None, 
 
 def read_config(folder: str | os.PathLike) -> tuple[object, tuple[int, int] | None, str | None]:
     """(CUVOConfig, network size, weights sha256 or None) from a folder's `config.json`."""
-    from cuvo.weights.bundled import config_from_dict
-
     path = Path(folder) / CONFIG_FILE
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
@@ -100,15 +99,11 @@ def card_front_matter(name: str, config, extra: dict | None = None) -> dict:
 
 def render_card(front_matter: dict, body: str) -> str:
     """`---\\n<yaml>---\\n\\n<body>`."""
-    import yaml
-
     return "---\n" + yaml.safe_dump(front_matter, sort_keys=False) + "---\n\n" + body.lstrip()
 
 
 def read_card(path: str | os.PathLike) -> tuple[dict, str]:
     """(front matter, body) of a model card; a card without front matter is an error."""
-    import yaml
-
     path = Path(path)
     text = path.read_text(encoding="utf-8")
     if not text.startswith("---\n"):
@@ -160,8 +155,6 @@ def save_pretrained(model, folder: str | os.PathLike, name: str | None = None, c
                     metadata: dict | None = None, card_extra: dict | None = None, overwrite: bool = False) -> Path:
     """Write `model` (a `CUVO`) as a Hugging Face-layout folder. `card_text` is the model card's body (default:
     a short generic one); `metadata` goes into the safetensors metadata. Returns the folder."""
-    from cuvo.weights.bundled import save_cuvo_checkpoint
-
     folder = _prepare_folder(Path(folder), overwrite)
     save_cuvo_checkpoint(model, folder / WEIGHTS_FILE, metadata=metadata)
     size = (getattr(model, "weights_info", {}) or {}).get("network_size")
@@ -172,8 +165,6 @@ def convert_checkpoint(checkpoint: str | os.PathLike, folder: str | os.PathLike,
                        card_text: str | None = None, card_extra: dict | None = None, overwrite: bool = False) -> Path:
     """A CUVO checkpoint file -> a Hugging Face-layout folder; `model.safetensors` is a byte copy (same
     sha256), `config.json` and the card come from the configuration the checkpoint loads with."""
-    from cuvo.weights.bundled import load_cuvo
-
     checkpoint = Path(checkpoint)
     model = load_cuvo(checkpoint)  # refuses files that do not load, before anything is written
     folder = _prepare_folder(Path(folder), overwrite)
@@ -198,7 +189,7 @@ def resolve_pretrained(name_or_path, hub: bool = False, revision: str | None = N
     if not hub:
         return name_or_path
     try:
-        import huggingface_hub
+        import huggingface_hub  # optional: only the hub path needs it
     except ImportError:
         raise UserError("hub=True needs the huggingface_hub package (pip install huggingface_hub); "
                         "or download the folder and pass its path") from None
@@ -214,7 +205,5 @@ def resolve_pretrained(name_or_path, hub: bool = False, revision: str | None = N
 
 def load_model(weights, flow_weights=None, expected_sha256: str | None = None):
     """`load_cuvo` for every accepted source (bundled name, checkpoint, run folder, Hugging Face folder)."""
-    from cuvo.weights.bundled import load_cuvo
-
     return load_cuvo(weights, flow_weights=flow_weights, expected_sha256=expected_sha256)
 

@@ -14,6 +14,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import torch
+from safetensors.torch import load_file
 
 from cuvo.errors import WeightsError
 
@@ -41,8 +42,6 @@ def read_tensor_file(path: str | Path) -> dict:
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     if path.suffix == ".safetensors":
-        from safetensors.torch import load_file
-
         try:
             return dict(load_file(str(path), device="cpu"))
         except Exception as exc:  # safetensors raises several types for bad headers

@@ -85,7 +85,7 @@ def test_context_attention_at_other_stages(stage):
         assert net(flow, k, context=context).pose.shape == (1, 6)
         # the C term reaches the output through the attention
         assert (net(flow, k, context=context).pose - net(flow, k).pose).abs().max() > 0
-    with pytest.raises(UserError, match="context_stage must be one of"):
+    with pytest.raises(UserError, match="context_stage: expected one of 'firstconv', 'layer1'"):
         PoseNetConfig(context_stage="layer9")
 
 

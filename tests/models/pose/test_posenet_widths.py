@@ -50,7 +50,7 @@ def test_scaled_widths_and_overrides():
         PoseNetConfig(stage_blocks=(3, 4, 0, 7, 3))
     with pytest.raises(UserError, match="firstconv_channels must be a positive integer"):
         PoseNetConfig(firstconv_channels=0)
-    with pytest.raises(UserError, match="stage_channels must be a list of integers"):
+    with pytest.raises(UserError, match=r"stage_channels\[0\]: expected an integer, got 32.5"):
         PoseNetConfig(stage_channels=(32.5, 64, 64, 128, 128))
     assert PoseNetConfig(stage_channels=[32, 64, 64, 128, 128]).stage_channels == (32, 64, 64, 128, 128)
 
@@ -100,9 +100,9 @@ def test_dict_round_trip():
         assert again == config
     assert PoseNetConfig.from_dict({}) == PoseNetConfig()
     assert PoseNetConfig.from_dict({"stage_channels": [32, 64, 64, 128, 128]}).stage_channels == (32, 64, 64, 128, 128)
-    with pytest.raises(UserError, match="unknown PoseNetConfig key 'stage_width'"):
+    with pytest.raises(UserError, match="unknown key 'stage_width'"):
         PoseNetConfig.from_dict({"stage_width": [1, 2, 3, 4, 5]})
-    with pytest.raises(UserError, match="must be a mapping"):
+    with pytest.raises(UserError, match="expected a mapping"):
         PoseNetConfig.from_dict([("use_context", True)])
 
 

@@ -12,46 +12,47 @@ every `*-S.json` / `*-M.json`), plus the three fields the official `RAFT.__init_
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 from cuvo.errors import UserError
+from cuvo.schema import checked_fields, from_dict, to_dict
 
 BLOCKS_BY_PRETRAIN = {"resnet18": (2, 2, 2), "resnet34": (3, 4, 6)}
 
 
 @dataclass(frozen=True)
 class SEARAFTConfig:
-    """Architecture and loss hyper-parameters of one SEA-RAFT variant.
-
-    Attributes:
-        name: variant name ("S", "M").
-        blocks_per_stage: residual blocks in `layer1..layer3` of both encoders.
-        initial_dim: channels of the 7x7 stem convolution.
-        block_dims: channels of `layer1..layer3`.
-        dim: recurrent-state (`hidden`) and context channels; the encoders output `2 * dim`.
-        radius: correlation lookup radius (a (2r+1)^2 window per level).
-        corr_levels: levels of the correlation pyramid.
-        num_blocks: ConvNeXt blocks in the update block.
-        iters: default number of refinement iterations.
-        var_min, var_max: clamp range of the MoL log-scales (component 1 in [var_min, 0], component 0 in
-            [0, var_max]); used by the loss and the uncertainty.
-        gamma: per-iteration loss weight decay of the official training configs.
-    """
+    """Architecture and loss hyper-parameters of one SEA-RAFT variant."""
 
     name: str
+    """Variant name ("S", "M")."""
     blocks_per_stage: tuple[int, int, int]
+    """Residual blocks in `layer1..layer3` of both encoders."""
     initial_dim: int = 64
+    """Channels of the 7x7 stem convolution."""
     block_dims: tuple[int, int, int] = (64, 128, 256)
+    """Channels of `layer1..layer3`."""
     dim: int = 128
+    """Recurrent-state (`hidden`) and context channels; the encoders output `2 * dim`."""
     radius: int = 4
+    """Correlation lookup radius (a (2r+1)^2 window per level)."""
     corr_levels: int = 4
+    """Levels of the correlation pyramid."""
     num_blocks: int = 2
+    """ConvNeXt blocks in the update block."""
     iters: int = 4
+    """Default number of refinement iterations."""
     var_min: float = 0.0
+    """Lower clamp of the MoL log-scale of component 1 (in [var_min, 0]); used by the loss and the uncertainty."""
     var_max: float = 10.0
+    """Upper clamp of the MoL log-scale of component 0 (in [0, var_max])."""
     gamma: float = 0.85
+    """Per-iteration loss weight decay of the official training configs."""
+
+    def __post_init__(self):
+        for name, value in checked_fields(self).items():  # types, as for a config file
+            object.__setattr__(self, name, value)
 
     @property
     def corr_channels(self) -> int:
@@ -65,17 +66,12 @@ class SEARAFTConfig:
 
     def to_dict(self) -> dict:
         """Plain-container form (lists, no tuples) for checkpoints and YAML."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        return to_dict(self)
 
     @classmethod
-    def from_dict(cls, values: Mapping) -> SEARAFTConfig:
-        """Inverse of `to_dict`; unknown keys raise `UserError`."""
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - fields)
-        if unknown:
-            raise UserError(f"SEA-RAFT config: unknown keys {unknown}")
-        kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        return cls(**kwargs)
+    def from_dict(cls, values: Mapping, prefix: str = "") -> SEARAFTConfig:
+        """Inverse of `to_dict`, checked by `cuvo.schema`; an unknown key or a wrong type is a `ConfigError`."""
+        return from_dict(cls, values, prefix)
 
 
 SEARAFT_S = SEARAFTConfig(name="S", blocks_per_stage=(2, 2, 2))

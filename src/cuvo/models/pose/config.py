@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
-import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from cuvo.errors import UserError
 from cuvo.models.pose.encoder import (
@@ -15,6 +14,8 @@ from cuvo.models.pose.encoder import (
     TARTANVO_STAGE_CHANNELS,
     check_widths,
 )
+from cuvo.models.pose.init import WEIGHT_INITS
+from cuvo.schema import checked_fields, from_dict, to_dict
 
 SWITCHES = {"baseline": (False, False), "context": (True, False), "uncertainty": (False, True), "full": (True, True)}
 """Table VI variant -> (use_context, use_uncertainty): Baseline (TartanVO pose network), +C (context attention),
@@ -53,40 +54,6 @@ def scaled_widths(multiplier: float, divisor: int = 8) -> dict[str, object]:
     }
 
 
-def _int_tuple(name: str, value) -> tuple[int, ...]:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-        raise UserError(f"{name} must be a list of integers, got {value!r}")
-    try:
-        items = tuple(value)
-        if any(isinstance(v, bool) for v in items):
-            raise TypeError
-        return tuple(operator.index(v) for v in items)
-    except TypeError:
-        raise UserError(f"{name} must be a list of integers, got {value!r}") from None
-
-
-def dataclass_from_dict(cls, data: Mapping, what: str | None = None) -> dict:
-    """Check a plain dict against the fields of dataclass `cls`: -> the keyword arguments, lists turned into
-    tuples. An unknown key (or a non-mapping) is a `UserError` naming it."""
-    what = what or cls.__name__
-    if not isinstance(data, Mapping):
-        raise UserError(f"{what} must be a mapping of its fields, got {type(data).__name__}")
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = [k for k in data if k not in names]
-    if unknown:
-        raise UserError(f"unknown {what} key {unknown[0]!r}; known keys: {', '.join(names)}")
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-
-
-def to_plain(value):
-    """Tuples -> lists, recursively (for JSON/YAML)."""
-    if isinstance(value, (tuple, list)):
-        return [to_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {k: to_plain(v) for k, v in value.items()}
-    return value
-
-
 @dataclass(frozen=True)
 class PoseNetConfig:
     """CUVO pose network. The defaults are the full model of the paper."""
@@ -95,7 +62,7 @@ class PoseNetConfig:
     """Context attention on the encoder (the +C switch)."""
     use_uncertainty: bool = True
     """Local pose branch: U-Net decoder, U -> U^T/U^R convs, uncertainty selection and fusion (the +U switch)."""
-    context_stage: str = "layer1"
+    context_stage: Literal[STAGES] = "layer1"
     """Encoder stage whose output the context attention refines ("the encoder's second layer")."""
     context_channels: int = 128
     """Channels of the context features C (SEA-RAFT's hidden state)."""
@@ -112,13 +79,13 @@ class PoseNetConfig:
     """Decoder widths at the layer4, layer3, layer2, layer1 and firstconv resolutions (deep to shallow)."""
     patch_size: int = 8
     """k of the k x k selection patches (the pose input's H and W must be multiples of it)."""
-    weighting: str = "negated"
+    weighting: Literal["negated", "paper"] = "negated"
     """Patch weights: "negated" = softmax(-U_n) (low uncertainty weighs more), "paper" = softmax(U_n) (Eq. 4)."""
     uncertainty_kernel_size: int = 3
     """Kernel of each of the two U -> U^T / U^R convolutions."""
-    uncertainty_init: str = "identity"
+    uncertainty_init: Literal["identity", "default"] = "identity"
     """Init of those convolutions: "identity" (each output channel = U) or "default" (PyTorch init)."""
-    weight_init: str = "he"
+    weight_init: Literal[WEIGHT_INITS] = "he"
     """Init of the encoder, global heads and decoder when trained from scratch: "he" (Kaiming-normal, zero
     biases, zero-init residual branches) or "pytorch" (the defaults, which make a fresh network nearly blind
     to its input; see `cuvo.models.pose.init`). Irrelevant when weights are loaded."""
@@ -126,39 +93,24 @@ class PoseNetConfig:
     """α_g of Eq. 6."""
     alpha_local: float = 0.5
     """α_l of Eq. 6."""
-    missing_context: str = "skip"
+    missing_context: Literal["skip", "error"] = "skip"
     """Context attention when `context=None` (stage 1 on ground-truth flow has no C): "skip" = F_PACA = F,
     "error" = raise."""
-    missing_uncertainty: str = "constant"
+    missing_uncertainty: Literal["constant", "error"] = "constant"
     """Uncertainty selection when `uncertainty=None` (stage 1): "constant" = a map of `uncertainty_value`,
     "error" = raise."""
     uncertainty_value: float = 1.0
     """The constant U fed when uncertainty is missing (1.0 = SEA-RAFT's U for a certain pixel, β2 = 0)."""
 
     def __post_init__(self):
-        if self.context_stage not in STAGES:
-            raise UserError(f"context_stage must be one of {STAGES}, got {self.context_stage!r}")
-        if self.weighting not in ("negated", "paper"):
-            raise UserError(f"weighting must be 'negated' or 'paper', got {self.weighting!r}")
-        if self.uncertainty_init not in ("identity", "default"):
-            raise UserError(f"uncertainty_init must be 'identity' or 'default', got {self.uncertainty_init!r}")
-        if self.weight_init not in ("he", "pytorch"):
-            raise UserError(f"weight_init must be 'he' or 'pytorch', got {self.weight_init!r}")
-        if self.missing_context not in ("skip", "error"):
-            raise UserError(f"missing_context must be 'skip' or 'error', got {self.missing_context!r}")
-        if self.missing_uncertainty not in ("constant", "error"):
-            raise UserError(f"missing_uncertainty must be 'constant' or 'error', got {self.missing_uncertainty!r}")
-        for name in ("stage_channels", "stage_blocks", "decoder_channels"):
-            object.__setattr__(self, name, _int_tuple(name, getattr(self, name)))
+        for name, value in checked_fields(self).items():  # types and choices, as for a config file
+            object.__setattr__(self, name, value)
         check_widths(self.firstconv_channels, self.stage_channels, self.stage_blocks)
         if len(self.decoder_channels) != 5 or min(self.decoder_channels) < 1:
             raise UserError(f"decoder_channels needs 5 positive widths, got {self.decoder_channels!r}")
-        for name in ("context_channels", "attention_reduction"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise UserError(f"{name} must be a positive integer, got {value!r}")
-        if self.patch_size < 1:
-            raise UserError(f"patch_size must be positive, got {self.patch_size}")
+        for name in ("context_channels", "attention_reduction", "patch_size"):
+            if getattr(self, name) < 1:
+                raise UserError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
 
     @property
     def variant(self) -> str:
@@ -193,10 +145,10 @@ class PoseNetConfig:
 
     def to_dict(self) -> dict:
         """A plain (JSON/YAML-able) dict of every field; tuples become lists. `from_dict` reverses it."""
-        return to_plain(dataclasses.asdict(self))
+        return to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> PoseNetConfig:
+    def from_dict(cls, data: Mapping, prefix: str = "") -> PoseNetConfig:
         """The config from a dict of its fields (missing ones take their defaults; lists are accepted for the
-        tuple fields). An unknown key is a `UserError` naming it."""
-        return cls(**dataclass_from_dict(cls, data, "PoseNetConfig"))
+        tuple fields), checked by `cuvo.schema`: an unknown key or a wrong type is a `ConfigError` naming it."""
+        return from_dict(cls, data, prefix)

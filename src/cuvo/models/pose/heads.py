@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from cuvo.errors import UserError
+from cuvo.models.pose.encoder import stage_size
 
 HEAD_FEATURE_SHAPE = (256, 2, 3)
 """The encoder output TartanVO's FC heads take (C, H, W); the flatten order is channel-major as in TartanVO."""
@@ -42,8 +43,6 @@ class PoseHead(nn.Sequential):
 def check_pose_input_size(height: int, width: int, channels: int = HEAD_FEATURE_SHAPE[0]) -> None:
     """Raise `UserError` unless a (H, W) pose input reaches the (2, 3) grid the FC heads take after six stride-2
     stages (H in 65..128, W in 129..192). `channels` (the last stage's width) only enters the message."""
-    from cuvo.models.pose.encoder import stage_size
-
     got = (stage_size(height, "layer5"), stage_size(width, "layer5"))
     if got != HEAD_GRID:
         raise UserError(

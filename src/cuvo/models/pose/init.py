@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from torch import nn
 
+from cuvo.models.pose.blocks import ResidualBlock
+
 WEIGHT_INITS = ("he", "pytorch")
 """`PoseNetConfig.weight_init` choices: "he" (above) or "pytorch" (the defaults, as the official code)."""
 
@@ -23,8 +25,6 @@ def init_pose_weights(modules, scheme: str = "he") -> None:
         raise ValueError(f"weight_init must be one of {WEIGHT_INITS}, got {scheme!r}")
     if scheme == "pytorch":
         return
-    from cuvo.models.pose.blocks import ResidualBlock
-
     for module in modules:
         for m in module.modules():
             if isinstance(m, (nn.Conv2d, nn.Linear)):

@@ -1,4 +1,4 @@
-"""Typed dataclass <-> plain-YAML conversion for the training configs.
+"""Typed dataclass <-> plain-YAML conversion: the one config mechanism (training, CUVO, pose network, SEA-RAFT).
 
 A config is a tree of dataclasses whose fields are documented by the string literal right after each field
 (the convention of `cuvo.data.sample.PairSample`); `field_docs` reads those docstrings back from the source.
@@ -7,6 +7,11 @@ A config is a tree of dataclasses whose fields are documented by the string lite
   field's type hint (bool, int, float, str, None, `X | None`, `Literal[...]`, `list[X]`, `tuple[X, ...]`,
   `tuple[X, Y]`, `dict[str, X]`, nested dataclasses). An unknown key or a wrong type raises `ConfigError`
   naming the dotted key (and the file, through `where`), with a close match suggested for typos.
+- `checked_fields(obj)` applies the same checks to a dataclass built directly in code: a config's
+  `__post_init__` calls it, so `CUVOConfig(variant="huge")` fails as a file with `variant: huge` does.
+- A dataclass may define `implied(data) -> data` (a classmethod): it completes a plain mapping with what its
+  other keys imply (e.g. the pose network's +C/+U switches from the CUVO variant) before `from_dict` checks it.
+  Implied values are left out when saving, so the file states each fact once.
 - `to_dict(obj)` is the inverse: only plain YAML types (dict, list, str, int, float, bool, None).
 - `set_dotted(mapping, "a.b.c", value)` applies one `key=value` override to a plain mapping.
 """
@@ -23,6 +28,8 @@ import types
 import typing
 from collections.abc import Mapping
 from typing import Any, Literal, Union, get_args, get_origin
+
+import yaml
 
 from cuvo.errors import UserError
 
@@ -83,6 +90,9 @@ def _convert(tp, value, key: str):
         args = get_args(tp)
         if value is None and type(None) in args:
             return None
+        nested = [a for a in args if dataclasses.is_dataclass(a)]
+        if isinstance(value, Mapping) and len(nested) == 1:  # a section: its own error names the key inside
+            return _convert(nested[0], value, key)
         errors = []
         for arg in args:
             if arg is type(None):
@@ -154,6 +164,9 @@ def from_dict(cls, data: Mapping, prefix: str = ""):
     """Build dataclass `cls` from a plain mapping; unknown keys and wrong types raise `ConfigError`."""
     if not isinstance(data, Mapping):
         raise ConfigError(f"{prefix or 'config'}: expected a mapping, got {_describe(data)}")
+    implied = getattr(cls, "implied", None)
+    if implied is not None:
+        data = implied(dict(data))
     hints = _hints(cls)
     names = [f.name for f in dataclasses.fields(cls) if f.init]
     unknown = [k for k in data if k not in names]
@@ -169,6 +182,15 @@ def from_dict(cls, data: Mapping, prefix: str = ""):
         raise
     except (UserError, ValueError, TypeError) as exc:
         raise ConfigError(f"{prefix or 'config'}: {exc}") from None
+
+
+def checked_fields(obj, prefix: str = "") -> dict[str, Any]:
+    """{name: value} of the init fields of dataclass instance `obj`, each checked and converted against its type
+    hint as `from_dict` does (lists become tuples, a mapping the nested dataclass); `ConfigError` names the
+    field. Values already of their type come back equal, so calling it again is harmless."""
+    hints = _hints(type(obj))
+    return {f.name: _convert(hints[f.name], getattr(obj, f.name), _join(prefix, f.name))
+            for f in dataclasses.fields(obj) if f.init}
 
 
 def to_dict(obj) -> Any:
@@ -250,8 +272,6 @@ def field_docs(cls) -> dict[str, str]:
 
 def commented_yaml(obj, indent: int = 0) -> str:
     """The dataclass tree as YAML with each field's docstring as a comment above it (for `--print-config`)."""
-    import yaml
-
     pad = " " * indent
     lines = []
     docs = field_docs(type(obj))
