@@ -11,6 +11,7 @@ from cuvo.models.flow import SEARAFT, mol_uncertainty
 from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer, uncertainty_input
+from cuvo.weights.tartanvo import posenet_state_dict
 
 
 POSE_PARAMS = {"baseline": 15_135_142, "context": 15_210_559, "uncertainty": 19_848_128, "full": 19_923_545}
@@ -120,7 +121,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
         torch.save({"state_dict": stage1[variant].state_dict(), "epoch": 200}, tmp_path / f"stage1_{variant}.pt")
 
     baseline = CUVO(CUVOConfig(variant="baseline", flow_iters=0), flow_net=flow_net).eval()
-    baseline.init_pose_from(tmp_path / "stage1_baseline.pt")
+    baseline.init_pose_from(posenet_state_dict(tmp_path / "stage1_baseline.pt", extra="ignore"))
     with torch.no_grad():
         out = baseline(image0, image1, K)
         expected = stage1["baseline"](out.flow_input, out.intrinsics_layer).pose
@@ -129,7 +130,7 @@ def test_stage2_init_reproduces_stage1_outputs(flow_net, tmp_path):
 
     full = CUVO(CUVOConfig(variant="full", flow_iters=0), flow_net=flow_net).eval()
     decoder_before = full.pose_net.decoder.head.weight.clone()
-    full.init_pose_from(tmp_path / "stage1_full.pt")
+    full.init_pose_from(posenet_state_dict(tmp_path / "stage1_full.pt", extra="ignore"))
     assert torch.equal(full.pose_net.decoder.head.weight, decoder_before)
     with torch.no_grad():
         got = full.pose_net(out.flow_input, out.intrinsics_layer).pose_global
@@ -196,7 +197,7 @@ def test_image_size_must_give_an_integer_downscale():
     for bad in ((300, 400), (224, 640), (448, 320), (56, 80)):
         with pytest.raises(UserError, match=r"must be the 112x160 pose input times one integer d >= 1"):
             CUVOConfig(image_size=bad)
-    with pytest.raises(UserError, match=r"image_size must be \(H, W\)"):
+    with pytest.raises(UserError, match=r"image_size: expected list of 2 \(integer, integer\), got 1 values"):
         CUVOConfig(image_size=(224,))
     assert CUVOConfig(image_size=[224, 320]).image_size == (224, 320)
     assert CUVOConfig(image_size=(112, 160)).downscale == 1
@@ -223,7 +224,11 @@ def test_config_dict_round_trip():
     config = CUVOConfig.from_dict({"variant": "context", "image_size": [224, 320],
                                    "pose": {"stage_channels": [32, 64, 64, 128, 128]}})
     assert config.pose.variant == "context" and config.pose.stage_channels == (32, 64, 64, 128, 128)
-    with pytest.raises(UserError, match="unknown CUVOConfig key 'imagesize'"):
+    with pytest.raises(UserError, match="unknown key 'imagesize' \\(did you mean 'image_size'\\?\\)"):
         CUVOConfig.from_dict({"imagesize": [224, 320]})
-    with pytest.raises(UserError, match="unknown PoseNetConfig key 'width'"):
+    with pytest.raises(UserError, match="unknown key 'pose.width'"):
         CUVOConfig.from_dict({"pose": {"width": 0.5}})
+    with pytest.raises(UserError, match="variant: expected one of 'baseline', 'context', 'uncertainty', 'full', got 'huge'"):
+        CUVOConfig(variant="huge")  # built in code: the same check as a file
+    with pytest.raises(UserError, match="pose.weighting: expected one of 'negated', 'paper', got 'softmax'"):
+        CUVOConfig.from_dict({"pose": {"weighting": "softmax"}})

@@ -8,7 +8,7 @@ import torch
 
 from cuvo.data.flow_io import read_flow
 from cuvo.errors import UserError
-from cuvo.report.flow_viz import flow_to_rgb, make_colorwheel
+from cuvo.flow_viz import flow_to_rgb, make_colorwheel
 
 
 def test_colorwheel_segments():
