@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from cuvo.augment import MirrorParams, ReversalParams, RotationParams, apply_mirror, apply_reversal, apply_rotation  # noqa: E402
-from cuvo.data.synthetic.world import SynthConfig, build_world, render_pair  # noqa: E402
+from cuvo.synthetic.world import SynthConfig, build_world, render_pair  # noqa: E402
 from cuvo.geometry import transform_to_pose6  # noqa: E402
 from cuvo.models.pose.encoding import motion_to_encoding  # noqa: E402
 from cuvo.flow_viz import flow_to_rgb  # noqa: E402

@@ -32,7 +32,7 @@ def _timed(fn):
 
 
 def bench_render(frames: int) -> list[dict]:
-    from cuvo.data.synthetic import SynthConfig, build_world, iter_frames
+    from cuvo.synthetic import SynthConfig, build_world, iter_frames
 
     rows = []
     for style, scene in (("handheld", "room"), ("driving", "street"), ("handheld", "corridor"), ("hover", "open")):
@@ -50,7 +50,7 @@ def bench_render(frames: int) -> list[dict]:
 
 
 def bench_generate(frames: int) -> dict:
-    from cuvo.data.synthetic import SynthConfig, generate_sequence
+    from cuvo.synthetic import SynthConfig, generate_sequence
 
     with tempfile.TemporaryDirectory() as tmp:
         config = SynthConfig(frames=frames, seed=2, style="handheld", moving_objects=2)
@@ -61,7 +61,7 @@ def bench_generate(frames: int) -> dict:
 
 def bench_sampler(items: int) -> list[dict]:
     from cuvo.data.sample import collate_pairs
-    from cuvo.data.synthetic import FlowSampler
+    from cuvo.synthetic import FlowSampler
 
     rows = []
     for motion in ("tartanair", "kitti"):
@@ -99,8 +99,8 @@ def make_figures(out_dir: str) -> None:
     import cv2
     import numpy as np
 
-    from cuvo.data.synthetic import FlowSampler, SynthConfig, generate_sequence, make_contact_sheet
-    from cuvo.data.synthetic.contact_sheet import depth_to_rgb
+    from cuvo.synthetic import FlowSampler, SynthConfig, generate_sequence, make_contact_sheet
+    from cuvo.synthetic.contact_sheet import depth_to_rgb
     from cuvo.flow_viz import flow_to_rgb
 
     os.makedirs(out_dir, exist_ok=True)

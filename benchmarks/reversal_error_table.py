@@ -27,7 +27,7 @@ import torch
 
 from cuvo.augment import ReversalParams, apply_reversal
 from cuvo.augment.functional import reverse_motion
-from cuvo.data.synthetic.world import SynthConfig, build_world, render_pair
+from cuvo.synthetic.world import SynthConfig, build_world, render_pair
 from cuvo.geometry import in_view, rigid_flow, so3_log
 
 

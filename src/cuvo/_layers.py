@@ -12,7 +12,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("trajectory",),  # trajectories, alignment, metrics (evo's conventions)
     ("models",),  # the networks and their configs; they take state dicts, never files
     ("weights", "export"),  # reading/writing weight files and checkpoints; model export
-    ("data",),  # dataset adapters and the synthetic generator
+    ("data",),  # dataset adapters
+    ("synthetic",),  # the synthetic world: renderer, flow sampler, sequence writer
     ("augment",),  # analogy augmentation on data samples
     ("vo",),  # running a model over a sequence
     ("report",),  # tables, figures, profiles

@@ -1,4 +1,4 @@
-"""Proofs against the project's synthetic renderer (`cuvo.data.synthetic`), on its `handheld` and `driving`
+"""Proofs against the project's synthetic renderer (`cuvo.synthetic`), on its `handheld` and `driving`
 motions: the transformed scene is rendered directly (rolled cameras, the reversed pair) and compared with the
 transformed ground truth. Independent of our own geometry code: the renderer has its own rasteriser, flow
 and occlusion masks."""
@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-import cuvo.data.synthetic.world as world_mod
+import cuvo.synthetic.world as world_mod
 from cuvo.augment import ReversalParams, RotationParams, apply_reversal, apply_rotation
 from cuvo.augment._scene import rolled_pose
 

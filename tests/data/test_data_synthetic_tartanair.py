@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 
 from cuvo.data.preprocess import RandomResizeCrop, pose_network_input, to_network
-from cuvo.data.synthetic import SynthConfig, generate_sequence, render_sequence
+from cuvo.synthetic import SynthConfig, generate_sequence, render_sequence
 from cuvo.data.tartanair import TartanAirPairs, open_sequence
 from cuvo.geometry import in_view, rigid_flow
 from cuvo.models.pose.inputs import FLOW_SCALE

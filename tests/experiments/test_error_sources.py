@@ -11,7 +11,7 @@ import torch
 
 from cuvo.cli.main import main
 from cuvo.data.flow_io import flo_valid_mask, read_flo
-from cuvo.data.synthetic.world import render_pair
+from cuvo.synthetic.world import render_pair
 from cuvo.experiments import error_sources as es
 from cuvo.experiments.flow_epe import evaluate_scene
 from cuvo.vo.dis import dis_flow

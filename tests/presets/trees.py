@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from cuvo.data.synthetic import SynthConfig, generate_sequence
+from cuvo.synthetic import SynthConfig, generate_sequence
 
 FRAMES = 3
 SIZE = (120, 160)  # (H, W): tiny frames, cropped and resized to the bundled model's 112x160
@@ -68,7 +68,7 @@ def eth3d_tree(root: Path, names=("sofa_1",)) -> Path:
 
 
 EUROC_SENSOR = """sensor_type: camera
-comment: synthetic (cuvo.data.synthetic), camera = body
+comment: synthetic (cuvo.synthetic), camera = body
 T_BS:
   cols: 4
   rows: 4

@@ -27,7 +27,7 @@ STEPS = 300
 
 @pytest.mark.slow
 def test_stage1_learns_direction_and_halves_the_held_out_loss(tmp_path):
-    from cuvo.data.synthetic.flow_sampler import FlowSampler
+    from cuvo.synthetic.flow_sampler import FlowSampler
     from cuvo.train.stage1 import evaluate_pose_net, train
 
     overrides = [o.replace("STEPS", str(STEPS)) for o in LEARN]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import torch
 
-from cuvo.data.synthetic import SynthConfig, render_sequence
+from cuvo.synthetic import SynthConfig, render_sequence
 from cuvo.weights.bundled import load_cuvo
 from cuvo.vo.runner import VORunner
 

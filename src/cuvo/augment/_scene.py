@@ -1,6 +1,6 @@
 """A tiny analytic ray-cast scene for the geometric proofs, figures and benchmarks of the analogy transforms.
 
-Not a dataset (that is `cuvo.data.synthetic`): a ground plane, walls and boxes with smooth procedural colour,
+Not a dataset (that is `cuvo.synthetic`): a ground plane, walls and boxes with smooth procedural colour,
 rendered per pixel by exact ray casting. It takes any linear camera-to-world map, including the reflected
 (improper) cameras that a mirrored image corresponds to, so the "transformed scene" of every transform can be
 rendered directly: mirrored camera `C M`, rolled camera `C Qᵀ` with the transformed intrinsics.

@@ -59,7 +59,7 @@ def run(args) -> int:
 
     from cuvo.cli.run_cmd import _progress, build_model
     from cuvo.models.flow.accelerate import describe_precision
-    from cuvo.data.synthetic import SynthConfig, build_world
+    from cuvo.synthetic import SynthConfig, build_world
     from cuvo.report.figures import pair_visuals, plot_trajectories, plot_uncertainty_map, plot_uncertainty_series
     from cuvo.trajectory.io import write_tum
     from cuvo.trajectory.protocols import evaluate_pair

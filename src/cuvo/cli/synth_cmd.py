@@ -4,7 +4,7 @@
                [--scene auto|room|corridor|street|open] [--size HxW] [--intrinsics FX,FY,CX,CY]
                [--moving-objects K] [--layout tartanair|kitti|tum] [--overwrite] [--contact-sheet PNG]
 
-The logic lives in `cuvo.data.synthetic` (`SynthConfig`, `generate_sequence`, `make_contact_sheet`); this
+The logic lives in `cuvo.synthetic` (`SynthConfig`, `generate_sequence`, `make_contact_sheet`); this
 module parses options. Everything is deterministic from the seed.
 """
 
@@ -70,8 +70,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from cuvo.data.synthetic import SynthConfig, generate_sequence, make_contact_sheet
-    from cuvo.data.synthetic.writer import LAYOUTS
+    from cuvo.synthetic import SynthConfig, generate_sequence, make_contact_sheet
+    from cuvo.synthetic.writer import LAYOUTS
 
     height, width = args.size
     intr = _parse_intrinsics(args.intrinsics)

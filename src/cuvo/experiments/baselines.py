@@ -41,8 +41,8 @@ class Clip:
 
 def render_clip(seed: int, style: str = "driving", frames: int = 24, size: tuple[int, int] = (448, 640),
                 moving_objects: int = 1) -> Clip:
-    """A rendered synthetic sequence (`cuvo.data.synthetic`) as a clip: exact poses, a TartanAir-like camera."""
-    from cuvo.data.synthetic import SynthConfig, build_world
+    """A rendered synthetic sequence (`cuvo.synthetic`) as a clip: exact poses, a TartanAir-like camera."""
+    from cuvo.synthetic import SynthConfig, build_world
     from cuvo.trajectory.trajectory import Trajectory
 
     config = SynthConfig(frames=frames, seed=seed, style=style, width=size[1], height=size[0],

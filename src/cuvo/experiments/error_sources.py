@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from cuvo.data.synthetic import SynthConfig, build_world
-from cuvo.data.synthetic.world import render_pair
+from cuvo.synthetic import SynthConfig, build_world
+from cuvo.synthetic.world import render_pair
 from cuvo.experiments.baselines import Clip, evaluate_methods, mean_table
 from cuvo.models.flow import endpoint_error
 from cuvo.models.flow.accelerate import accelerate

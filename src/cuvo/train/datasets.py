@@ -2,8 +2,8 @@
 
 | `source` | what | stage |
 |---|---|---|
-| `synthetic_flow` | `cuvo.data.synthetic.FlowSampler`: flow-only pairs (ground-truth rigid flow of random scenes and motions) | 1 |
-| `synthetic_sequences` | rendered synthetic sequences (`cuvo.data.synthetic.render_sequence`): images, flow, depth, poses | 1, 2 |
+| `synthetic_flow` | `cuvo.synthetic.FlowSampler`: flow-only pairs (ground-truth rigid flow of random scenes and motions) | 1 |
+| `synthetic_sequences` | rendered synthetic sequences (`cuvo.synthetic.render_sequence`): images, flow, depth, poses | 1, 2 |
 | `tartanair` | `cuvo.data.tartanair.TartanAirPairs` under `root` (or `CUVO_DATA_ROOT`), centre-cropped to the network size | 1, 2 |
 
 `pairs` picks a deterministic subset (the paper's 27k / 90k / 270k); `options` are passed to the adapter /
@@ -51,7 +51,7 @@ class SyntheticSequencePairs(Dataset):
 
     def sequence(self, k: int):
         if k not in self._cache:
-            from cuvo.data.synthetic.world import SynthConfig, render_sequence
+            from cuvo.synthetic.world import SynthConfig, render_sequence
 
             H, W = self.size
             cfg = SynthConfig(frames=self.frames, seed=self.seed + k, style=self.motion, width=W, height=H,
@@ -184,7 +184,7 @@ def _build_pairs(split: DataSplitConfig, stage: int, what: str) -> Dataset:
                               "tartanair")
         if split.pairs is None:
             raise ConfigError(f"{what}.pairs: the synthetic flow sampler needs a number of pairs")
-        from cuvo.data.synthetic.flow_sampler import FlowSampler
+        from cuvo.synthetic.flow_sampler import FlowSampler
 
         motion = "tartanair" if split.motion == "default" else split.motion
         return FlowSampler(size=tuple(split.size), length=int(split.pairs), seed=split.seed, motion=motion, **options)

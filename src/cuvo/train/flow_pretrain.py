@@ -2,7 +2,7 @@
 
 The paper uses SEA-RAFT's released weights, frozen. They cannot be downloaded here, so the bundled demo
 model gets a flow network trained from scratch on our synthetic generator: rendered sequences with exact
-flow (`cuvo.data.synthetic`), SEA-RAFT's own per-iteration MoL loss (`cuvo.models.flow.finetune`). Users
+flow (`cuvo.synthetic`), SEA-RAFT's own per-iteration MoL loss (`cuvo.models.flow.finetune`). Users
 with the official weights should load those instead (`cuvo run --flow-weights FILE`).
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from cuvo.augment.photometric import CameraEffects
-from cuvo.data.synthetic import SynthConfig, decode_mask, render_sequence
+from cuvo.synthetic import SynthConfig, decode_mask, render_sequence
 from cuvo.models.flow.finetune import make_optimizer, train_step
 from cuvo.models.flow.metrics import endpoint_error
 

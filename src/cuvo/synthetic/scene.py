@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from cuvo.data.synthetic.textures import TEX_SIZE, TextureBank, make_cloud_texture, make_detail_bank, make_texture
+from cuvo.synthetic.textures import TEX_SIZE, TextureBank, make_cloud_texture, make_detail_bank, make_texture
 
 SCENE_PRESETS = ("room", "corridor", "street", "open")
 

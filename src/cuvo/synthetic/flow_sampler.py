@@ -33,9 +33,9 @@ import torch
 from torch.utils.data import Dataset
 
 from cuvo.data.sample import PairSample
-from cuvo.data.synthetic import render as _render
-from cuvo.data.synthetic.render import SKY_DEPTH
-from cuvo.data.synthetic.trajectories import euler_to_matrix
+from cuvo.synthetic import render as _render
+from cuvo.synthetic.render import SKY_DEPTH
+from cuvo.synthetic.trajectories import euler_to_matrix
 
 MOTIONS = ("tartanair", "kitti")
 LAYOUTS = ("room", "canyon", "open", "planes", "smooth")

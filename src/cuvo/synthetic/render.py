@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from cuvo.data.synthetic.scene import QuadSet, Scene
+from cuvo.synthetic.scene import QuadSet, Scene
 
 SKY_DEPTH = 1000.0
 """z-depth (m) written for sky pixels."""

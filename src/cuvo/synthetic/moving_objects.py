@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cuvo.data.synthetic.scene import QuadSet, Scene, SceneBuilder, TexturePool, box_faces, rot_y
-from cuvo.data.synthetic.trajectories import CameraPath
+from cuvo.synthetic.scene import QuadSet, Scene, SceneBuilder, TexturePool, box_faces, rot_y
+from cuvo.synthetic.trajectories import CameraPath
 
 
 @dataclass

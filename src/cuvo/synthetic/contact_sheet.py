@@ -1,6 +1,6 @@
 """Contact sheet of a TartanAir-layout sequence: frames, flow (standard colour wheel), depth and flow mask.
 
-    python -m cuvo.data.synthetic.contact_sheet SEQ_DIR OUT.png [--rows 4]
+    python -m cuvo.synthetic.contact_sheet SEQ_DIR OUT.png [--rows 4]
     cuvo synth --out SEQ_DIR ... --contact-sheet OUT.png
 
 Reads the sequence from disk (`image_left/`, `depth_left/`, `flow/`), so it works for any TartanAir-format

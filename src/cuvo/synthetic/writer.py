@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cuvo.data.synthetic.world import SynthConfig, World, build_world, iter_frames
+from cuvo.synthetic.world import SynthConfig, World, build_world, iter_frames
 from cuvo.errors import UserError
 
 LAYOUTS = ("tartanair", "kitti", "tum")

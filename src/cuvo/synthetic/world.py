@@ -21,10 +21,10 @@ from typing import Iterator
 import numpy as np
 import torch
 
-from cuvo.data.synthetic.moving_objects import add_moving_objects
-from cuvo.data.synthetic.render import View, decode_mask, pair_flow, render_view
-from cuvo.data.synthetic.scene import SCENE_PRESETS, Scene, TexturePool, build_scene
-from cuvo.data.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
+from cuvo.synthetic.moving_objects import add_moving_objects
+from cuvo.synthetic.render import View, decode_mask, pair_flow, render_view
+from cuvo.synthetic.scene import SCENE_PRESETS, Scene, TexturePool, build_scene
+from cuvo.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
 from cuvo.errors import UserError
 
 GENERATOR_VERSION = 1
@@ -137,7 +137,7 @@ class World:
         c = self.config
         s = self.scene
         return {
-            "generator": "cuvo.data.synthetic", "version": GENERATOR_VERSION, "seed": int(c.seed),
+            "generator": "cuvo.synthetic", "version": GENERATOR_VERSION, "seed": int(c.seed),
             "config": c.to_dict(), "scene": s.preset, "style": self.path.style,
             "intrinsics": {"fx": float(self.intrinsics[0]), "fy": float(self.intrinsics[1]),
                            "cx": float(self.intrinsics[2]), "cy": float(self.intrinsics[3]),

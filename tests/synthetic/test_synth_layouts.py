@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from cuvo.data.sample import collate_pairs
-from cuvo.data.synthetic import (
+from cuvo.synthetic import (
     MOTION_STYLES,
     SCENE_PRESETS,
     SynthConfig,
@@ -124,7 +124,7 @@ def test_every_preset_and_style_renders_textured_views_without_collisions(scene)
 
 
 def test_motion_styles_have_their_statistics():
-    from cuvo.data.synthetic import make_trajectory
+    from cuvo.synthetic import make_trajectory
 
     rng = np.random.default_rng(0)
     stats = {}

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from cuvo.data.sample import collate_pairs
-from cuvo.data.synthetic import FlowSampler, sample_motion
+from cuvo.synthetic import FlowSampler, sample_motion
 from cuvo.geometry import in_view, rigid_flow
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from cuvo.data.synthetic import SynthConfig, build_world, decode_mask, generate_sequence, iter_frames, render_pair
+from cuvo.synthetic import SynthConfig, build_world, decode_mask, generate_sequence, iter_frames, render_pair
 from cuvo.geometry import rigid_flow, so3_exp, warp_backward
 from cuvo.trajectory.io import read_tartanair
 
@@ -95,8 +95,8 @@ def test_pose_file_reads_back_to_the_renderer_motion(tmp_path):
 
 def test_occlusion_codes_at_a_known_occluder():
     """Camera slides right past a box in front of a wall: wall pixels beside the box get hidden (code 1)."""
-    from cuvo.data.synthetic.render import pair_flow, render_view
-    from cuvo.data.synthetic.scene import Lighting, Scene, SceneBuilder, TexturePool
+    from cuvo.synthetic.render import pair_flow, render_view
+    from cuvo.synthetic.scene import Lighting, Scene, SceneBuilder, TexturePool
 
     rng = np.random.default_rng(0)
     pool = TexturePool(rng)

@@ -5,15 +5,15 @@ canyons and open ground with obstacles, textured with real photographs mixed wit
 along camera paths in four motion styles, with independently moving boxes; exact depth, flow, occlusion
 masks and poses. See docs/synthetic.md.
 
-    from cuvo.data.synthetic import SynthConfig, render_sequence, generate_sequence, FlowSampler
+    from cuvo.synthetic import SynthConfig, render_sequence, generate_sequence, FlowSampler
     seq = render_sequence(SynthConfig(frames=20, seed=1, style="driving", moving_objects=2))
     generate_sequence("out/P000", SynthConfig(frames=100, seed=1))      # TartanAir layout
     sampler = FlowSampler(size=(448, 640), length=100_000, seed=0, motion="tartanair")
 """
 
-from cuvo.data.synthetic.flow_sampler import MOTIONS, FlowSampler, sample_intrinsics, sample_motion
-from cuvo.data.synthetic.moving_objects import MovingObject
-from cuvo.data.synthetic.render import (
+from cuvo.synthetic.flow_sampler import MOTIONS, FlowSampler, sample_intrinsics, sample_motion
+from cuvo.synthetic.moving_objects import MovingObject
+from cuvo.synthetic.render import (
     MASK_CROSS_OCCLUSION,
     MASK_MOVING,
     MASK_OUT_OF_VIEW,
@@ -25,9 +25,9 @@ from cuvo.data.synthetic.render import (
     pair_flow,
     render_view,
 )
-from cuvo.data.synthetic.scene import SCENE_PRESETS, Scene, build_scene
-from cuvo.data.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
-from cuvo.data.synthetic.world import (
+from cuvo.synthetic.scene import SCENE_PRESETS, Scene, build_scene
+from cuvo.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
+from cuvo.synthetic.world import (
     SynthConfig,
     SyntheticSequence,
     World,
@@ -37,7 +37,7 @@ from cuvo.data.synthetic.world import (
     render_sequence,
     render_views,
 )
-from cuvo.data.synthetic.writer import LAYOUTS, generate_sequence
+from cuvo.synthetic.writer import LAYOUTS, generate_sequence
 
 __all__ = [
     "CameraPath", "FlowSampler", "LAYOUTS", "MASK_CROSS_OCCLUSION", "MASK_MOVING", "MASK_OUT_OF_VIEW",
@@ -49,9 +49,9 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # lazy, so that `python -m cuvo.data.synthetic.contact_sheet` does not import its own module twice
+    # lazy, so that `python -m cuvo.synthetic.contact_sheet` does not import its own module twice
     if name == "make_contact_sheet":
-        from cuvo.data.synthetic.contact_sheet import make_contact_sheet
+        from cuvo.synthetic.contact_sheet import make_contact_sheet
 
         return make_contact_sheet
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
