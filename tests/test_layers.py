@@ -99,8 +99,9 @@ def test_the_check_sees_upward_and_lazy_imports(tmp_path):
     (root / "models" / "rel.py").write_text("from ..train import config\nfrom . import net\n")
     (root / "models" / "root.py").write_text("from cuvo import __version__, VO\n")
     (root / "train" / "ok.py").write_text("import cuvo.models.net\nfrom cuvo.errors import UserError\n")
+    models, train = layer_of()["models"], layer_of()["train"]
     assert upward_imports(root) == [
-        "cuvo/models/net.py:2: cuvo.models (layer 4) imports cuvo.train (layer 10)",
-        "cuvo/models/rel.py:1: cuvo.models (layer 4) imports cuvo.train (layer 10)",
+        f"cuvo/models/net.py:2: cuvo.models (layer {models}) imports cuvo.train (layer {train})",
+        f"cuvo/models/rel.py:1: cuvo.models (layer {models}) imports cuvo.train (layer {train})",
         "cuvo/models/root.py:1: imports ['VO'] from the root package; import the defining module",
     ]
