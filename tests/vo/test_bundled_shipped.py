@@ -22,7 +22,8 @@ def test_the_bundled_file_is_installed_and_matches_its_registered_hash():
 
 def test_the_bundled_model_loads_as_documented():
     model = load_cuvo("cuvo_synthetic")
-    assert model.config.image_size == (112, 160) and model.config.variant == "baseline"
+    assert model.config.image_size == (112, 160) and model.config.variant == "full"
+    assert model.config.pose.use_context and model.config.pose.use_uncertainty
     assert model.config.flow_variant == "S"
     assert next(model.parameters()).dtype.is_floating_point and str(next(model.parameters()).dtype) == "torch.float32"
     assert model.weights_info["sha256"] == REGISTRY["cuvo_synthetic"].sha256
@@ -31,7 +32,8 @@ def test_the_bundled_model_loads_as_documented():
 def test_the_model_card_names_the_file_and_its_hash():
     card = model_card_path("cuvo_synthetic").read_text()
     assert REGISTRY["cuvo_synthetic"].sha256 in card
-    for fact in ("configs/bundled/stage1.yaml", "flow_pretrain", "kitti_odom_06_clip", "ATE", "Limits"):
+    for fact in ("configs/bundled/stage1_full.yaml", "configs/bundled/stage2_full.yaml", "flow_pretrain",
+                 "kitti_odom_06_clip", "ATE", "Limits"):
         assert fact in card
 
 

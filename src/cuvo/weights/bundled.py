@@ -68,8 +68,8 @@ REGISTRY: dict[str, BundledWeights] = {
         name="cuvo_synthetic",
         filename="cuvo_synthetic/model.safetensors",
         card="cuvo_synthetic/README.md",
-        sha256="4fab4e4ab91bacf383e2ee5cb61a9c0c593e68c4a498f3ba3de4b5f34fe99457",  # sha256sum of the shipped file
-        description="CUVO (baseline variant, SEA-RAFT-S, 112x160) trained on the synthetic generator on a CPU; "
+        sha256="f7a04d987d1f5f36612db249157ca56a99c2d3e1ecbabfb2441903f32f78e91f",  # sha256sum of the shipped file
+        description="CUVO (full variant, SEA-RAFT-S, 112x160) trained through both stages on the synthetic generator on a CPU; "
                     "for the demo and for trying the pipeline, not for benchmarks",
     ),
 }
