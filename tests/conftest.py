@@ -46,3 +46,26 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture
+def tiny_cuvo():
+    """`make(variant="full", flow_iters=2, seed=0) -> CUVO`: a CUVO with a small SEA-RAFT (its ConvNeXt gates
+    opened, so the refinement reaches the outputs) and a thin decoder: the same code paths at a fraction of
+    the cost, in eval mode."""
+    import torch
+
+    from cuvo.models import CUVO, CUVOConfig, PoseNetConfig
+    from cuvo.models.flow import SEARAFT, SEARAFTConfig
+
+    def make(variant: str = "full", flow_iters: int = 2, seed: int = 0) -> CUVO:
+        torch.manual_seed(seed)
+        flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16,
+                                     block_dims=(16, 24, 32), dim=32, radius=2, iters=2))
+        with torch.no_grad():
+            for block in flow.update_block.refine:
+                block.gamma.fill_(0.1)
+        pose = PoseNetConfig.for_variant(variant, context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
+        return CUVO(CUVOConfig(variant=variant, pose=pose, flow_iters=flow_iters), flow_net=flow).eval()
+
+    return make

@@ -11,26 +11,12 @@ import pytest
 import torch
 
 from cuvo.errors import UserError
-from cuvo.models import CUVO, CUVOConfig, PoseNetConfig
-from cuvo.models.flow import SEARAFT, FrameFeatures, SEARAFTConfig
+from cuvo.models.flow import FrameFeatures
 from cuvo.models.flow.accelerate import accelerate
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 SIZE = (288, 544)  # the smallest 4:7-ish input the full pose network takes (pose input 72x136)
-
-
-def tiny_cuvo(variant: str, flow_iters: int, seed: int = 0) -> CUVO:
-    """A CUVO with a small SEA-RAFT and a thin decoder (the same code paths at a fraction of the cost), its
-    SEA-RAFT ConvNeXt gates opened so that the refinement reaches the outputs."""
-    torch.manual_seed(seed)
-    flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16, block_dims=(16, 24, 32),
-                                 dim=32, radius=2, iters=2))
-    with torch.no_grad():
-        for block in flow.update_block.refine:
-            block.gamma.fill_(0.1)
-    pose = PoseNetConfig.for_variant(variant, context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
-    return CUVO(CUVOConfig(variant=variant, pose=pose, flow_iters=flow_iters), flow_net=flow).eval()
 
 
 def moving_frames(count: int, seed: int = 0) -> list[torch.Tensor]:
@@ -68,7 +54,7 @@ def assert_outputs_equal(ours, theirs) -> None:
 
 
 @pytest.mark.parametrize("variant,flow_iters,all_flows", [("full", 2, False), ("full", 2, True), ("baseline", 0, False)])
-def test_pair_of_encodings_is_forward_exactly(variant, flow_iters, all_flows):
+def test_pair_of_encodings_is_forward_exactly(variant, flow_iters, all_flows, tiny_cuvo):
     model = tiny_cuvo(variant, flow_iters)
     a, b = moving_frames(2)
     K = intrinsics()
@@ -84,7 +70,7 @@ def test_pair_of_encodings_is_forward_exactly(variant, flow_iters, all_flows):
     assert float(forward.flow.abs().max()) > 0.5 and torch.isfinite(forward.pose).all()
 
 
-def test_pair_of_encodings_is_forward_exactly_with_gradients():
+def test_pair_of_encodings_is_forward_exactly_with_gradients(tiny_cuvo):
     model = tiny_cuvo("full", 2).train()
     a, b = moving_frames(2)
     K = intrinsics()
@@ -96,7 +82,7 @@ def test_pair_of_encodings_is_forward_exactly_with_gradients():
     assert all(p.grad is None for p in model.flow_net.parameters())
 
 
-def test_batched_pairs_from_cat_and_slices_equal_single_pairs():
+def test_batched_pairs_from_cat_and_slices_equal_single_pairs(tiny_cuvo):
     model = tiny_cuvo("full", 2)
     frames = moving_frames(4)
     with torch.no_grad():
@@ -111,7 +97,7 @@ def test_batched_pairs_from_cat_and_slices_equal_single_pairs():
         torch.testing.assert_close(batched.flow[b:b + 1], single.flow, atol=1e-3, rtol=1e-4)
 
 
-def test_bad_pairs_are_refused():
+def test_bad_pairs_are_refused(tiny_cuvo):
     model = tiny_cuvo("full", 2)
     a, b = moving_frames(2)
     with torch.no_grad():

@@ -16,22 +16,6 @@ SIZE = (288, 544)
 K = (300.0, 300.0, 279.5, 149.5)
 
 
-def tiny_cuvo(seed=0):
-    """A CUVO with a small SEA-RAFT (its ConvNeXt gates opened, so the refinement counts) and a thin decoder."""
-    from cuvo.models.cuvo import CUVO, CUVOConfig
-    from cuvo.models.flow import SEARAFT, SEARAFTConfig
-    from cuvo.models.pose.config import PoseNetConfig
-
-    torch.manual_seed(seed)
-    flow = SEARAFT(SEARAFTConfig(name="tiny", blocks_per_stage=(1, 1, 1), initial_dim=16, block_dims=(16, 24, 32),
-                                 dim=32, radius=2, iters=2))
-    with torch.no_grad():
-        for block in flow.update_block.refine:
-            block.gamma.fill_(0.1)
-    pose = PoseNetConfig.for_variant("full", context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
-    return CUVO(CUVOConfig(variant="full", pose=pose, flow_iters=2), flow_net=flow).eval()
-
-
 @pytest.fixture(scope="module")
 def frames():
     """4 frames of a smooth random canvas moving (+2, +3) px per frame, a bit larger than the network input."""
@@ -52,7 +36,7 @@ def engine_pair_motion(model, frames, index, precision, emulate):
     return encoding_to_motion(out.pose.double()).numpy()[0]
 
 
-def test_emulated_bf16_runner_is_the_engine_pair_by_pair(frames):
+def test_emulated_bf16_runner_is_the_engine_pair_by_pair(frames, tiny_cuvo):
     model = tiny_cuvo()
     runner = VORunner(model, K, size=SIZE, scale="raw", precision="bf16", emulate_bf16=True, batch_size=1)
     assert runner.precision == "bf16"
@@ -67,7 +51,7 @@ def test_emulated_bf16_runner_is_the_engine_pair_by_pair(frames):
     assert 0 < change < 0.05
 
 
-def test_channels_last_runner_equals_the_default_layout(frames):
+def test_channels_last_runner_equals_the_default_layout(frames, tiny_cuvo):
     items = [(float(k), f) for k, f in enumerate(frames)]
     default = VORunner(tiny_cuvo(), K, size=SIZE, scale="raw", precision="fp32", batch_size=2).run(items)
     runner = VORunner(tiny_cuvo(), K, size=SIZE, scale="raw", precision="fp32", batch_size=2, channels_last=True)
