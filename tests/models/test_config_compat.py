@@ -80,8 +80,8 @@ def test_training_checkpoint_folder_loads_with_its_config(tmp_path):
 
 def test_bundled_model_loads():
     model = load_cuvo("cuvo_synthetic")
-    assert (model.config.variant, model.config.flow_variant, model.config.image_size) == ("baseline", "S", (112, 160))
-    assert model.config.pose == PoseNetConfig.for_variant("baseline", **{
+    assert (model.config.variant, model.config.flow_variant, model.config.image_size) == ("full", "S", (112, 160))
+    assert model.config.pose == PoseNetConfig.for_variant("full", **{
         k: getattr(model.config.pose, k) for k in ("firstconv_channels", "stage_channels", "decoder_channels",
                                                    "stage_blocks")})
 
