@@ -59,6 +59,14 @@ def test_motion_distributions():
     assert (K[:, 2, 3] >= 0.5).all() and (K[:, 2, 3] <= 1.5).all()
     yaw = np.degrees(np.arctan2(K[:, 0, 2], K[:, 2, 2]))
     assert np.abs(yaw).max() <= 6.0 + 1e-9 and np.abs(K[:, :2, 3]).mean() < 0.05
+    D = np.stack([sample_motion(rng, "driving") for _ in range(4000)])
+    yaw = np.arctan2(D[:, 0, 2], D[:, 2, 2])
+    turning = np.abs(yaw) > np.radians(7.5)  # beyond 5 sigma of the straight half: the U(-15, 15) deg half
+    assert np.abs(yaw).max() <= np.radians(15) + 1e-9
+    assert 0.2 < turning.mean() < 0.3  # half of the pairs turn, half of those by more than 7.5 deg
+    # a car's chord: the lateral step follows half the yaw, up to the N(0, 0.03) m slip
+    slip = D[:, 0, 3] - D[:, 2, 3] * np.sin(yaw / 2)
+    assert abs(slip.std() - 0.03) < 0.003 and np.corrcoef(D[turning, 0, 3], yaw[turning])[0, 1] > 0.9
     with pytest.raises(ValueError):
         sample_motion(rng, "drone")
 

@@ -1,8 +1,8 @@
 """Stage-1 flow-only sampler: random depth + random camera motion + random intrinsics -> exact rigid flow.
 
-`FlowSampler(size=(448, 640), length=N, seed=S, motion="tartanair" | "kitti")` is a torch `Dataset` that
-never touches the disk: item i is a `PairSample` (image0 = image1 = None) drawn deterministically from
-(seed, i) (`numpy.random.SeedSequence([seed, i])`), so it is reproducible in any worker and any order.
+`FlowSampler(size=(448, 640), length=N, seed=S, motion="tartanair" | "kitti" | "driving")` is a torch
+`Dataset` that never touches the disk: item i is a `PairSample` (image0 = image1 = None) drawn
+deterministically from (seed, i) (`numpy.random.SeedSequence([seed, i])`), so it is reproducible in any worker and any order.
 
 Depth field of frame 0 (inverse depth w = 1/z is composed, which makes planes affine in the pixel grid):
 - a convex cell of planes around the camera: `room` (six walls of a box), `canyon` (ground + two walls),
@@ -18,6 +18,10 @@ Motion `T_c0_c1` (OpenCV camera frame):
   and 0.013 rad ~ 0.75 deg per axis);
 - `kitti`: forward t_z U(0.5, 1.5) m, t_x N(0, 0.03), t_y N(0, 0.02) m; yaw (about y) N(0, 1.5 deg) clipped
   to +-6 deg, pitch and roll N(0, 0.25 deg); outdoor layouts (canyon, open) at a camera height 1.4-1.9 m.
+- `driving`: `kitti` with the turns of the rendered driving sequences (`cuvo.synthetic.trajectories`, up to
+  ~12 deg of yaw per frame): yaw N(0, 1.5 deg) on half of the pairs and U(-15, 15) deg on the other half,
+  and the step's chord turned by half the yaw, t_x = t_z sin(yaw / 2) + N(0, 0.03), as a car's is. Under
+  `kitti` a turn beyond ~5 deg per frame is never seen, and a network trained on it under-turns.
 Intrinsics: fx = fy = U(0.7, 1.5) * W/2 (horizontal field of view 67-110 deg; TartanAir's 320 at W=640 is
 1.0, KITTI resized to 640 wide ~1.16), cx = W/2 + N(0, 0.02 W), cy = H/2 + N(0, 0.02 H) (clipped to
 +-5 %), or fixed ones.
@@ -37,9 +41,12 @@ from cuvo.synthetic import render as _render
 from cuvo.synthetic.render import SKY_DEPTH
 from cuvo.synthetic.trajectories import euler_to_matrix
 
-MOTIONS = ("tartanair", "kitti")
+MOTIONS = ("tartanair", "kitti", "driving")
 LAYOUTS = ("room", "canyon", "open", "planes", "smooth")
 _LAYOUT_P = {"tartanair": (0.3, 0.2, 0.15, 0.25, 0.1), "kitti": (0.0, 0.65, 0.35, 0.0, 0.0)}
+_LAYOUT_P["driving"] = _LAYOUT_P["kitti"]
+_OUTDOOR = ("kitti", "driving")
+"""The motions with outdoor road scenes (layouts, camera height and orientation)."""
 
 
 def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
@@ -63,6 +70,12 @@ def sample_motion(rng: np.random.Generator, motion: str) -> np.ndarray:
         T[:3, 3] = [rng.normal(0, 0.03), rng.normal(0, 0.02), rng.uniform(0.5, 1.5)]
         r = np.array([rng.normal(0, np.radians(0.25)), np.clip(rng.normal(0, np.radians(1.5)), -np.radians(6),
                                                                 np.radians(6)), rng.normal(0, np.radians(0.25))])
+    elif motion == "driving":
+        turning = rng.random() < 0.5
+        yaw = rng.uniform(-np.radians(15), np.radians(15)) if turning else rng.normal(0, np.radians(1.5))
+        t_z = rng.uniform(0.5, 1.5)
+        T[:3, 3] = [t_z * np.sin(yaw / 2) + rng.normal(0, 0.03), rng.normal(0, 0.02), t_z]
+        r = np.array([rng.normal(0, np.radians(0.25)), yaw, rng.normal(0, np.radians(0.25))])
     else:
         raise ValueError(f"unknown motion {motion!r}; expected one of {MOTIONS}")
     T[:3, :3] = _rotvec_to_matrix(r)
@@ -96,7 +109,7 @@ def _cell_planes(rng: np.random.Generator, layout: str, motion: str) -> list[tup
                 n[axis] = sign
                 planes.append((n, float(half[axis] - sign * pos[axis])))
     elif layout in ("canyon", "open"):
-        h = rng.uniform(1.4, 1.9) if motion == "kitti" else rng.uniform(0.5, 3.0)
+        h = rng.uniform(1.4, 1.9) if motion in _OUTDOOR else rng.uniform(0.5, 3.0)
         planes.append((np.array([0.0, 1.0, 0.0]), h))  # ground below (y down)
         if layout == "canyon":
             for sign in (-1.0, 1.0):
@@ -117,7 +130,7 @@ class FlowSampler(Dataset):
         size: (H, W) of the flow.
         length: number of items.
         seed: base seed; item i depends only on (seed, i).
-        motion: "tartanair" or "kitti" motion and scene distribution.
+        motion: "tartanair", "kitti" or "driving" motion and scene distribution.
         intrinsics: None (random per item) or fixed (fx, fy, cx, cy).
         occlusion: also mark occluded pixels invalid (slower).
         max_boxes: upper bound of the number of boxes per depth field.
@@ -190,7 +203,7 @@ class FlowSampler(Dataset):
         ys = (self._v - float(cy)) / float(fy)
         layout = str(rng.choice(LAYOUTS, p=_LAYOUT_P[self.motion]))
         # camera orientation in the scene
-        if self.motion == "kitti":
+        if self.motion in _OUTDOOR:
             pitch, roll, yaw = rng.normal(0, np.radians(3)), rng.normal(0, np.radians(2)), rng.normal(0, np.radians(8))
         else:
             pitch, roll, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.35, 0.35), rng.uniform(-np.pi, np.pi)
@@ -218,7 +231,7 @@ class FlowSampler(Dataset):
         hfov = np.arctan(W / 2 / fx)
         vfov = np.arctan(H / 2 / fy)
         for _ in range(n_boxes):
-            z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion == "kitti" else 25.0))))
+            z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion in _OUTDOOR else 25.0))))
             x = z * np.tan(rng.uniform(-hfov, hfov))
             y = z * np.tan(rng.uniform(-vfov, vfov))
             half = z * rng.uniform(0.05, 0.3, 3)
