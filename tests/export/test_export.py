@@ -122,3 +122,17 @@ def test_cuvo_export_cli_with_the_bundled_model(tmp_path, capsys):
         for diff in graph["check_against_eager"].values():
             assert diff["max_abs"] <= 1e-5 * max(1.0, diff["max_ref"])
     assert "cuvo: " in capsys.readouterr().out
+
+
+def test_export_takes_no_run_time_options(capsys):
+    """Graphs are written on the CPU in float32: --device, --precision and --refine would be silent no-ops."""
+    from cuvo.cli.main import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["export", "--format", "onnx", "--out", "x", "--threads", "1"])
+    assert args.threads == 1 and not hasattr(args, "device")
+    for flag in (["--device", "cuda"], ["--precision", "bf16"], ["--refine"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["export", "--format", "onnx", "--out", "x", *flag])
+        assert "unrecognized arguments" in capsys.readouterr().err
+    assert parser.parse_args(["run", "--input", "x", "--device", "cuda", "--refine"]).refine

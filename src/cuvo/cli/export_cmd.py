@@ -18,7 +18,7 @@ def register(subparsers) -> None:
                      "example pair, and record inputs, outputs and the differences in export.json. "
                      "See docs/export.md for what is not in the graphs."),
     )
-    add_model_arguments(p)
+    add_model_arguments(p, runtime=False)  # graphs are written on the CPU in float32
     p.add_argument("--format", required=True, choices=("onnx", "torchscript"), help="graph format")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--part", choices=("pose", "full", "both"), default="both",

@@ -27,22 +27,26 @@ OPEN_ARGS = ("input", "intrinsics", "camera", "fps", "timestamps", "gt", "gt_for
 """The options that say how the input was opened (kept in run.json so reports can reopen it)."""
 
 
-def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None = "cuvo_synthetic") -> None:
-    """--weights / --flow-weights / --device and friends, shared by run, demo and profile."""
+def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None = "cuvo_synthetic",
+                        runtime: bool = True) -> None:
+    """--weights / --flow-weights / --threads and friends, shared by run, demo and export; with `runtime`, also
+    how the model runs (--device, --precision, --refine), which `cuvo export` has no use for."""
     p.add_argument("--weights", default=default_weights, metavar="NAME|PATH",
                    help="bundled weights name (default: %(default)s) or a CUVO checkpoint (.safetensors)")
     p.add_argument("--flow-weights", default=None, metavar="PATH",
                    help="official SEA-RAFT weights (.pth or HF model.safetensors) replacing the checkpoint's flow network")
     p.add_argument("--weights-sha256", default=None, metavar="HEX", help="refuse a --weights file with another sha256")
-    p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
     p.add_argument("--threads", type=positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
+    p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
+    if not runtime:
+        return
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
     p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
                    help="networks' matrix work in bfloat16 or float32; auto (default): bf16 where the device has "
                         "native bf16 matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
     p.add_argument("--refine", action="store_true",
                    help="beyond the paper: refine each pair's pose on the dense flow, weighted by the flow "
                         "uncertainty (robust epipolar fit started from the network's pose); off = pure CUVO")
-    p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
 
 
 def build_model(args):
