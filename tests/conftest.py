@@ -27,6 +27,24 @@ def shared_dir() -> Path:
     return SHARED
 
 
+@pytest.fixture(scope="session")
+def shared_data(shared_dir) -> Path:
+    """`../shared/data`: the small real data (KITTI clips, peers' trajectories and numbers, flow ground truth)."""
+    return shared_dir / "data"
+
+
+@pytest.fixture(scope="session")
+def evo_testdata(shared_data) -> Path:
+    """evo's test trajectories and the metrics evo 1.38.1 printed for them."""
+    return shared_data / "evo_testdata"
+
+
+@pytest.fixture(scope="session")
+def kitti_clip(shared_data) -> Path:
+    """The real KITTI odometry 06 clip (51 frames of image_2, poses.txt, calib.txt)."""
+    return shared_data / "kitti_odom_06_clip"
+
+
 def pytest_configure(config):
     # `make test` runs two xdist workers on a 2-core machine: one intra-op thread each avoids OpenMP
     # oversubscription (2 threads per worker were 3-5x slower here).

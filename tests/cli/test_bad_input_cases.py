@@ -33,25 +33,20 @@ def _one_error_line(capsys, rc, command):
     return err[0]
 
 
-@pytest.fixture(scope="module")
-def clip(shared_dir):
-    return shared_dir / "data" / "kitti_odom_06_clip"
-
-
-def _frames(folder: Path, clip: Path, count: int = 3) -> Path:
+def _frames(folder: Path, kitti_clip: Path, count: int = 3) -> Path:
     folder.mkdir(parents=True)
     for i in range(count):
-        shutil.copy(clip / "image_0" / f"{i:06d}.png", folder / f"{i:06d}.png")
+        shutil.copy(kitti_clip / "image_0" / f"{i:06d}.png", folder / f"{i:06d}.png")
     return folder
 
 
 # -- silently wrong -----------------------------------------------------------------------------------
 
 
-def test_mixed_frame_sizes_are_refused_by_run_and_data_check(clip, tmp_path, capsys):
+def test_mixed_frame_sizes_are_refused_by_run_and_data_check(kitti_clip, tmp_path, capsys):
     from cuvo.data import folder
 
-    frames = _frames(tmp_path / "frames", clip)
+    frames = _frames(tmp_path / "frames", kitti_clip)
     image = cv2.imread(str(frames / "000001.png"), cv2.IMREAD_UNCHANGED)
     cv2.imwrite(str(frames / "000001.png"), image[:300, :1000])
     seq = folder.open_sequence(frames, camera="707,707,601,183")
@@ -61,7 +56,7 @@ def test_mixed_frame_sizes_are_refused_by_run_and_data_check(clip, tmp_path, cap
     # a KITTI tree with one frame of another size: `data check --deep` says so and exits 1
     seq_dir = tmp_path / "kitti" / "sequences" / "06"
     shutil.copytree(frames, seq_dir / "image_0")
-    shutil.copy(clip / "calib.txt", seq_dir / "calib.txt")
+    shutil.copy(kitti_clip / "calib.txt", seq_dir / "calib.txt")
     (seq_dir / "times.txt").write_text("".join(f"{0.1 * i:.6f}\n" for i in range(3)))
     rc = main(["data", "check", "--dataset", "kitti", "--root", str(tmp_path / "kitti"), "--deep"])
     out = capsys.readouterr().out
@@ -74,9 +69,9 @@ def test_mixed_frame_sizes_are_refused_by_run_and_data_check(clip, tmp_path, cap
     ("1e-9,707,601,183", r"focal length fx=1e-09 px gives a 180-degree field of view"),
     ("707,1e9,601,183", r"focal length fy=1e\+09 px gives a 2.12e-05-degree field of view"),
 ])
-def test_intrinsics_that_cannot_fit_the_frames_are_refused(clip, tmp_path, capsys, intrinsics, message):
+def test_intrinsics_that_cannot_fit_the_frames_are_refused(kitti_clip, tmp_path, capsys, intrinsics, message):
     out = tmp_path / "out"
-    rc = main(["run", "--input", str(clip / "image_0"), "--intrinsics", intrinsics, "--out", str(out),
+    rc = main(["run", "--input", str(kitti_clip / "image_0"), "--intrinsics", intrinsics, "--out", str(out),
                "--weights", "random", "--size", "288x544", "--flow-iters", "1", "--max-frames", "2", "--no-progress"])
     assert re.search(message, _one_error_line(capsys, rc, "run"))
     assert not out.exists()
@@ -183,10 +178,10 @@ def test_profile_library_refuses_zero_repeats():
 # -- tracebacks ---------------------------------------------------------------------------------------
 
 
-def test_non_utf8_files_are_one_line_naming_the_file(clip, tmp_path, capsys):
+def test_non_utf8_files_are_one_line_naming_the_file(kitti_clip, tmp_path, capsys):
     bad = tmp_path / "bad.txt"
     bad.write_bytes(NOT_UTF8)
-    frames = str(clip / "image_0")
+    frames = str(kitti_clip / "image_0")
     cases = [
         ("run", ["run", "--input", frames, "--camera", str(bad), "--out", str(tmp_path / "o1")]),
         ("run", ["run", "--input", frames, "--intrinsics", "707,707,601,183", "--timestamps", str(bad),
@@ -255,8 +250,8 @@ def test_a_code_carrying_pickle_is_still_called_one(tmp_path):
         read_tensor_file(path)
 
 
-def test_negative_intrinsics_reach_the_value_check(clip, tmp_path, capsys):
-    rc = main(["run", "--input", str(clip / "image_0"), "--intrinsics", "-707,707,601,183", "--out",
+def test_negative_intrinsics_reach_the_value_check(kitti_clip, tmp_path, capsys):
+    rc = main(["run", "--input", str(kitti_clip / "image_0"), "--intrinsics", "-707,707,601,183", "--out",
                str(tmp_path / "o")])
     line = _one_error_line(capsys, rc, "run")
     assert "focal lengths must be positive" in line and "expected one argument" not in line

@@ -13,26 +13,16 @@ from cuvo.cli.main import main
 STAT_KEYS = ["rmse", "mean", "median", "std", "min", "max"]
 
 
-@pytest.fixture(scope="module")
-def data(shared_dir):
-    return shared_dir / "data"
-
-
-@pytest.fixture(scope="module")
-def evo(data):
-    return data / "evo_testdata"
-
-
 def run_cli(capsys, *argv):
     code = main(["eval", *map(str, argv)])
     out, err = capsys.readouterr()
     return code, out, err
 
 
-def test_tum_pair_table_and_json(tmp_path, capsys, evo):
+def test_tum_pair_table_and_json(tmp_path, capsys, evo_testdata):
     out_json = tmp_path / "r.json"
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--format", "tum", "--protocol", "se3",
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--format", "tum", "--protocol", "se3",
                              "--json", out_json)
     assert code == 0 and err == ""
     assert out.splitlines()[0].startswith("protocol: se3")
@@ -50,11 +40,11 @@ def test_tum_pair_table_and_json(tmp_path, capsys, evo):
     assert round(record["ate"]["rmse"], 6) == 0.01347
 
 
-def test_kitti_pair_json_has_kitti_and_plot(tmp_path, capsys, data):
+def test_kitti_pair_json_has_kitti_and_plot(tmp_path, capsys, shared_data):
     out_json = tmp_path / "r.json"
     out_png = tmp_path / "r.png"
-    code, out, err = run_cli(capsys, "--est", data / "kitti_odom_eval_examples" / "example_0" / "10.txt",
-                             "--gt", data / "kitti_odom_gt_poses" / "10.txt", "--protocol", "sim3",
+    code, out, err = run_cli(capsys, "--est", shared_data / "kitti_odom_eval_examples" / "example_0" / "10.txt",
+                             "--gt", shared_data / "kitti_odom_gt_poses" / "10.txt", "--protocol", "sim3",
                              "--rpe-angle", "trace", "--json", out_json, "--plot", out_png)
     assert code == 0, err
     record = json.loads(out_json.read_text())
@@ -68,8 +58,8 @@ def test_kitti_pair_json_has_kitti_and_plot(tmp_path, capsys, data):
     assert "KITTI (devkit" in out
 
 
-def test_tartanvo_protocol_and_gt_scale(tmp_path, capsys, data):
-    folder = data / "tartanvo_results"
+def test_tartanvo_protocol_and_gt_scale(tmp_path, capsys, shared_data):
+    folder = shared_data / "tartanvo_results"
     out_json = tmp_path / "r.json"
     code, out, _ = run_cli(capsys, "--est", folder / "tartanair_example_pose_est.txt", "--gt",
                            folder / "tartanair_example_pose_gt.txt", "--format", "tartanair",
@@ -89,9 +79,9 @@ def test_tartanvo_protocol_and_gt_scale(tmp_path, capsys, data):
     assert "gt-scale: per-frame" in out.splitlines()[0]
 
 
-def test_offset_and_max_diff(tmp_path, capsys, evo):
-    gt = evo / "freiburg1_xyz-groundtruth.txt"
-    est = evo / "freiburg1_xyz-rgbdslam.txt"
+def test_offset_and_max_diff(tmp_path, capsys, evo_testdata):
+    gt = evo_testdata / "freiburg1_xyz-groundtruth.txt"
+    est = evo_testdata / "freiburg1_xyz-rgbdslam.txt"
     code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--offset", "100")
     assert code == 1 and "no matching timestamps" in err and "offset 100" in err
     code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--max-diff", "0.0001")
@@ -214,11 +204,11 @@ def _assert_six_decimals(stats: dict, exp: dict):
         assert abs(stats[key] - exp[key]) <= 5e-7, (key, stats[key], exp[key])
 
 
-def test_rpe_by_distance_and_n_to_align_options(tmp_path, capsys, evo_expected, evo):
+def test_rpe_by_distance_and_n_to_align_options(tmp_path, capsys, evo_expected, evo_testdata):
     x = evo_expected["fr1_xyz_rgbdslam"]
     out_json = tmp_path / "r.json"
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--protocol", "se3", "--n-to-align", "200",
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--protocol", "se3", "--n-to-align", "200",
                              "--rpe-unit", "m", "--rpe-delta", "0.1", "--json", out_json)
     assert code == 0, err
     record = json.loads(out_json.read_text())
@@ -231,22 +221,22 @@ def test_rpe_by_distance_and_n_to_align_options(tmp_path, capsys, evo_expected, 
     assert f"{x['ape_rot_deg_se3_n200']['rmse']:11.6f}" in out  # the table prints evo's 6 decimals
 
 
-def test_n_to_align_needs_an_umeyama_protocol(capsys, evo):
-    code, _, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                           evo / "freiburg1_xyz-groundtruth.txt", "--protocol", "origin", "--n-to-align", "5")
+def test_n_to_align_needs_an_umeyama_protocol(capsys, evo_testdata):
+    code, _, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                           evo_testdata / "freiburg1_xyz-groundtruth.txt", "--protocol", "origin", "--n-to-align", "5")
     assert code == 1 and err.count("\n") == 1 and "--n-to-align applies to the Umeyama protocols" in err
 
 
-def _line_estimate(tmp_path, evo):
+def _line_estimate(tmp_path, evo_testdata):
     """A constant-velocity estimate (a straight line, as the demo's) against the real fr1_xyz timestamps."""
-    gt = evo / "freiburg1_xyz-groundtruth.txt"
+    gt = evo_testdata / "freiburg1_xyz-groundtruth.txt"
     stamps = [ln.split()[0] for ln in gt.read_text().splitlines() if ln.strip() and not ln.startswith("#")][:300:10]
     return _write(tmp_path, "line.txt", "".join(f"{t} 0 0 {0.01 * i} 0 0 0 1\n" for i, t in enumerate(stamps)))
 
 
-def test_degenerate_alignment_is_refused_unless_allowed(tmp_path, capsys, evo):
-    est = _line_estimate(tmp_path, evo)
-    gt = evo / "freiburg1_xyz-groundtruth.txt"
+def test_degenerate_alignment_is_refused_unless_allowed(tmp_path, capsys, evo_testdata):
+    est = _line_estimate(tmp_path, evo_testdata)
+    gt = evo_testdata / "freiburg1_xyz-groundtruth.txt"
     code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--protocol", "sim3")
     assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err
     assert "degenerate alignment" in err and "lie on a line" in err and "--allow-degenerate" in err
@@ -273,17 +263,17 @@ def _run_evo_res(zip_path):
 
 
 @pytest.mark.parametrize("case", ["tum_sim3", "kitti_se3"])
-def test_save_results_zip_matches_evo_and_loads_in_evo_res(tmp_path, capsys, evo_expected, case, evo):
+def test_save_results_zip_matches_evo_and_loads_in_evo_res(tmp_path, capsys, evo_expected, case, evo_testdata):
     import zipfile
 
     import numpy as np
 
     if case == "tum_sim3":
-        est, gt, protocol = evo / "freiburg1_xyz-rgbdslam.txt", evo / "freiburg1_xyz-groundtruth.txt", "sim3"
+        est, gt, protocol = evo_testdata / "freiburg1_xyz-rgbdslam.txt", evo_testdata / "freiburg1_xyz-groundtruth.txt", "sim3"
         exp, members = evo_expected["fr1_xyz_rgbdslam"]["ape_sim3"], {"freiburg1_xyz-groundtruth.tum"}
         title = "APE w.r.t. translation part (m)\n(with Sim(3) Umeyama alignment)"
     else:
-        est, gt, protocol = evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", "se3"
+        est, gt, protocol = evo_testdata / "KITTI_00_ORB.txt", evo_testdata / "KITTI_00_gt.txt", "se3"
         exp, members = evo_expected["kitti00"]["ape_se3"], {"KITTI_00_gt.kitti", "KITTI_00_ORB.kitti"}
         title = "APE w.r.t. translation part (m)\n(with SE(3) Umeyama alignment)"
     zip_path = tmp_path / "res.zip"
@@ -314,26 +304,26 @@ def test_save_results_zip_matches_evo_and_loads_in_evo_res(tmp_path, capsys, evo
 
 
 # ---------------------------------------------------------------------------------------------- many sequences
-def _three_sequences(tmp_path, data, evo):
+def _three_sequences(tmp_path, shared_data, evo_testdata):
     """Three sequences with different names/roles: fr1_xyz twice (two estimates) and a KITTI-format pair."""
     est_dir, gt_dir = tmp_path / "est", tmp_path / "gt"
     est_dir.mkdir()
     gt_dir.mkdir()
-    gt_text = (evo / "freiburg1_xyz-groundtruth.txt").read_text()
+    gt_text = (evo_testdata / "freiburg1_xyz-groundtruth.txt").read_text()
     (gt_dir / "xyz_gt.txt").write_text(gt_text)
     (gt_dir / "xyz2-groundtruth.txt").write_text(gt_text)
-    (est_dir / "xyz_est.txt").write_text((evo / "freiburg1_xyz-rgbdslam.txt").read_text())
-    (est_dir / "xyz2.txt").write_text((evo / "freiburg1_xyz-ORB_kf_mono.txt").read_text())
-    koe = data / "kitti_odom_eval_examples" / "example_0" / "10.txt"
+    (est_dir / "xyz_est.txt").write_text((evo_testdata / "freiburg1_xyz-rgbdslam.txt").read_text())
+    (est_dir / "xyz2.txt").write_text((evo_testdata / "freiburg1_xyz-ORB_kf_mono.txt").read_text())
+    koe = shared_data / "kitti_odom_eval_examples" / "example_0" / "10.txt"
     (est_dir / "10.txt").write_text(koe.read_text())
-    (gt_dir / "10.txt").write_text((data / "kitti_odom_gt_poses" / "10.txt").read_text())
+    (gt_dir / "10.txt").write_text((shared_data / "kitti_odom_gt_poses" / "10.txt").read_text())
     (gt_dir / "times.txt").write_text("0\n")  # a KITTI times file is not a sequence
-    (gt_dir / "09.txt").write_text((data / "kitti_odom_gt_poses" / "10.txt").read_text())  # no estimate
+    (gt_dir / "09.txt").write_text((shared_data / "kitti_odom_gt_poses" / "10.txt").read_text())  # no estimate
     return est_dir, gt_dir
 
 
-def test_est_dir_gt_dir_three_sequences(tmp_path, capsys, evo_expected, data, evo):
-    est_dir, gt_dir = _three_sequences(tmp_path, data, evo)
+def test_est_dir_gt_dir_three_sequences(tmp_path, capsys, evo_expected, shared_data, evo_testdata):
+    est_dir, gt_dir = _three_sequences(tmp_path, shared_data, evo_testdata)
     out_json = tmp_path / "all.json"
     code, out, err = run_cli(capsys, "--est-dir", est_dir, "--gt-dir", gt_dir, "--json", out_json)
     assert code == 0, err
@@ -358,8 +348,8 @@ def test_est_dir_gt_dir_three_sequences(tmp_path, capsys, evo_expected, data, ev
     assert "ground truth without an estimate (not evaluated): 09" in out
 
 
-def test_est_dir_without_ground_truth_is_one_line(tmp_path, capsys, data, evo):
-    est_dir, gt_dir = _three_sequences(tmp_path, data, evo)
+def test_est_dir_without_ground_truth_is_one_line(tmp_path, capsys, shared_data, evo_testdata):
+    est_dir, gt_dir = _three_sequences(tmp_path, shared_data, evo_testdata)
     (est_dir / "11.txt").write_text("0 0 0\n")
     code, out, err = run_cli(capsys, "--est-dir", est_dir, "--gt-dir", gt_dir)
     assert code == 1 and out == "" and err.count("\n") == 1
@@ -369,19 +359,19 @@ def test_est_dir_without_ground_truth_is_one_line(tmp_path, capsys, data, evo):
 
 
 # ------------------------------------------------------------------------------ formats and ranges refused
-def test_euroc_format_on_a_tum_file_is_refused(capsys, evo):
+def test_euroc_format_on_a_tum_file_is_refused(capsys, evo_testdata):
     """Read as EuRoC, TUM's seconds were taken for nanoseconds and the quaternion reordered (786 matches,
     ATE 0.013394 instead of 785 and 0.013389, exit 0)."""
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--format", "euroc")
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--format", "euroc")
     assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err
     assert "EuRoC timestamps are integer nanoseconds" in err and "--format tum" in err
 
 
-def test_tum_format_on_a_euroc_file_is_refused(tmp_path, capsys, evo):
+def test_tum_format_on_a_euroc_file_is_refused(tmp_path, capsys, evo_testdata):
     from cuvo.trajectory import io
 
-    traj = io.read_tum(evo / "freiburg1_xyz-rgbdslam.txt")
+    traj = io.read_tum(evo_testdata / "freiburg1_xyz-rgbdslam.txt")
     est, gt = tmp_path / "est.txt", tmp_path / "gt.txt"
     io.write_euroc(est, traj)
     io.write_euroc(gt, traj)
@@ -394,29 +384,29 @@ def test_tum_format_on_a_euroc_file_is_refused(tmp_path, capsys, evo):
     ("frames", "5000", "--rpe-delta 5000 frames needs more than 5000 matched poses, got 785"),
     ("m", "1000", "--rpe-delta 1000 m is longer than the estimate's matched path"),
 ])
-def test_rpe_delta_longer_than_the_trajectory(capsys, unit, delta, fragment, evo):
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--rpe-unit", unit, "--rpe-delta", delta)
+def test_rpe_delta_longer_than_the_trajectory(capsys, unit, delta, fragment, evo_testdata):
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--rpe-unit", unit, "--rpe-delta", delta)
     assert code == 1 and "nan" not in out and err.count("\n") == 1 and fragment in err
 
 
 @pytest.mark.parametrize("what", ["dir", "xyz", "no_parent"])
-def test_bad_plot_path_is_refused_before_the_metrics(tmp_path, capsys, what, evo):
+def test_bad_plot_path_is_refused_before_the_metrics(tmp_path, capsys, what, evo_testdata):
     plot = {"dir": tmp_path / "plots", "xyz": tmp_path / "x.xyz", "no_parent": tmp_path / "nope" / "p.png"}[what]
     if what == "dir":
         plot.mkdir()
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
     assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err and "--plot" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == (["plots"] if what == "dir" else [])
     if what == "dir":
         assert list(plot.iterdir()) == []
 
 
-def test_plot_reports_the_path_it_wrote(tmp_path, capsys, evo):
+def test_plot_reports_the_path_it_wrote(tmp_path, capsys, evo_testdata):
     plot = tmp_path / "p.svg"
-    code, out, err = run_cli(capsys, "--est", evo / "freiburg1_xyz-rgbdslam.txt", "--gt",
-                             evo / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
+    code, out, err = run_cli(capsys, "--est", evo_testdata / "freiburg1_xyz-rgbdslam.txt", "--gt",
+                             evo_testdata / "freiburg1_xyz-groundtruth.txt", "--plot", plot)
     assert code == 0 and f"wrote {plot}" in out and plot.read_text().lstrip().startswith("<?xml")
 
 

@@ -27,11 +27,6 @@ def expected():
     return json.loads((HERE / "expected_evo_1.38.1.json").read_text())
 
 
-@pytest.fixture(scope="module")
-def evo_dir(shared_dir):
-    return shared_dir / "data" / "evo_testdata"
-
-
 def assert_evo(stats, errors, exp: dict):
     """`stats`: an ErrorStats; `errors`: its error array; `exp`: evo's stats with `num` and `command`."""
     assert errors.size == exp["num"], exp["command"]
@@ -45,8 +40,8 @@ def assert_evo(stats, errors, exp: dict):
 
 # ---------------------------------------------------------------------------------------------- KITTI 00
 @pytest.fixture(scope="module")
-def kitti_files(evo_dir):
-    return evo_dir / "KITTI_00_ORB.txt", evo_dir / "KITTI_00_gt.txt"
+def kitti_files(evo_testdata):
+    return evo_testdata / "KITTI_00_ORB.txt", evo_testdata / "KITTI_00_gt.txt"
 
 
 @pytest.mark.parametrize("protocol, n, key", [
@@ -72,9 +67,9 @@ def test_kitti00_rpe_by_distance(expected, kitti_files, delta):
 
 
 # ---------------------------------------------------------------------------------------------- TUM fr1_xyz
-def test_fr1_xyz_rgbdslam(expected, evo_dir):
+def test_fr1_xyz_rgbdslam(expected, evo_testdata):
     x = expected["fr1_xyz_rgbdslam"]
-    est, gt = evo_dir / "freiburg1_xyz-rgbdslam.txt", evo_dir / "freiburg1_xyz-groundtruth.txt"
+    est, gt = evo_testdata / "freiburg1_xyz-rgbdslam.txt", evo_testdata / "freiburg1_xyz-groundtruth.txt"
     se3 = evaluate_files(est, gt, fmt="tum", protocol="se3")
     assert_evo(se3.ate, se3.ate_errors, x["ape_se3"])
     assert_evo(se3.ate_rot, se3.ate_rot_errors_deg, x["ape_rot_deg_se3"])
@@ -88,9 +83,9 @@ def test_fr1_xyz_rgbdslam(expected, evo_dir):
     assert_evo(d.rpe.rot_deg, d.rpe.rot_errors_deg, x["rpe_rot_deg_0.1m"])
 
 
-def test_fr1_xyz_orb_mono(expected, evo_dir):
+def test_fr1_xyz_orb_mono(expected, evo_testdata):
     x = expected["fr1_xyz_orb_mono"]
-    est, gt = evo_dir / "freiburg1_xyz-ORB_kf_mono.txt", evo_dir / "freiburg1_xyz-groundtruth.txt"
+    est, gt = evo_testdata / "freiburg1_xyz-ORB_kf_mono.txt", evo_testdata / "freiburg1_xyz-groundtruth.txt"
     sim3 = evaluate_files(est, gt, fmt="tum", protocol="sim3")
     assert_evo(sim3.ate, sim3.ate_errors, x["ape_sim3"])
     assert_evo(sim3.ate_rot, sim3.ate_rot_errors_deg, x["ape_rot_deg_sim3"])

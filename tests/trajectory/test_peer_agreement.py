@@ -19,18 +19,8 @@ STATS = ("rmse", "mean", "median", "std", "min", "max")
 
 
 @pytest.fixture(scope="module")
-def data(shared_dir):
-    return shared_dir / "data"
-
-
-@pytest.fixture(scope="module")
-def evo(data):
-    return data / "evo_testdata"
-
-
-@pytest.fixture(scope="module")
-def koe(data):
-    return data / "kitti_odom_eval_examples"
+def koe(shared_data):
+    return shared_data / "kitti_odom_eval_examples"
 
 
 def assert_rounded(stats: dict, expected: dict, n: int):
@@ -43,34 +33,34 @@ def assert_rounded(stats: dict, expected: dict, n: int):
 
 
 @pytest.fixture(scope="module")
-def evo_expected(evo):
-    return json.loads((evo / "expected_metrics_evo_1.38.1.json").read_text())
+def evo_expected(evo_testdata):
+    return json.loads((evo_testdata / "expected_metrics_evo_1.38.1.json").read_text())
 
 
 @pytest.fixture(scope="module")
-def kitti00(evo):
-    return io.read_kitti(evo / "KITTI_00_ORB.txt"), io.read_kitti(evo / "KITTI_00_gt.txt")
+def kitti00(evo_testdata):
+    return io.read_kitti(evo_testdata / "KITTI_00_ORB.txt"), io.read_kitti(evo_testdata / "KITTI_00_gt.txt")
 
 
 # ---------------------------------------------------------------------------------------------- evo
-def test_evo_kitti00_ape_se3(evo_expected, evo):
-    res = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
+def test_evo_kitti00_ape_se3(evo_expected, evo_testdata):
+    res = evaluate_files(evo_testdata / "KITTI_00_ORB.txt", evo_testdata / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
     assert res.matched == 4541
     assert_rounded(res.ate.to_dict(), evo_expected["KITTI_00_ORB"]["ape_trans_se3_aligned_m"], res.matched)
     # evo's own 2018 result file, full precision
-    stored = json.loads((evo / "expected_metrics_2018_evo_res_files.json").read_text())["orb_ape.zip"]["stats"]
+    stored = json.loads((evo_testdata / "expected_metrics_2018_evo_res_files.json").read_text())["orb_ape.zip"]["stats"]
     for key in STATS:
         assert getattr(res.ate, key) == pytest.approx(stored[key], rel=1e-9)
 
 
-def test_evo_kitti00_rpe_delta1(evo_expected, evo):
-    res = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="none")
+def test_evo_kitti00_rpe_delta1(evo_expected, evo_testdata):
+    res = evaluate_files(evo_testdata / "KITTI_00_ORB.txt", evo_testdata / "KITTI_00_gt.txt", fmt="kitti", protocol="none")
     n = res.rpe.trans.num
     assert res.rpe.delta == 1 and n == 4540
     assert_rounded(res.rpe.trans.to_dict(), evo_expected["KITTI_00_ORB"]["rpe_trans_delta1frame_m"], n)
     assert_rounded(res.rpe.rot_deg.to_dict(), evo_expected["KITTI_00_ORB"]["rpe_rot_delta1frame_deg"], n)
     # aligning rigidly first does not change the RPE beyond rounding
-    se3 = evaluate_files(evo / "KITTI_00_ORB.txt", evo / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
+    se3 = evaluate_files(evo_testdata / "KITTI_00_ORB.txt", evo_testdata / "KITTI_00_gt.txt", fmt="kitti", protocol="se3")
     assert se3.rpe.trans.rmse == pytest.approx(res.rpe.trans.rmse, rel=1e-9)
 
 
@@ -81,9 +71,9 @@ def test_evo_kitti00_rpe_10m_consecutive(evo_expected, kitti00):
                    res.trans.num)
 
 
-def test_evo_fr1_xyz_rgbdslam_se3(evo_expected, evo):
+def test_evo_fr1_xyz_rgbdslam_se3(evo_expected, evo_testdata):
     x = evo_expected["freiburg1_xyz-rgbdslam.txt"]
-    res = evaluate_files(evo / "freiburg1_xyz-rgbdslam.txt", evo / "freiburg1_xyz-groundtruth.txt", fmt="tum",
+    res = evaluate_files(evo_testdata / "freiburg1_xyz-rgbdslam.txt", evo_testdata / "freiburg1_xyz-groundtruth.txt", fmt="tum",
                          protocol="se3", max_diff=0.01)
     assert res.matched == x["n_matched"] == 785
     assert_rounded(res.ate.to_dict(), x["ape_trans_m"], res.matched)
@@ -92,9 +82,9 @@ def test_evo_fr1_xyz_rgbdslam_se3(evo_expected, evo):
     assert_rounded(res.rpe.rot_deg.to_dict(), x["rpe_rot_delta1frame_deg"], n)
 
 
-def test_evo_fr1_xyz_orb_mono_sim3(evo_expected, evo):
+def test_evo_fr1_xyz_orb_mono_sim3(evo_expected, evo_testdata):
     x = evo_expected["freiburg1_xyz-ORB_kf_mono.txt"]
-    res = evaluate_files(evo / "freiburg1_xyz-ORB_kf_mono.txt", evo / "freiburg1_xyz-groundtruth.txt",
+    res = evaluate_files(evo_testdata / "freiburg1_xyz-ORB_kf_mono.txt", evo_testdata / "freiburg1_xyz-groundtruth.txt",
                          fmt="tum", protocol="sim3")
     assert res.matched == x["n_matched"] == 32
     assert_rounded(res.ate.to_dict(), x["ape_trans_m"], res.matched)
@@ -121,10 +111,10 @@ def _koe_figures(res):
 
 @pytest.mark.parametrize("seq", ["09", "10"])
 @pytest.mark.parametrize("alignment", ["7dof", "scale", "none"])
-def test_kitti_odom_eval(koe_expected, seq, alignment, data, koe):
+def test_kitti_odom_eval(koe_expected, seq, alignment, shared_data, koe):
     """kitti-odom-eval re-expresses both trajectories relative to their first pose (np.linalg.inv) before any
     alignment: `--frame first` (the default of the origin protocols) reproduces it to ~1e-11."""
-    res = evaluate_files(koe / "example_0" / f"{seq}.txt", data / "kitti_odom_gt_poses" / f"{seq}.txt",
+    res = evaluate_files(koe / "example_0" / f"{seq}.txt", shared_data / "kitti_odom_gt_poses" / f"{seq}.txt",
                          fmt="kitti", protocol=KOE_PROTOCOL[alignment], kitti="devkit", rpe_angle="trace",
                          frame="first")
     x = koe_expected[alignment][seq]
@@ -134,10 +124,10 @@ def test_kitti_odom_eval(koe_expected, seq, alignment, data, koe):
 
 @pytest.mark.parametrize("seq", ["09", "10"])
 @pytest.mark.parametrize("alignment", ["7dof", "scale", "none"])
-def test_kitti_odom_eval_in_world_frame(koe_expected, seq, alignment, data, koe):
+def test_kitti_odom_eval_in_world_frame(koe_expected, seq, alignment, shared_data, koe):
     """In the world frame the figures differ only by the precision of the KITTI ground-truth files (7
     significant digits: inv(G_0) G_i is not exactly rigid): within 1e-6 (measured <= 4.5e-7)."""
-    res = evaluate_files(koe / "example_0" / f"{seq}.txt", data / "kitti_odom_gt_poses" / f"{seq}.txt",
+    res = evaluate_files(koe / "example_0" / f"{seq}.txt", shared_data / "kitti_odom_gt_poses" / f"{seq}.txt",
                          fmt="kitti", protocol=KOE_PROTOCOL[alignment], kitti="devkit", rpe_angle="trace",
                          frame="world")
     x = koe_expected[alignment][seq]
@@ -186,8 +176,8 @@ def test_tartanvo_kitti_long_direct(tv_ref):
     assert res.t_rel == pytest.approx(float(ref["kitti_trans_ratio"]), rel=1e-9)
 
 
-def test_tartanvo_example_pair(data):
-    folder = data / "tartanvo_results"
+def test_tartanvo_example_pair(shared_data):
+    folder = shared_data / "tartanvo_results"
     expected = json.loads((folder / "expected_metrics.json").read_text())["tartanair_example"]
     res = evaluate_files(folder / "tartanair_example_pose_est.txt", folder / "tartanair_example_pose_gt.txt",
                          fmt="tartanair", protocol="tartanvo")

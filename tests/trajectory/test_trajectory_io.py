@@ -9,11 +9,6 @@ from cuvo.geometry import so3_exp
 from cuvo.trajectory import Trajectory, io
 
 
-@pytest.fixture(scope="module")
-def data(shared_dir):
-    return shared_dir / "data"
-
-
 def random_traj(n=20, seed=0, t0=1305031102.0, dt=0.033):
     rng = np.random.default_rng(seed)
     R = so3_exp(torch.from_numpy(rng.normal(scale=1.0, size=(n, 3)))).numpy()
@@ -83,18 +78,18 @@ def test_tartanair_forward_motion_is_cv_z(tmp_path):
     np.testing.assert_allclose(np.loadtxt(tmp_path / "q.txt")[1], [1, 0, 0, 0, 0, 0, 1], atol=1e-15)
 
 
-def test_real_files_read(data):
-    assert io.read_kitti(data / "kitti_odom_gt_poses" / "00.txt").num_poses == 4541
-    kt = io.read_kitti(data / "kitti_odom_gt_poses" / "00.txt", data / "kitti_odom_gt_poses" / "00_times.txt")
+def test_real_files_read(shared_data):
+    assert io.read_kitti(shared_data / "kitti_odom_gt_poses" / "00.txt").num_poses == 4541
+    kt = io.read_kitti(shared_data / "kitti_odom_gt_poses" / "00.txt", shared_data / "kitti_odom_gt_poses" / "00_times.txt")
     assert kt.timestamps[1] == pytest.approx(0.1037359)
-    tum = io.read_tum(data / "evo_testdata" / "freiburg1_xyz-rgbdslam.txt")
+    tum = io.read_tum(shared_data / "evo_testdata" / "freiburg1_xyz-rgbdslam.txt")
     assert tum.num_poses == 788
-    info = io.read_kitti_info(data / "kitti_odom_eval_examples" / "example_0" / "10.txt")
+    info = io.read_kitti_info(shared_data / "kitti_odom_eval_examples" / "example_0" / "10.txt")
     assert info.timestamps_from == "index_column"
     assert info.trajectory.timestamps[0] == 4 and info.trajectory.timestamps[-1] == 1200
-    est = io.read_tartanair(data / "tartanvo_results" / "euroc_v102_tartanvo_1914.txt")
+    est = io.read_tartanair(shared_data / "tartanvo_results" / "euroc_v102_tartanvo_1914.txt")
     assert est.num_poses == 1677
-    assert io.read_eth3d(data / "evo_testdata" / "freiburg1_desk-groundtruth.txt").num_poses > 2000
+    assert io.read_eth3d(shared_data / "evo_testdata" / "freiburg1_desk-groundtruth.txt").num_poses > 2000
 
 
 def test_euroc_groundtruth_ns_and_T_BS(tmp_path):
@@ -123,15 +118,15 @@ def test_euroc_groundtruth_ns_and_T_BS(tmp_path):
         io.read_euroc_groundtruth(path, T_B_S=np.eye(3))
 
 
-def test_dispatch_and_guess(tmp_path, data):
+def test_dispatch_and_guess(tmp_path, shared_data):
     with pytest.raises(UserError, match="unknown trajectory format"):
         io.read_trajectory(tmp_path / "x.txt", "bag")
-    assert io.guess_format(data / "kitti_odom_gt_poses" / "09.txt") == "kitti"
-    assert io.guess_format(data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt") == "tum"
-    assert io.guess_format(data / "tartanvo_results" / "tartanair_example_pose_gt.txt") == "tartanair"
-    assert io.timestamps_are_frame_indices(data / "kitti_odom_gt_poses" / "09.txt", "kitti")
-    assert not io.timestamps_are_frame_indices(data / "kitti_odom_eval_examples" / "example_0" / "09.txt", "kitti")
-    assert not io.timestamps_are_frame_indices(data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt", "tum")
+    assert io.guess_format(shared_data / "kitti_odom_gt_poses" / "09.txt") == "kitti"
+    assert io.guess_format(shared_data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt") == "tum"
+    assert io.guess_format(shared_data / "tartanvo_results" / "tartanair_example_pose_gt.txt") == "tartanair"
+    assert io.timestamps_are_frame_indices(shared_data / "kitti_odom_gt_poses" / "09.txt", "kitti")
+    assert not io.timestamps_are_frame_indices(shared_data / "kitti_odom_eval_examples" / "example_0" / "09.txt", "kitti")
+    assert not io.timestamps_are_frame_indices(shared_data / "evo_testdata" / "freiburg1_xyz-groundtruth.txt", "tum")
 
 
 def test_write_error_is_user_error(tmp_path):

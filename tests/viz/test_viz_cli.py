@@ -9,11 +9,6 @@ from cuvo.cli.main import main
 from cuvo.errors import UserError
 
 
-@pytest.fixture(scope="module")
-def clip(shared_dir):
-    return shared_dir / "data" / "kitti_odom_06_clip"
-
-
 def _error_line(capsys, rc):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1
@@ -23,9 +18,9 @@ def _error_line(capsys, rc):
 
 @pytest.mark.parametrize("name, expect", [("keep.html", "the file exists"), ("run.txt", "must end in .html"),
                                           ("missing/run.html", "no such folder")])
-def test_bad_recording_paths(clip, tmp_path, capsys, name, expect):
+def test_bad_recording_paths(kitti_clip, tmp_path, capsys, name, expect):
     (tmp_path / "keep.html").write_text("mine")
-    rc = main(["run", "--input", str(clip / "image_0"), "--camera", str(clip / "calib.txt"), "--out",
+    rc = main(["run", "--input", str(kitti_clip / "image_0"), "--camera", str(kitti_clip / "calib.txt"), "--out",
                str(tmp_path / "out"), "--viz", "--viz-record", str(tmp_path / name), "--no-progress"])
     line = _error_line(capsys, rc)
     assert expect in line, line
@@ -40,11 +35,11 @@ def test_viewer_without_viser_says_what_to_install(monkeypatch):
         LiveViewer()
 
 
-def test_a_run_without_viz_does_not_import_the_viewer(clip, tmp_path, capsys, monkeypatch):
+def test_a_run_without_viz_does_not_import_the_viewer(kitti_clip, tmp_path, capsys, monkeypatch):
     for name in ("viser", "cuvo.viz", "cuvo.viz.feed", "cuvo.viz.viewer", "cuvo.viz.scene"):  # importing one raises
         monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(ImportError):
         import cuvo.viz.feed  # noqa: F401
-    rc = main(["run", "--input", str(clip / "image_0"), "--camera", str(clip / "calib.txt"), "--out",
+    rc = main(["run", "--input", str(kitti_clip / "image_0"), "--camera", str(kitti_clip / "calib.txt"), "--out",
                str(tmp_path / "out"), "--max-frames", "2", "--threads", "1", "--no-progress", "--no-plot"])
     assert rc == 0 and "2 poses" in capsys.readouterr().out
