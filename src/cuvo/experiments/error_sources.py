@@ -32,7 +32,6 @@ from cuvo.synthetic import SynthConfig, build_world
 from cuvo.synthetic.world import render_pair
 from cuvo.experiments.baselines import Clip, evaluate_methods, mean_table
 from cuvo.models.flow import endpoint_error
-from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer
 from cuvo.trajectory.trajectory import Trajectory
@@ -116,19 +115,16 @@ def pose_on_flow(model, flows: torch.Tensor, intrinsics: torch.Tensor, batch_siz
 
 @torch.inference_mode()
 def model_pairs(model, clip: PreparedClip, batch_size: int = 4) -> tuple[np.ndarray, torch.Tensor]:
-    """The full model on every pair (SEA-RAFT, then the pose network with C and U), pairwise as `cuvo run` in
-    fp32:
+    """The full model on every pair (`CUVO.encode` once per frame, then `CUVO.pair`: SEA-RAFT and the pose
+    network with C and U), pairwise as `cuvo run` in fp32:
     -> (N-1,4,4) float64 motions and (N-1,2,H,W) flow at the network size."""
-    iters = model.config.flow_iters
-    flow_net = accelerate(model.flow_net, "fp32")  # SEA-RAFT as the runner runs it in fp32
     motions, flows = [], []
+    frames = model.encode(clip.images)
     for start in range(0, len(clip.images) - 1, batch_size):
         stop = min(start + batch_size, len(clip.images) - 1)
-        image0, image1 = clip.images[start:stop], clip.images[start + 1:stop + 1]
-        flow_out = flow_net(image0, image1, iters=iters, intermediate=False)
-        out = model.pose_from_flow(flow_out, clip.intrinsics[start:stop])
+        out = model.pair(frames[start:stop], frames[start + 1:stop + 1], clip.intrinsics[start:stop])
         motions.append(encoding_to_motion(out.pose.double()).numpy())
-        flows.append(flow_out.flow.float())
+        flows.append(out.flow.float())
     return np.concatenate(motions), torch.cat(flows)
 
 
