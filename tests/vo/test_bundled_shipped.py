@@ -32,7 +32,8 @@ def test_the_bundled_model_loads_as_documented():
 def test_the_model_card_names_the_file_and_its_hash():
     card = model_card_path("cuvo_synthetic").read_text()
     assert REGISTRY["cuvo_synthetic"].sha256 in card
-    for fact in ("configs/bundled/stage1_full.yaml", "configs/bundled/stage2_full.yaml", "flow_pretrain",
+    for fact in ("configs/bundled/stage1_full.yaml", "configs/bundled/stage1_turns.yaml",
+                 "configs/bundled/stage2_full.yaml", "flow_pretrain",
                  "kitti_odom_06_clip", "ATE", "Limits"):
         assert fact in card
 
