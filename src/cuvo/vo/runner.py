@@ -16,6 +16,10 @@ resizes the crop to the network size (the model's `config.image_size` by
 default), moves the intrinsics the same way, runs SEA-RAFT and the pose network and integrates
 `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
+With `flow="dis"` (beyond the paper) each pair's flow is OpenCV's DIS on the same prepared frames instead
+(`cuvo.vo.dis.pose_on_dis_flow`): SEA-RAFT is never called, the pose network runs as in stage 1 (no context C,
+a constant U), and the per-pair uncertainties are NaN (DIS gives no U to select by or report).
+
 The runner reaches the model only through its pair API (`CUVO.encode`, `CUVO.pair`). Sequence mode (`run`)
 encodes each frame once (its SEA-RAFT feature-encoder output) and reuses it as the second image of one pair
 and the first image of the next (docs/design.md §8); `batch_size` consecutive pairs go through the context encoder,
@@ -38,6 +42,7 @@ from cuvo.errors import UserError
 from cuvo.models.flow import FrameFeatures
 from cuvo.models.flow.accelerate import resolve_precision
 from cuvo.models.pose.encoding import encoding_to_motion
+from cuvo.vo.dis import check_preset, pose_on_dis_flow
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
 from cuvo.vo.refine import RefineConfig, refine_motions
 from cuvo.vo.scale import ScalePolicy, parse_scale
@@ -58,9 +63,10 @@ class PairEstimate:
     T_c0_c1_scaled: np.ndarray
     """(4,4) after the scale policy: what was integrated."""
     pose_uncertainty: np.ndarray | None
-    """(6,) patch-weighted selected uncertainty of `[t, r]` (network-encoding axes); None without +U."""
+    """(6,) patch-weighted selected uncertainty of `[t, r]` (network-encoding axes); None without +U and with
+    DIS flow (whose constant U would make it a constant, not a measurement)."""
     flow_uncertainty: float
-    """Mean of SEA-RAFT's U over the image."""
+    """Mean of SEA-RAFT's U over the image; NaN with DIS flow (DIS gives no uncertainty)."""
 
 
 @dataclass
@@ -112,6 +118,10 @@ def pose_uncertainty(output, patch_size: int) -> torch.Tensor | None:
 # -- the runner ------------------------------------------------------------------------------------------
 
 
+FLOW_SOURCES = ("model", "dis")
+"""Where `VORunner` takes each pair's flow from: the model's SEA-RAFT, or OpenCV's DIS (beyond the paper)."""
+
+
 class VORunner:
     """Monocular VO with a CUVO model: streaming (`step`) and sequence mode (`run`).
 
@@ -136,13 +146,23 @@ class VORunner:
         channels_last: NHWC memory format for the convolutions.
         refine: beyond the paper: refine each pair's motion on its dense flow, weighted by the flow
             uncertainty (`cuvo.vo.refine`); True for the default `RefineConfig`, or a `RefineConfig`.
-            Off by default: the paper's pure CUVO.
+            Off by default: the paper's pure CUVO. With DIS flow every correspondence weighs the same.
+        flow: "model" (default: the model's SEA-RAFT, the paper's CUVO) or "dis": beyond the paper, OpenCV's DIS
+            flow on the prepared frames (`cuvo.vo.dis`), for models without usable flow weights; the pose network
+            then runs without C and with a constant U, `flow_iters`, `emulate_bf16` and SEA-RAFT's weights are
+            unused, and the uncertainties are NaN.
+        dis_preset: DIS preset with `flow="dis"` (`cuvo.vo.dis.PRESETS`).
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
                  flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = "auto", emulate_bf16: bool = False,
-                 channels_last: bool = False, refine: RefineConfig | bool | None = None):
+                 channels_last: bool = False, refine: RefineConfig | bool | None = None, flow: str = "model",
+                 dis_preset: str = "ultrafast"):
+        if flow not in FLOW_SOURCES:
+            raise UserError(f"unknown flow source {flow!r}; choose one of {', '.join(FLOW_SOURCES)}")
+        self.flow = flow
+        self.dis_preset = check_preset(dis_preset)
         self.device = resolve_device(device)
         self.refine = RefineConfig() if refine is True else (refine or None)
         self.model = model.to(self.device).eval()
@@ -196,13 +216,23 @@ class VORunner:
         tensor, k = prepare_frame(image, intrinsics, self.size, self.view)
         return tensor, k
 
-    def _encode(self, images: torch.Tensor) -> FrameFeatures:
-        """(B,3,H,W) prepared frames (host) -> their `FrameFeatures` on the device."""
+    def _encode(self, images: torch.Tensor) -> FrameFeatures | torch.Tensor:
+        """(B,3,H,W) prepared frames (host) -> their `FrameFeatures` on the device (DIS: the frames themselves,
+        on the host, where DIS runs)."""
+        if self.flow == "dis":
+            return images
         return self.model.encode(images.to(self.device, non_blocking=True), self.flow_iters, self.precision,
                                  emulate_bf16=self.emulate_bf16, channels_last=self.channels_last)
 
-    def _pairs(self, first: FrameFeatures, second: FrameFeatures, intrinsics: torch.Tensor):
+    def _cat(self, frames: list) -> FrameFeatures | torch.Tensor:
+        """Encoded frames (each from `_encode`) as one batch, in order."""
+        return torch.cat(frames) if self.flow == "dis" else FrameFeatures.cat(frames)
+
+    def _pairs(self, first: FrameFeatures | torch.Tensor, second: FrameFeatures | torch.Tensor,
+               intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
+        if self.flow == "dis":
+            return pose_on_dis_flow(self.model, first, second, intrinsics, self.dis_preset, self.precision)
         # only the last iteration is upsampled (all_flows=False): the pose network reads the final flow
         return self.model.pair(first, second, intrinsics.to(self.device), self.flow_iters, all_flows=False,
                                precision=self.precision, emulate_bf16=self.emulate_bf16)
@@ -213,13 +243,15 @@ class VORunner:
         `intrinsics`: (B,4) of the pairs' first frames, in network pixels."""
         # the motion from the pose encoding in float64 on the host, whatever precision the networks ran in
         motions = encoding_to_motion(output.pose.detach().double().cpu())
-        if self.refine is not None:
+        dis = self.flow == "dis"
+        if self.refine is not None:  # DIS has no U: uniform weights
             motions = refine_motions(motions, output.flow.detach().float().cpu(), intrinsics.double().cpu(),
-                                     output.uncertainty.detach().float().cpu(), self.refine)
+                                     None if dis else output.uncertainty.detach().float().cpu(), self.refine)
         motions = motions.numpy()
-        u_pose = pose_uncertainty(output, self.patch_size)
+        u_pose = None if dis else pose_uncertainty(output, self.patch_size)
         u_pose = None if u_pose is None else u_pose.detach().double().cpu().numpy()
-        u_flow = output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy()
+        u_flow = (np.full(len(timestamps), np.nan) if dis
+                  else output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy())
         estimates = []
         for b, timestamp in enumerate(timestamps):
             pair_index = self._index - 1
@@ -304,7 +336,7 @@ class VORunner:
         prev_frame, prev_k = self._previous
         with torch.inference_mode():
             frames = self._encode(images)
-            first = FrameFeatures.cat([prev_frame, frames[:-1]])
+            first = self._cat([prev_frame, frames[:-1]])
             intrinsics = torch.stack([prev_k] + [p[2] for p in pending[:-1]])
             output = self._pairs(first, frames, intrinsics)
         self._previous = (frames[-1:], pending[-1][2])
