@@ -49,6 +49,34 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
                         "uncertainty (robust epipolar fit started from the network's pose); off = pure CUVO")
 
 
+def add_flow_arguments(p: argparse.ArgumentParser) -> None:
+    """--flow / --dis-preset: where each pair's flow comes from (`VORunner(flow=...)`)."""
+    from cuvo.vo.dis import PRESETS
+    from cuvo.vo.runner import FLOW_SOURCES
+
+    p.add_argument("--flow", choices=FLOW_SOURCES, default="model",
+                   help="each pair's flow: the model's SEA-RAFT (model, default: the paper's CUVO) or, beyond the "
+                        "paper, OpenCV's DIS (dis: no flow weights needed; the pose network then runs without "
+                        "SEA-RAFT's context and uncertainty, and uncertainty.txt holds NaN)")
+    p.add_argument("--dis-preset", choices=tuple(PRESETS), default=None,
+                   help="DIS preset with --flow dis (default: ultrafast)")
+
+
+def flow_options(args) -> dict:
+    """`VORunner` keywords for --flow / --dis-preset, with one-line errors for options that do not apply."""
+    flow = getattr(args, "flow", "model")
+    preset = getattr(args, "dis_preset", None)
+    if flow == "model":
+        if preset is not None:
+            raise UserError("--dis-preset applies to --flow dis")
+        return {"flow": "model"}
+    for option, value in (("--flow-weights", getattr(args, "flow_weights", None)),
+                          ("--flow-iters", getattr(args, "flow_iters", None))):
+        if value is not None:
+            raise UserError(f"{option} applies to --flow model (SEA-RAFT); --flow dis does not use it")
+    return {"flow": flow, "dis_preset": preset or "ultrafast"}
+
+
 def build_model(args):
     """The CUVO model from --weights/--flow-weights (with --variant for `random`)."""
     import torch
@@ -89,6 +117,7 @@ def register(subparsers) -> None:
                      help="pinhole intrinsics of the input frames, in pixels (optionally followed by k1,k2,p1,p2[,k3])")
     cam.add_argument("--camera", metavar="FILE", default=None, help="intrinsics file (YAML/JSON/text, EuRoC sensor.yaml)")
     add_model_arguments(p)
+    add_flow_arguments(p)
     p.add_argument("--out", default=None, metavar="DIR",
                    help=f"output folder (default: {DEFAULT_OUT}/<sequence>); with many inputs, the folder that gets "
                         "one <sequence>/ folder per input. A non-empty folder is refused unless --overwrite")
@@ -230,6 +259,7 @@ def _run_owned() -> tuple[str, ...]:
 def run(args) -> int:
     from cuvo.cli import run_many
 
+    flow_options(args)  # a bad --flow combination fails before any input is opened
     if run_many.is_multi(args):
         return run_many.run_many(args, run_single)
     args.input = run_many.single_input(args)
@@ -250,6 +280,7 @@ def run_single(args) -> int:
     if n_frames < 2:
         raise UserError(f"--input {args.input}: {n_frames} frame(s); VO needs at least 2")
     out_dir = Path(args.out) if args.out else Path(DEFAULT_OUT) / sequence_folder_name(sequence, args.input)
+    flow = flow_options(args)
     prepare_output_dir(out_dir, _run_owned(), args.overwrite, "cuvo run")  # fail before loading the model
     if args.viz_record is not None:
         from cuvo.viz.viewer import check_record_path
@@ -264,7 +295,7 @@ def run_single(args) -> int:
     size = args.size or tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
     runner = VORunner(model, intrinsics=sequence.intrinsics, scale=scale, device=args.device, size=size,
                       batch_size=args.batch_size, flow_iters=args.flow_iters, precision=args.precision,
-                      refine=bool(getattr(args, "refine", False)))
+                      refine=bool(getattr(args, "refine", False)), **flow)
     print(describe_precision(args.precision, runner.precision, runner.device))
     metadata = {
         "command": "cuvo run",
@@ -278,7 +309,9 @@ def run_single(args) -> int:
         "scale": scale.describe(),
         "weights": getattr(model, "weights_info", {"source": str(args.weights)}),
         "variant": model.config.variant,
-        "flow_iters": runner.flow_iters,
+        "flow": runner.flow,
+        "dis_preset": runner.dis_preset if runner.flow == "dis" else None,
+        "flow_iters": runner.flow_iters if runner.flow == "model" else None,
         "device": str(runner.device),
         "precision": runner.precision,
         "refine": runner.refine is not None,
