@@ -98,6 +98,9 @@ def register(subparsers) -> None:
         q.add_argument("--device", default="cpu")
         q.add_argument("--refine", action="store_true",
                        help="also a row '<model> + refine' per model (cuvo run --refine; beyond the paper)")
+        q.add_argument("--flow-dis", action="store_true",
+                       help="also a row '<model> + DIS flow' per model: its pose network on OpenCV's DIS flow "
+                            "(cuvo run --flow dis, ultrafast preset; beyond the paper)")
 
     e = sub.add_parser("error-sources", help="the pose network on exact, DIS and its own flow (which half to improve)",
                        description="One CUVO model's pose network on three flows: the renderer's exact flow "
@@ -311,7 +314,7 @@ def run_kitti_baselines(args) -> int:
     out = _writable(args.out)
     clip = load_clip(args.clip, args.max_frames)
     weights, models = _models(args)
-    trajectories = run_methods(clip, models, device=args.device, refine=args.refine)
+    trajectories = run_methods(clip, models, device=args.device, refine=args.refine, flow_dis=args.flow_dis)
     table = evaluate_methods(trajectories, clip.gt)
     _write_clip_results(out, clip, weights, models, trajectories, table)
     (out / "results.json").write_text(json.dumps({
@@ -336,7 +339,7 @@ def run_synthetic_baselines(args) -> int:
     per_sequence = {}
     for seed in args.seeds:
         clip = render_clip(seed, args.style, args.frames, size)
-        trajectories = run_methods(clip, models, device=args.device, refine=args.refine)
+        trajectories = run_methods(clip, models, device=args.device, refine=args.refine, flow_dis=args.flow_dis)
         table = evaluate_methods(trajectories, clip.gt)
         _write_clip_results(out, clip, weights, models, trajectories, table, prefix=f"{clip.name}_")
         per_sequence[clip.name] = {"path_length_m": clip.gt.length_m, "results": table}

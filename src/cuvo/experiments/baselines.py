@@ -1,7 +1,8 @@
 """CUVO next to the classical and constant-velocity baselines on a clip (a real KITTI clip or held-out
 rendered sequences), under the same protocols.
 
-Methods: each given CUVO model (`VORunner`, unit steps), a classical monocular VO (ORB + essential matrix +
+Methods: each given CUVO model (`VORunner`, unit steps; optionally also refined on its flow, or on OpenCV's DIS
+flow, in rows of their own: beyond the paper), a classical monocular VO (ORB + essential matrix +
 `recoverPose`, `cuvo.vo.baselines.ClassicalVO`) and constant velocity (a fixed forward step). Monocular
 estimates have no scale, so every method is evaluated with each step rescaled to the ground-truth step length
 (`tartanvo` + `per-frame`: TartanVO's protocol) and under `sim3` (Umeyama with scale over the whole clip).
@@ -83,25 +84,35 @@ def load_clip(folder: str | Path, max_frames: int | None = None) -> Clip:
                 Trajectory(timestamps, poses[: len(paths)]), folder.name)
 
 
-def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, refine: bool = False) -> dict:
+DIS_ROW = "{name} + DIS flow"
+"""The row of a model's pose network on OpenCV's DIS flow (`cuvo run --flow dis`, beyond the paper)."""
+DIS_PRESET = "ultrafast"
+"""The DIS preset of that row (`cuvo run`'s default, and `cuvo experiment error-sources`')."""
+
+
+def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, refine: bool = False,
+                flow_dis: bool = False) -> dict:
     """{method: (Trajectory, seconds)} for the given CUVO models ({name: model}) and the two baselines.
-    `refine`: each model also gets a row "<name> + refine" (`cuvo.vo.refine`, beyond the paper)."""
+    `refine`: each model also gets a row "<name> + refine" (`cuvo.vo.refine`, beyond the paper); `flow_dis`:
+    a row "<name> + DIS flow" (`VORunner(flow="dis")`, preset `DIS_PRESET`, beyond the paper). The row `<name>`
+    is always the pure CUVO model."""
     from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
     from cuvo.vo.runner import VORunner
 
+    variants = [("{name}", {})]
+    if refine:
+        variants.append(("{name} + refine", {"refine": True}))
+    if flow_dis:
+        variants.append((DIS_ROW, {"flow": "dis", "dis_preset": DIS_PRESET}))
     out = {}
     for name, model in models.items():
-        start = time.perf_counter()
-        # fp32 on every machine: the tables must not change with the CPU's bf16 units ("auto")
-        runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device, precision="fp32")
-        result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
-        out[name] = (result.trajectory, time.perf_counter() - start)
-        if refine:
+        for row, options in variants:
             start = time.perf_counter()
+            # fp32 on every machine: the tables must not change with the CPU's bf16 units ("auto")
             runner = VORunner(model, intrinsics=clip.intrinsics, scale="unit", device=device, precision="fp32",
-                              refine=True)
+                              **options)
             result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
-            out[f"{name} + refine"] = (result.trajectory, time.perf_counter() - start)
+            out[row.format(name=name)] = (result.trajectory, time.perf_counter() - start)
     start = time.perf_counter()
     classical = ClassicalVO(clip.intrinsics).run(zip(clip.timestamps, clip.frames))
     out["classical (ORB + E)"] = (classical, time.perf_counter() - start)
