@@ -121,3 +121,29 @@ def test_model_flow_still_calls_searaft(model, sequence):
 def test_bad_flow_options_are_refused(model, options, message):
     with pytest.raises(UserError, match=message):
         VORunner(model, (80.0, 80.0, 80.0, 56.0), **options)
+
+
+class RecordingViewer:
+    """Stands in for `cuvo.viz.viewer.LiveViewer`: keeps what `RunFeed` shows."""
+
+    image_width = 160
+
+    def __init__(self):
+        self.frames = []
+
+    def add_frame(self, index, T_w_c, **shown):
+        self.frames.append(shown)
+
+
+def test_the_live_viewer_gets_no_uncertainty_from_dis(model, sequence):
+    from cuvo.viz.feed import RunFeed
+
+    viewer = RecordingViewer()
+    feed = RunFeed(viewer)
+    runner = VORunner(model, sequence.intrinsics, view=(H, W), precision="fp32", flow="dis")
+    runner.run(feed.frames(_frames(sequence)), writer=feed.writer(), on_output=feed.on_output)
+    pairs = viewer.frames[1:]
+    assert len(pairs) == len(sequence) - 1
+    for shown in pairs:
+        assert shown["flow"].shape == (2, H, W) and np.isfinite(shown["flow"]).all()
+        assert shown["uncertainty"] is None and "mean flow U" not in shown["info"]

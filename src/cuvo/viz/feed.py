@@ -54,11 +54,13 @@ class RunFeed:
             yield item
 
     def on_output(self, first_pair_index: int, output) -> None:
-        """Keeps flow (2,H,W) and uncertainty (H,W) of each pair of a batch (`CUVOOutput`, B pairs)."""
+        """Keeps flow (2,H,W) and uncertainty (H,W) of each pair of a batch (`CUVOOutput`, B pairs); an
+        all-NaN uncertainty (DIS flow gives none) is kept as None, so no U panel is drawn for it."""
         flow = output.flow.detach().float().cpu().numpy()
         uncertainty = output.uncertainty.detach().float().cpu().numpy()[:, 0]
         for b in range(flow.shape[0]):
-            self._maps[first_pair_index + b] = (flow[b], uncertainty[b])
+            u = uncertainty[b] if np.isfinite(uncertainty[b]).any() else None
+            self._maps[first_pair_index + b] = (flow[b], u)
 
     def writer(self, run_writer=None) -> "_TeeWriter":
         """`run_writer` (or None: no files) with every `write_frame` also shown in the viewer."""
@@ -69,7 +71,7 @@ class RunFeed:
         index = self._shown
         flow, uncertainty = self._maps.pop(index - 1, (None, None))
         info = {}
-        if flow_uncertainty is not None:
+        if flow_uncertainty is not None and np.isfinite(flow_uncertainty):
             info["mean flow U"] = float(flow_uncertainty)
         if pose_uncertainty is not None and np.isfinite(pose_uncertainty).all():
             u = np.asarray(pose_uncertainty, dtype=np.float64)
