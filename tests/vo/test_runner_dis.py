@@ -147,3 +147,19 @@ def test_the_live_viewer_gets_no_uncertainty_from_dis(model, sequence):
     for shown in pairs:
         assert shown["flow"].shape == (2, H, W) and np.isfinite(shown["flow"]).all()
         assert shown["uncertainty"] is None and "mean flow U" not in shown["info"]
+
+
+@pytest.mark.slow  # 24 rendered frames: about 10 s of CPU, 30 s on a busy machine
+def test_bundled_pose_network_on_dis_flow_beats_constant_velocity_on_a_rendered_turn():
+    """Held-out world 5005 (24 frames with a turn; no training used it), TartanVO's protocol (steps rescaled to
+    the ground-truth lengths). Measured with the bundled model: DIS 0.070 m, constant velocity 0.096 m."""
+    from cuvo.experiments.baselines import evaluate_methods, render_clip
+    from cuvo.vo.baselines import constant_velocity_trajectory
+
+    clip = render_clip(5005, frames=24, size=(224, 320))
+    dis = VORunner(load_cuvo("cuvo_synthetic"), clip.intrinsics, precision="fp32", flow="dis").run(
+        zip(clip.timestamps, clip.frames)).trajectory
+    table = evaluate_methods({"dis": (dis, 0.0), "cv": (constant_velocity_trajectory(clip.timestamps), 0.0)},
+                             clip.gt)
+    ate = {name: row["tartanvo+gt-scale"]["ate_rmse"] for name, row in table.items()}
+    assert ate["dis"] < ate["cv"], ate
