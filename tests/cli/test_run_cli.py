@@ -201,6 +201,24 @@ def test_demo_quick(tmp_path, capsys):
     assert "network 112x160" in text and "frames 224x320" in text
 
 
+def test_demo_passes_refine_to_the_runner(tmp_path, capsys, monkeypatch):
+    """`cuvo demo --refine` refines (it shares the run-time flags of `cuvo run`), and run.json says so."""
+    import cuvo.vo.refine as refine_module
+    from cuvo.weights.build_bundled import bundled_config
+    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+
+    calls = []
+    original = refine_module.refine_pose
+    monkeypatch.setattr(refine_module, "refine_pose", lambda *a, **k: calls.append(1) or original(*a, **k))
+    weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
+    out = tmp_path / "demo"
+    rc = main(["demo", "--quick", "--frames", "3", "--weights", str(weights), "--out", str(out), "--no-progress",
+               "--refine"])
+    capsys.readouterr()
+    assert rc == 0 and len(calls) == 2
+    assert json.loads((out / "cuvo" / "run.json").read_text())["refine"] is True
+
+
 def test_demo_refuses_without_the_bundled_weights(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CUVO_BUNDLED_DIR", str(tmp_path / "empty"))
     rc = main(["demo", "--quick", "--out", str(tmp_path / "demo")])

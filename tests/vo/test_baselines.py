@@ -61,6 +61,16 @@ def test_classical_vo_falls_back_to_constant_velocity_on_failure():
         ClassicalVO((0, 1, 0, 0))
 
 
+def test_classical_vo_treats_points_without_parallax_as_a_failed_pair():
+    """A camera standing still gives matches with no parallax, on which OpenCV's five-point solver asserts; that
+    is a failed pair (the last motion kept), not a crash."""
+    points = np.random.default_rng(0).uniform(0, 150, (50, 2))
+    vo = ClassicalVO(K)
+    result = vo.estimate_from_points(points, points.copy())
+    assert not result.ok and result.reason.startswith("degenerate points")
+    np.testing.assert_array_equal(result.T_c0_c1, vo._last_motion)
+
+
 def test_to_gray_accepts_the_runner_image_types():
     import torch
 

@@ -104,11 +104,12 @@ def run(args) -> int:
           f"network {size[0]}x{size[1]}, weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, "
           f"device {args.device}")
     runner = VORunner(model, intrinsics=world.intrinsics, scale="unit", device=args.device, size=size,
-                      flow_iters=mode["flow_iters"], precision=args.precision)
+                      flow_iters=mode["flow_iters"], precision=args.precision, refine=bool(args.refine))
     print(describe_precision(args.precision, runner.precision, runner.device))
     metadata = {"command": "cuvo demo", "dataset": "synthetic", "sequence": f"synthetic_seed{config.seed}",
                 "synthetic": config.to_dict(), "intrinsics": world.intrinsics.tolist(), "network_size": list(size),
-                "precision": runner.precision, "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
+                "precision": runner.precision, "refine": runner.refine is not None,
+                "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
                 "ground_truth": str(seq_dir / "groundtruth.txt"),
                 "open_args": {"input": str(seq_dir / "image_left"),
                               "intrinsics": ",".join(f"{v:g}" for v in world.intrinsics), "fps": config.fps,

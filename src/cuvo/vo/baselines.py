@@ -153,13 +153,16 @@ class ClassicalVO:
         matches = len(pts0)
         if matches < max(self.min_inliers, 5):
             return PairResult(self._last_motion.copy(), False, matches, 0, "too few matches")
-        E, mask = cv2.findEssentialMat(pts0, pts1, self.K, method=cv2.RANSAC, prob=0.999,
-                                       threshold=self.ransac_threshold)
-        if E is None or E.shape != (3, 3):  # several solutions stacked, or none: take the first if any
-            if E is None or E.shape[0] < 3:
-                return PairResult(self._last_motion.copy(), False, matches, 0, "no essential matrix")
-            E = E[:3]
-        inliers, R, t, _ = cv2.recoverPose(E, pts0, pts1, self.K, mask=mask)
+        try:  # OpenCV asserts on degenerate input, e.g. no parallax at all (a camera standing still)
+            E, mask = cv2.findEssentialMat(pts0, pts1, self.K, method=cv2.RANSAC, prob=0.999,
+                                           threshold=self.ransac_threshold)
+            if E is None or E.shape != (3, 3):  # several solutions stacked, or none: take the first if any
+                if E is None or E.shape[0] < 3:
+                    return PairResult(self._last_motion.copy(), False, matches, 0, "no essential matrix")
+                E = E[:3]
+            inliers, R, t, _ = cv2.recoverPose(E, pts0, pts1, self.K, mask=mask)
+        except cv2.error:
+            return PairResult(self._last_motion.copy(), False, matches, 0, "degenerate points (OpenCV refused them)")
         if inliers < self.min_inliers:
             return PairResult(self._last_motion.copy(), False, matches, int(inliers), "too few inliers")
         # recoverPose gives x1 = R x0 + t, i.e. T_c1_c0 = [R | t]; we want T_c0_c1 = inv(T_c1_c0).
