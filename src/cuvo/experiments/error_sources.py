@@ -36,7 +36,7 @@ from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.pose.inputs import flow_input, intrinsics_layer
 from cuvo.trajectory.trajectory import Trajectory
 from cuvo.vo.baselines import integrate_motions, make_trajectory
-from cuvo.vo.dis import dis_flow
+from cuvo.vo.dis import dis_flow_batch
 from cuvo.vo.frames import paper_view, prepare_frame
 from cuvo.vo.scale import parse_scale
 
@@ -94,8 +94,7 @@ def render_prepared(seed: int, size: tuple[int, int], style: str = "driving", fr
 
 def dis_flows(clip: PreparedClip, preset: str = "ultrafast") -> torch.Tensor:
     """(N-1,2,H,W) DIS flow of every pair of the prepared frames."""
-    flows = [dis_flow(clip.images[i], clip.images[i + 1], preset) for i in range(len(clip.images) - 1)]
-    return torch.from_numpy(np.stack(flows)).permute(0, 3, 1, 2).contiguous()
+    return dis_flow_batch(clip.images[:-1], clip.images[1:], preset)
 
 
 @torch.inference_mode()
