@@ -33,10 +33,9 @@ from cuvo.synthetic.world import render_pair
 from cuvo.experiments.baselines import Clip, evaluate_methods, mean_table
 from cuvo.models.flow import endpoint_error
 from cuvo.models.pose.encoding import encoding_to_motion
-from cuvo.models.pose.inputs import flow_input, intrinsics_layer
 from cuvo.trajectory.trajectory import Trajectory
 from cuvo.vo.baselines import integrate_motions, make_trajectory
-from cuvo.vo.dis import dis_flow_batch
+from cuvo.vo.dis import dis_flow_batch, pose_net_on_flow
 from cuvo.vo.frames import paper_view, prepare_frame
 from cuvo.vo.scale import parse_scale
 
@@ -101,13 +100,10 @@ def dis_flows(clip: PreparedClip, preset: str = "ultrafast") -> torch.Tensor:
 def pose_on_flow(model, flows: torch.Tensor, intrinsics: torch.Tensor, batch_size: int = 8) -> np.ndarray:
     """(M,4,4) float64 motions `T_c0_c1` from the model's pose network on given flow (M,2,H,W) at the network size
     and the first frames' intrinsics (M,4); no context, constant uncertainty (stage 1's inputs)."""
-    d = model.config.downscale
-    H, W = flows.shape[-2:]
     motions = []
     for start in range(0, len(flows), batch_size):
-        flow = flows[start:start + batch_size].float()
-        k = intrinsics[start:start + batch_size]
-        out = model.pose_net(flow_input(flow, downscale=d), intrinsics_layer(k, (H, W), downscale=d))
+        out, _, _ = pose_net_on_flow(model, flows[start:start + batch_size].float(),
+                                     intrinsics[start:start + batch_size])
         motions.append(encoding_to_motion(out.pose.double()).numpy())
     return np.concatenate(motions)
 

@@ -64,6 +64,20 @@ def dis_flow_batch(first: torch.Tensor, second: torch.Tensor, preset: str = "ult
     return torch.from_numpy(np.stack(flows)).permute(0, 3, 1, 2).contiguous()
 
 
+def pose_net_on_flow(model, flow: torch.Tensor, intrinsics: torch.Tensor, precision: str = "fp32"):
+    """A CUVO model's pose network on given flow, as in stage 1 (no context C, a constant U): flow (B,2,H,W) in
+    pixels at the network size, intrinsics (B,4) `fx, fy, cx, cy` of the first frames in pixels of (H, W)
+    -> (`PoseNetOutput`, the pose network's flow input, its intrinsics layer), on the pose network's device."""
+    if intrinsics.shape != (len(flow), 4):
+        raise ValueError(f"intrinsics: expected ({len(flow)},4), got {tuple(intrinsics.shape)}")
+    parameter = next(model.pose_net.parameters())
+    d = model.config.downscale
+    H, W = flow.shape[-2:]
+    f_in = flow_input(flow.to(parameter.device, parameter.dtype), downscale=d)
+    k_in = intrinsics_layer(intrinsics, (H, W), downscale=d, dtype=parameter.dtype).to(parameter.device)
+    return run_pose_net(model.pose_net, f_in, k_in, precision=precision), f_in, k_in
+
+
 def pose_on_dis_flow(model, first: torch.Tensor, second: torch.Tensor, intrinsics: torch.Tensor,
                      preset: str = "ultrafast", precision: str = "fp32") -> CUVOOutput:
     """A CUVO model's pose network on the DIS flow of B pairs; its SEA-RAFT is never called.
@@ -83,13 +97,9 @@ def pose_on_dis_flow(model, first: torch.Tensor, second: torch.Tensor, intrinsic
     check_preset(preset)
     if intrinsics.shape != (len(first), 4):
         raise ValueError(f"intrinsics: expected ({len(first)},4), got {tuple(intrinsics.shape)}")
-    parameter = next(model.pose_net.parameters())
-    d = model.config.downscale
     H, W = first.shape[-2:]
-    flow = dis_flow_batch(first, second, preset).to(parameter.device)
-    f_in = flow_input(flow.to(parameter.dtype), downscale=d)
-    k_in = intrinsics_layer(intrinsics, (H, W), downscale=d, dtype=parameter.dtype).to(parameter.device)
-    pose_out = run_pose_net(model.pose_net, f_in, k_in, precision=precision)
+    flow = dis_flow_batch(first, second, preset).to(next(model.pose_net.parameters()).device)
+    pose_out, f_in, k_in = pose_net_on_flow(model, flow, intrinsics, precision)
     return CUVOOutput(
         pose=pose_out.pose, T_c0_c1=encoding_to_motion(pose_out.pose), pose_global=pose_out.pose_global,
         pose_local=pose_out.pose_local, pixel_pose=pose_out.pixel_pose, uncertainty_T=pose_out.uncertainty_T,
