@@ -63,9 +63,9 @@ def test_plans_for_globs_splits_and_repeats(kitti, tmp_path):
 
 
 def test_inputs_with_the_same_name_are_refused_before_the_model_loads(kitti, tmp_path, capsys, monkeypatch):
-    import cuvo.cli.run_cmd as run_cmd
+    import cuvo.cli.model_args as model_args
 
-    monkeypatch.setattr(run_cmd, "build_model", lambda args: pytest.fail("the model must not load"))
+    monkeypatch.setattr(model_args, "build_model", lambda args: pytest.fail("the model must not load"))
     frames = str(kitti / "sequences" / "06" / "image_0")
     assert main(["run", "--input", frames, "--input", frames, "--intrinsics", "80,80,80,60",
                  "--out", str(tmp_path / "o")]) == 1
@@ -77,11 +77,11 @@ def test_inputs_with_the_same_name_are_refused_before_the_model_loads(kitti, tmp
 
 @pytest.mark.slow
 def test_dataset_split_loads_the_model_once_and_report_reads_the_folders(kitti, tmp_path, capsys, monkeypatch):
-    import cuvo.cli.run_cmd as run_cmd
+    import cuvo.cli.model_args as model_args
 
     loads = []
-    real = run_cmd.build_model
-    monkeypatch.setattr(run_cmd, "build_model", lambda args: loads.append(1) or real(args))
+    real = model_args.build_model
+    monkeypatch.setattr(model_args, "build_model", lambda args: loads.append(1) or real(args))
     out = tmp_path / "runs"
     assert main(["run", "--dataset", "kitti", "--root", str(kitti), "--sequences", "06-07", "--out", str(out),
                  "--no-progress", "--no-plot"]) == 0

@@ -27,7 +27,7 @@ OWNED = ("sequence", "cuvo", "constant_velocity.txt", "classical.txt", "trajecto
 
 def register(subparsers) -> None:
     from cuvo.cli.argtypes import positive_int
-    from cuvo.cli.run_cmd import add_model_arguments
+    from cuvo.cli.model_args import add_model_arguments
 
     p = subparsers.add_parser(
         "demo",
@@ -57,7 +57,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from cuvo.cli.run_cmd import _progress, build_model
+    from cuvo.cli.model_args import build_model
+    from cuvo.cli.run_cmd import _progress
     from cuvo.models.flow.accelerate import describe_precision
     from cuvo.synthetic import SynthConfig, build_world
     from cuvo.report.figures import pair_visuals, plot_trajectories, plot_uncertainty_map, plot_uncertainty_series

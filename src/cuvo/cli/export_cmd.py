@@ -8,7 +8,8 @@ from cuvo.cli.argtypes import nonneg_int
 
 
 def register(subparsers) -> None:
-    from cuvo.cli.run_cmd import add_model_arguments, parse_size
+    from cuvo.cli.argtypes import parse_size
+    from cuvo.cli.model_args import add_model_arguments
 
     p = subparsers.add_parser(
         "export",
@@ -32,7 +33,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from cuvo.cli.run_cmd import build_model
+    from cuvo.cli.model_args import build_model
     from cuvo.export.graphs import PARTS, graph_specs
     from cuvo.export.writers import export_graphs
 

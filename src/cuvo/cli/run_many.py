@@ -120,7 +120,8 @@ def plan(args) -> tuple[list[tuple[str, str | None]], Path, list[str]]:
 
 def run_many(args, run_single) -> int:
     """Open every input, check every output folder, load the model once, run each, print the summary."""
-    from cuvo.cli.run_cmd import _run_owned, build_model, open_input, sequence_folder_name
+    from cuvo.cli.model_args import build_model
+    from cuvo.cli.run_cmd import _run_owned, open_input, sequence_folder_name
     from cuvo.output_folder import prepare_output_dir
 
     if args.gt is not None or args.timestamps is not None:
