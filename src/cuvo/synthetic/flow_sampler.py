@@ -1,6 +1,6 @@
 """Stage-1 flow-only sampler: random depth + random camera motion + random intrinsics -> exact rigid flow.
 
-`FlowSampler(size=(448, 640), length=N, seed=S, motion="tartanair" | "kitti" | "driving")` is a torch
+`FlowSampler(size=(448, 640), length=N, seed=S, motion="tartanair" | "kitti" | "driving" | ...)` is a torch
 `Dataset` that never touches the disk: item i is a `PairSample` (image0 = image1 = None) drawn
 deterministically from (seed, i) (`numpy.random.SeedSequence([seed, i])`), so it is reproducible in any worker and any order.
 
@@ -22,9 +22,17 @@ Motion `T_c0_c1` (OpenCV camera frame):
   ~12 deg of yaw per frame): yaw N(0, 1.5 deg) on half of the pairs and U(-15, 15) deg on the other half,
   and the step's chord turned by half the yaw, t_x = t_z sin(yaw / 2) + N(0, 0.03), as a car's is. Under
   `kitti` a turn beyond ~5 deg per frame is never seen, and a network trained on it under-turns.
+- `highway`: a car at speed: t_z U(1, 3) m per frame (KITTI's highways at 10 Hz), yaw N(0, 2 deg) clipped
+  to +-5 deg (sustained ramps), the chord turned by half the yaw; outdoor layouts.
+- `handheld`: a hand-held camera, rotation-dominant: the rotation vector N(0, 4 deg) per axis clipped to
+  +-15 deg, the translation any direction with a log-uniform length of 5 mm to 0.4 m (TUM RGB-D at 30 Hz
+  up to frames a second apart); indoor layouts.
+- `mixed`: per pair one of `driving` (35 %), `highway` (25 %), `handheld` (40 %), with its scenes.
 Intrinsics: fx = fy = U(0.7, 1.5) * W/2 (horizontal field of view 67-110 deg; TartanAir's 320 at W=640 is
 1.0, KITTI resized to 640 wide ~1.16), cx = W/2 + N(0, 0.02 W), cy = H/2 + N(0, 0.02 H) (clipped to
-+-5 %), or fixed ones.
++-5 %), or fixed ones. `focal_range=(lo, hi)` draws fx / (W/2) log-uniformly from [lo, hi] instead: the
+paper's centre crop of a real frame gives 2.67 for KITTI (1241x376 upscaled to height 448, 640 wide) and
+1.62 for TUM RGB-D, outside the default range.
 Flow = projection in camera 1 of the back-projected pixels minus the pixel grid (exact, float32);
 valid = the point is in front of camera 1 and lands inside image 1 (occlusion is not tested unless
 `occlusion=True`, which z-buffers the moved points onto the target grid: nearest pixel, 2 % tolerance).
@@ -41,12 +49,24 @@ from cuvo.synthetic import render as _render
 from cuvo.synthetic.render import SKY_DEPTH
 from cuvo.synthetic.trajectories import euler_to_matrix
 
-MOTIONS = ("tartanair", "kitti", "driving")
+MOTIONS = ("tartanair", "kitti", "driving", "highway", "handheld", "mixed")
 LAYOUTS = ("room", "canyon", "open", "planes", "smooth")
 _LAYOUT_P = {"tartanair": (0.3, 0.2, 0.15, 0.25, 0.1), "kitti": (0.0, 0.65, 0.35, 0.0, 0.0)}
-_LAYOUT_P["driving"] = _LAYOUT_P["kitti"]
-_OUTDOOR = ("kitti", "driving")
+_LAYOUT_P["driving"] = _LAYOUT_P["highway"] = _LAYOUT_P["kitti"]
+_LAYOUT_P["handheld"] = (0.45, 0.0, 0.0, 0.35, 0.2)
+_OUTDOOR = ("kitti", "driving", "highway")
 """The motions with outdoor road scenes (layouts, camera height and orientation)."""
+MIXED = {"driving": 0.35, "highway": 0.25, "handheld": 0.4}
+"""The motions of `mixed` and the share of pairs each gets."""
+
+
+def pick_motion(rng: np.random.Generator, motion: str) -> str:
+    """The motion of one pair: `motion` itself, or for "mixed" one of `MIXED` (drawn from `rng`; the other
+    motions draw nothing, so their samples are those of earlier versions)."""
+    if motion != "mixed":
+        return motion
+    names = list(MIXED)
+    return names[int(rng.choice(len(names), p=list(MIXED.values())))]
 
 
 def _rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
@@ -76,14 +96,29 @@ def sample_motion(rng: np.random.Generator, motion: str) -> np.ndarray:
         t_z = rng.uniform(0.5, 1.5)
         T[:3, 3] = [t_z * np.sin(yaw / 2) + rng.normal(0, 0.03), rng.normal(0, 0.02), t_z]
         r = np.array([rng.normal(0, np.radians(0.25)), yaw, rng.normal(0, np.radians(0.25))])
+    elif motion == "highway":
+        yaw = np.clip(rng.normal(0, np.radians(2.0)), -np.radians(5), np.radians(5))
+        t_z = rng.uniform(1.0, 3.0)
+        T[:3, 3] = [t_z * np.sin(yaw / 2) + rng.normal(0, 0.03), rng.normal(0, 0.02), t_z]
+        r = np.array([rng.normal(0, np.radians(0.3)), yaw, rng.normal(0, np.radians(0.3))])
+    elif motion == "handheld":
+        r = np.clip(rng.normal(0, np.radians(4.0), 3), -np.radians(15), np.radians(15))
+        d = rng.standard_normal(3)
+        d /= max(np.linalg.norm(d), 1e-9)
+        T[:3, 3] = d * np.exp(rng.uniform(np.log(0.005), np.log(0.4)))
     else:
         raise ValueError(f"unknown motion {motion!r}; expected one of {MOTIONS}")
     T[:3, :3] = _rotvec_to_matrix(r)
     return T
 
 
-def sample_intrinsics(rng: np.random.Generator, H: int, W: int) -> np.ndarray:
-    f = rng.uniform(0.7, 1.5) * W / 2
+def sample_intrinsics(rng: np.random.Generator, H: int, W: int,
+                      focal_range: tuple[float, float] | None = None) -> np.ndarray:
+    """(4,) fx, fy, cx, cy: fx / (W/2) from U(0.7, 1.5), or log-uniform in `focal_range` (module docstring)."""
+    if focal_range is None:
+        f = rng.uniform(0.7, 1.5) * W / 2
+    else:
+        f = np.exp(rng.uniform(np.log(focal_range[0]), np.log(focal_range[1]))) * W / 2
     cx = W / 2 + np.clip(rng.normal(0, 0.02 * W), -0.05 * W, 0.05 * W)
     cy = H / 2 + np.clip(rng.normal(0, 0.02 * H), -0.05 * H, 0.05 * H)
     return np.array([f, f, cx, cy], np.float64)
@@ -130,14 +165,16 @@ class FlowSampler(Dataset):
         size: (H, W) of the flow.
         length: number of items.
         seed: base seed; item i depends only on (seed, i).
-        motion: "tartanair", "kitti" or "driving" motion and scene distribution.
+        motion: one of `MOTIONS`: the motion and scene distribution.
         intrinsics: None (random per item) or fixed (fx, fy, cx, cy).
+        focal_range: (lo, hi) of fx / (W/2) for random intrinsics (log-uniform); None: U(0.7, 1.5).
         occlusion: also mark occluded pixels invalid (slower).
         max_boxes: upper bound of the number of boxes per depth field.
     """
 
     def __init__(self, size: tuple[int, int] = (448, 640), length: int = 10000, seed: int = 0,
-                 motion: str = "tartanair", intrinsics=None, occlusion: bool = False, max_boxes: int = 4):
+                 motion: str = "tartanair", intrinsics=None, occlusion: bool = False, max_boxes: int = 4,
+                 focal_range: tuple[float, float] | None = None):
         H, W = (int(s) for s in size)
         if H < 1 or W < 1:
             raise ValueError(f"size must be positive, got {size}")
@@ -150,6 +187,12 @@ class FlowSampler(Dataset):
         self.seed = int(seed)
         self.motion = motion
         self.intrinsics = None if intrinsics is None else np.asarray(intrinsics, np.float64).reshape(4)
+        if focal_range is not None:
+            lo, hi = (float(v) for v in focal_range)
+            if not 0 < lo <= hi < 100:
+                raise ValueError(f"focal_range must be (lo, hi) with 0 < lo <= hi < 100, got {focal_range}")
+            focal_range = (lo, hi)
+        self.focal_range = focal_range
         self.occlusion = bool(occlusion)
         self.max_boxes = int(max_boxes)
         self._u = torch.arange(W, dtype=torch.float32)
@@ -182,28 +225,29 @@ class FlowSampler(Dataset):
         index = int(index) % self.length
         rng = self.rng(index)
         H, W = self.size
-        intr = sample_intrinsics(rng, H, W) if self.intrinsics is None else self.intrinsics.copy()
-        T = sample_motion(rng, self.motion)
-        w, layout = self._inverse_depth(rng, intr)
+        motion = pick_motion(rng, self.motion)
+        intr = sample_intrinsics(rng, H, W, self.focal_range) if self.intrinsics is None else self.intrinsics.copy()
+        T = sample_motion(rng, motion)
+        w, layout = self._inverse_depth(rng, intr, motion)
         flow, valid = self._flow(w, intr, T)
         depth = w.reciprocal_()
         if self.occlusion:
             valid &= self._visible(flow, depth, T, intr)
-        meta = {"dataset": "flow_sampler", "index": index, "seed": self.seed, "motion": self.motion,
+        meta = {"dataset": "flow_sampler", "index": index, "seed": self.seed, "motion": motion,
                 "layout": layout}
         return PairSample(image0=None, image1=None, intrinsics=torch.from_numpy(intr), T_c0_c1=torch.from_numpy(T),
                           flow=flow, valid=valid, depth0=depth, dynamic=torch.zeros(H, W, dtype=torch.bool),
                           meta=meta)
 
     # -------------------------------------------------------------------------------------------- depth
-    def _inverse_depth(self, rng: np.random.Generator, intr: np.ndarray) -> tuple[torch.Tensor, str]:
+    def _inverse_depth(self, rng: np.random.Generator, intr: np.ndarray, motion: str) -> tuple[torch.Tensor, str]:
         H, W = self.size
         fx, fy, cx, cy = intr
         xs = (self._u - float(cx)) / float(fx)
         ys = (self._v - float(cy)) / float(fy)
-        layout = str(rng.choice(LAYOUTS, p=_LAYOUT_P[self.motion]))
+        layout = str(rng.choice(LAYOUTS, p=_LAYOUT_P[motion]))
         # camera orientation in the scene
-        if self.motion in _OUTDOOR:
+        if motion in _OUTDOOR:
             pitch, roll, yaw = rng.normal(0, np.radians(3)), rng.normal(0, np.radians(2)), rng.normal(0, np.radians(8))
         else:
             pitch, roll, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.35, 0.35), rng.uniform(-np.pi, np.pi)
@@ -218,7 +262,7 @@ class FlowSampler(Dataset):
         else:
             w = None
             tmp = self._scratch()[0]
-            for n_s, d in _cell_planes(rng, layout, self.motion):
+            for n_s, d in _cell_planes(rng, layout, motion):
                 n = R_s_c.T @ n_s  # normal in the camera frame
                 row = (xs * float(n[0] / d)).unsqueeze(0)
                 col = (ys * float(n[1] / d) + float(n[2] / d)).unsqueeze(1)
@@ -231,7 +275,7 @@ class FlowSampler(Dataset):
         hfov = np.arctan(W / 2 / fx)
         vfov = np.arctan(H / 2 / fy)
         for _ in range(n_boxes):
-            z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if self.motion in _OUTDOOR else 25.0))))
+            z = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0 if motion in _OUTDOOR else 25.0))))
             x = z * np.tan(rng.uniform(-hfov, hfov))
             y = z * np.tan(rng.uniform(-vfov, vfov))
             half = z * rng.uniform(0.05, 0.3, 3)

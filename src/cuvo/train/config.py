@@ -69,8 +69,9 @@ class DataSplitConfig:
     seed: int = 0
     """Seed of the synthetic generator (the held-out split must use another seed than the training split)."""
     motion: str = "default"
-    """Motion profile of the synthetic generator: synthetic_flow "tartanair" | "kitti" | "driving" (default
-    tartanair), synthetic_sequences "handheld" | "driving" | "rotation" | "hover" (default handheld)."""
+    """Motion profile of the synthetic generator: synthetic_flow "tartanair" | "kitti" | "driving" | "highway"
+    | "handheld" | "mixed" (default tartanair), synthetic_sequences "handheld" | "driving" | "rotation" |
+    "hover" | "mixed" (default handheld)."""
     sequence_length: int = 8
     """synthetic_sequences: frames per generated sequence."""
     frame_gap: int = 1

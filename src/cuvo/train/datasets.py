@@ -32,10 +32,19 @@ warps are about twice as fast as float ones, docs/augmentation.md; the batches a
 float32 on the training device (`Stage2Task.predict`)."""
 
 
+MIXED_STYLES = ("driving", "handheld")
+"""The rendered motion styles that `motion: mixed` alternates (the real validation clips drive and are hand-held)."""
+
+
 class SyntheticSequencePairs(Dataset):
     """Consecutive pairs (i, i+gap) of `count` rendered synthetic sequences (seeds `seed + k`), rendered on
     first use and kept in memory (rendering is deterministic, so every worker renders the same data).
-    Images are float32, or uint8 with `image_dtype=torch.uint8` (what the stage-2 training loader uses)."""
+    Images are float32, or uint8 with `image_dtype=torch.uint8` (what the stage-2 training loader uses).
+
+    `motion="mixed"` alternates the styles of `MIXED_STYLES` over the sequences (k = 0, 1, ...), and the
+    option `focal_range=(lo, hi)` gives sequence k its own focal length fx = fy = (W/2) * exp(U(log lo, log hi))
+    drawn from (seed + k) (see `cuvo.synthetic.flow_sampler`: real frames after the paper's crop reach 2.67);
+    the other options are `SynthConfig` fields."""
 
     def __init__(self, count: int, frames: int, size: tuple[int, int], seed: int = 0, motion: str = "default",
                  gap: int = 1, load_images: bool = True, image_dtype: torch.dtype = torch.float32, **options):
@@ -43,6 +52,13 @@ class SyntheticSequencePairs(Dataset):
             raise UserError(f"synthetic_sequences needs at least one sequence of more than {gap} frames")
         self.count, self.frames, self.size, self.seed, self.gap = int(count), int(frames), tuple(size), int(seed), gap
         self.motion = "handheld" if motion == "default" else motion
+        focal_range = options.pop("focal_range", None)
+        if focal_range is not None:
+            lo, hi = (float(v) for v in focal_range)
+            if not 0 < lo <= hi < 100:
+                raise UserError(f"focal_range must be [lo, hi] with 0 < lo <= hi < 100, got {focal_range}")
+            focal_range = (lo, hi)
+        self.focal_range = focal_range
         self.options = options
         self.load_images = load_images
         self.image_dtype = image_dtype
@@ -54,8 +70,13 @@ class SyntheticSequencePairs(Dataset):
             from cuvo.synthetic.world import SynthConfig, render_sequence
 
             H, W = self.size
-            cfg = SynthConfig(frames=self.frames, seed=self.seed + k, style=self.motion, width=W, height=H,
-                              **self.options)
+            options = dict(self.options)
+            if self.focal_range is not None:
+                rng = np.random.default_rng(np.random.SeedSequence([self.seed + k, 1]))
+                options["fx"] = options["fy"] = float(
+                    W / 2 * np.exp(rng.uniform(np.log(self.focal_range[0]), np.log(self.focal_range[1]))))
+            style = MIXED_STYLES[k % len(MIXED_STYLES)] if self.motion == "mixed" else self.motion
+            cfg = SynthConfig(frames=self.frames, seed=self.seed + k, style=style, width=W, height=H, **options)
             self._cache[k] = render_sequence(cfg)
         return self._cache[k]
 
