@@ -130,12 +130,16 @@ class VO:
         batch_size: pairs per batch in `run` (default 1 on the CPU, 8 on CUDA).
         flow_iters: SEA-RAFT iterations (default: the model's).
         flow_weights: official SEA-RAFT weights replacing the checkpoint's flow network.
+        precision: the networks' matrix work, "fp32" (default: the same result on every CPU), "bf16" or
+            "auto" (bf16 where the device has native bf16 matrix units); recorded in the metadata.
     """
 
     def __init__(self, weights="cuvo_synthetic", device: str = "cpu", scale: str | float = "unit",
                  size: tuple[int, int] | None = None, batch_size: int | None = None, flow_iters: int | None = None,
-                 flow_weights=None):
+                 flow_weights=None, precision: str = "fp32"):
         from torch import nn
+
+        from cuvo.models.flow.accelerate.precision import resolve_precision
 
         if isinstance(weights, nn.Module):
             self.model = weights.eval()
@@ -144,6 +148,7 @@ class VO:
 
             self.model = load_model(weights, flow_weights=flow_weights)
         self.device = device
+        self.precision = resolve_precision(precision, device)
         self.scale = scale
         info = getattr(self.model, "weights_info", {}) or {}
         self.size = tuple(size) if size is not None else tuple(info.get("network_size") or self.model.config.image_size)
@@ -173,7 +178,7 @@ class VO:
 
         return VORunner(self.model, intrinsics=intrinsics, scale=self.scale if scale is None else scale,
                         ground_truth=ground_truth, device=self.device, size=self.size, batch_size=self.batch_size,
-                        flow_iters=self.flow_iters)
+                        flow_iters=self.flow_iters, precision=self.precision)
 
     def run(self, frames, intrinsics=None, fps: float | None = None, topic: str | None = None, timestamps=None,
             ground_truth=None, scale=None, max_frames: int | None = None, progress: bool = False) -> VOResult:
@@ -218,7 +223,8 @@ class VO:
         metadata = {"command": "cuvo.VO.run", "dataset": sequence.dataset, "sequence": sequence.name,
                     "network_size": list(runner.size), "view": list(runner.view), "scale": runner.scale.describe(),
                     "weights": self.weights_info, "variant": self.model.config.variant,
-                    "flow_iters": runner.flow_iters, "device": str(runner.device), "batch_size": runner.batch_size,
+                    "flow_iters": runner.flow_iters, "device": str(runner.device), "precision": runner.precision,
+                    "batch_size": runner.batch_size,
                     "timestamps": sequence.meta.get("timestamps"), "seconds": round(outcome.seconds, 3),
                     "model_seconds": round(outcome.model_seconds, 3)}
         return VOResult(outcome.trajectory, outcome.pose_uncertainty, outcome.flow_uncertainty,
@@ -272,7 +278,7 @@ class VO:
         return VOResult(make_trajectory(self._stream_times, np.stack(self._stream_poses)), u_pose, u_flow,
                         np.asarray(self._stream_intrinsics), self._stream_size, None, None,
                         {"command": "cuvo.VO.step", "weights": self.weights_info, "network_size": list(self.size),
-                         "scale": self._stream.scale.describe()})
+                         "scale": self._stream.scale.describe(), "precision": self._stream.precision})
 
     def reset(self) -> None:
         """Forget the stream: the next `step` is frame 0 of a new trajectory."""

@@ -5,6 +5,7 @@
     cuvo experiment synthetic-baselines --seeds 5004,5005,5006,5007,5008 --style driving
     cuvo experiment error-sources --clip ../shared/data/kitti_odom_06_clip --seeds 5004,5005,5006,5007,5008
     cuvo experiment flow-epe --middlebury ../shared/data/middlebury_flow_other
+    cuvo experiment real-validation --data ../shared/data --weights CUVO=cuvo_synthetic
     cuvo experiment stage2-modules --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
     cuvo experiment training-stages --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
     cuvo experiment stage2-augmentation --init runs/experiments/stage1_augmentation/analogy_loss_3000_s0
@@ -125,6 +126,21 @@ def register(subparsers) -> None:
     f.add_argument("--weights", default="cuvo_synthetic", help="the CUVO model (bundled name or checkpoint)")
     f.add_argument("--out", default="runs/experiments/flow_epe", help="output folder (default: %(default)s)")
     f.set_defaults(func=run_flow_epe)
+
+    v = sub.add_parser("real-validation", help="the validation protocol: real clips with ground truth and rendered "
+                                               "validation worlds (choose models here, never on a test clip)",
+                       description="Pure CUVO, CUVO on DIS flow, CUVO on the full field of view, the classical VO "
+                                   "and constant velocity on the real validation clips (KITTI 06, TUM fr1/rpy) "
+                                   "and rendered validation worlds of each motion kind: ATE under both protocols, "
+                                   "per-frame RPE rotation, and per-pair rotation errors against the true "
+                                   "rotation and the model's uncertainty.")
+    v.add_argument("--data", required=True, help="the shared data folder holding the validation clips")
+    v.add_argument("--weights", action="append", type=_named_weights, default=None, metavar="[NAME=]NAME|PATH",
+                   help="a CUVO model (bundled name or checkpoint); repeat for several (default: CUVO=cuvo_synthetic)")
+    v.add_argument("--no-worlds", action="store_true", help="only the real clips, not the rendered worlds")
+    v.add_argument("--device", default="cpu")
+    v.add_argument("--out", default="runs/experiments/real_validation", help="output folder (default: %(default)s)")
+    v.set_defaults(func=run_real_validation)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -418,4 +434,80 @@ def run_flow_epe(args) -> int:
         "scenes": per_scene}, indent=2, default=str) + "\n")
     print(text)
     print(f"results -> {out / 'results.json'}, table -> {out / 'table.md'}")
+    return 0
+
+
+def run_real_validation(args) -> int:
+    import warnings
+
+    import numpy as np
+
+    from cuvo.experiments import real_validation as rv
+    from cuvo.experiments.baselines import (DIS_ROW, FULL_VIEW_ROW, evaluate_methods, load_clip, markdown_table,
+                                            mean_table, render_clip, run_methods)
+
+    data = Path(args.data)
+    missing = [name for name in rv.VALIDATION_CLIPS if not (data / name).is_dir()]
+    if missing:
+        raise UserError(f"{data}: no validation clip folder {', '.join(missing)}")
+    out = _writable(args.out)
+    weights, models = _models(args)
+    clips = [load_clip(data / name) for name in rv.VALIDATION_CLIPS]
+    if not args.no_worlds:
+        clips += [render_clip(seed, style) for style, seeds in rv.VALIDATION_WORLDS.items() for seed in seeds]
+    per_clip, analysis, for_targets = {}, {}, {}
+    for clip in clips:
+        uncertainty: dict = {}
+        real = clip.name in rv.VALIDATION_CLIPS  # a render is already at its full field of view
+        trajectories = run_methods(clip, models, device=args.device, flow_dis=True, full_view=real,
+                                   uncertainty=uncertainty)
+        table = evaluate_methods(trajectories, clip.gt)
+        _write_clip_results(out, clip, weights, models, trajectories, table, prefix=f"{clip.name}_")
+        per_clip[clip.name] = {"frames": len(clip.frames), "intrinsics": clip.intrinsics, "results": table}
+        analysis[clip.name] = {}
+        for name in models:
+            for row in (name, DIS_ROW.format(name=name)) + ((FULL_VIEW_ROW.format(name=name),) if real else ()):
+                errors = rv.pair_errors(trajectories[row][0].T_w_c, clip.gt.T_w_c)
+                with warnings.catch_warnings():  # rows without uncertainty (DIS flow) are all NaN
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    u_r = np.nanmean(uncertainty[row][:, 3:], axis=1)
+                analysis[clip.name][row] = {
+                    "rotation_error_by_gt_rotation_deg": rv.binned(errors.rotation_error_deg, errors.gt_rotation_deg,
+                                                                   (0, 0.5, 1, 2, 4, 8)),
+                    "rotation_error_deg": errors.rotation_error_deg.tolist(),
+                    "gt_rotation_deg": errors.gt_rotation_deg.tolist(),
+                    "spearman_u_r_vs_rotation_error": rv.spearman(u_r, errors.rotation_error_deg),
+                    "worst_pairs": [int(i) for i in np.argsort(-errors.rotation_error_deg)[:5]]}
+        classical = rv.pair_errors(trajectories[rv.CLASSICAL][0].T_w_c, clip.gt.T_w_c)
+        analysis[clip.name][rv.CLASSICAL] = {
+            "rotation_error_by_gt_rotation_deg": rv.binned(classical.rotation_error_deg, classical.gt_rotation_deg,
+                                                           (0, 0.5, 1, 2, 4, 8))}
+        if real:
+            for_targets[clip.name] = (table, next(iter(models)))
+        print(f"{clip.name} ({len(clip.frames)} frames, ground-truth path {clip.gt.length_m:.2f} m):\n"
+              f"{markdown_table(table)}\n", flush=True)
+    worlds = {name: v["results"] for name, v in per_clip.items() if name not in rv.VALIDATION_CLIPS}
+    mean_worlds = mean_table(list(worlds.values())) if worlds else None
+    targets = rv.targets(for_targets)
+    lines = []
+    for name, v in per_clip.items():
+        lines += [f"## {name} ({v['frames']} frames)", "", markdown_table(v["results"]), ""]
+    if mean_worlds:
+        lines += [f"## rendered validation worlds, mean of {len(worlds)}", "", markdown_table(mean_worlds), ""]
+    lines += ["## targets (pure model on the real clips)", "",
+              f"| clip | ATE [m] {rv.ATE_KEY} model | classical | met | RPE rot per frame [deg] model | classical | "
+              f"ratio | met (<= {rv.ROTATION_FACTOR:g}x) |", "|---|---|---|---|---|---|---|---|"]
+    for clip, t in targets.items():
+        lines.append(f"| {clip} | {t['ate']:.3f} | {t['ate_classical']:.3f} | {'yes' if t['ate_met'] else 'no'} | "
+                     f"{t['rpe_rot_deg']:.3f} | {t['rpe_rot_deg_classical']:.3f} | {t['rot_ratio']:.2f} | "
+                     f"{'yes' if t['rot_met'] else 'no'} |")
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+    (out / "results.json").write_text(json.dumps({
+        "argv": sys.argv[1:], "clips": list(rv.VALIDATION_CLIPS),
+        "worlds": {} if args.no_worlds else {k: list(v) for k, v in rv.VALIDATION_WORLDS.items()},
+        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "analysis": analysis},
+        indent=2, default=str) + "\n")
+    print("\n".join(lines[-(len(targets) + 4):]))
+    print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
     return 0

@@ -22,10 +22,13 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
     p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
     if not runtime:
         return
+    from cuvo.models.flow.accelerate.precision import DEFAULT_PRECISION, PRECISIONS
+
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default: cpu)")
-    p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
-                   help="networks' matrix work in bfloat16 or float32; auto (default): bf16 where the device has "
-                        "native bf16 matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
+    p.add_argument("--precision", choices=PRECISIONS, default=DEFAULT_PRECISION,
+                   help="networks' matrix work: fp32 (default: the same result on every CPU), bf16 (faster on "
+                        "AMX / AVX-512-BF16 CPUs and CUDA, slightly different numbers) or auto (bf16 where the "
+                        "device has native bf16 matrix units, else fp32)")
     p.add_argument("--refine", action="store_true",
                    help="beyond the paper: refine each pair's pose on the dense flow, weighted by the flow "
                         "uncertainty (robust epipolar fit started from the network's pose); off = pure CUVO")

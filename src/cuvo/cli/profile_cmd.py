@@ -12,6 +12,7 @@ from cuvo.errors import UserError
 
 def register(subparsers) -> None:
     from cuvo.cli.argtypes import parse_size
+    from cuvo.models.flow.accelerate.precision import DEFAULT_PRECISION, PRECISIONS
     from cuvo.models.pose.config import VARIANTS
 
     p = subparsers.add_parser(
@@ -31,9 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--flow-iters", type=nonneg_int, default=None, metavar="N", help="SEA-RAFT iterations (default 4)")
     p.add_argument("--warmup", type=nonneg_int, default=None, help="untimed runs first (default 1 CPU / 10 CUDA)")
     p.add_argument("--repeats", type=positive_int, default=None, help="timed runs (default 3 CPU / 50 CUDA)")
-    p.add_argument("--precision", choices=("fp32", "bf16", "auto"), default="auto",
-                   help="matrix work in bfloat16 or float32; auto (default): bf16 where the device has native bf16 "
-                        "matrix units (AMX / AVX-512-BF16 CPUs, CUDA), else fp32")
+    p.add_argument("--precision", choices=PRECISIONS, default=DEFAULT_PRECISION,
+                   help="matrix work: fp32 (default), bf16, or auto (bf16 where the device has native bf16 matrix "
+                        "units: AMX / AVX-512-BF16 CPUs, CUDA; else fp32)")
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
     p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")

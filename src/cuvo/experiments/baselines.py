@@ -88,14 +88,18 @@ DIS_ROW = "{name} + DIS flow"
 """The row of a model's pose network on OpenCV's DIS flow (`cuvo run --flow dis`, beyond the paper)."""
 DIS_PRESET = "ultrafast"
 """The DIS preset of that row (`cuvo run`'s default, and `cuvo experiment error-sources`')."""
+FULL_VIEW_ROW = "{name} full view"
+"""The row of a model on the whole frame resized to the network size (`VORunner(view=frame size)`: the
+intrinsics carry the anisotropy) instead of TartanVO's centre crop."""
 
 
 def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, refine: bool = False,
-                flow_dis: bool = False) -> dict:
+                flow_dis: bool = False, full_view: bool = False, uncertainty: dict | None = None) -> dict:
     """{method: (Trajectory, seconds)} for the given CUVO models ({name: model}) and the two baselines.
     `refine`: each model also gets a row "<name> + refine" (`cuvo.vo.refine`, beyond the paper); `flow_dis`:
-    a row "<name> + DIS flow" (`VORunner(flow="dis")`, preset `DIS_PRESET`, beyond the paper). The row `<name>`
-    is always the pure CUVO model."""
+    a row "<name> + DIS flow" (`VORunner(flow="dis")`, preset `DIS_PRESET`, beyond the paper); `full_view`: a
+    row `FULL_VIEW_ROW`. The row `<name>` is always the pure CUVO model. `uncertainty`, when given, receives
+    {row: (N-1,6) pose uncertainty} of every model row (NaN where the row has none)."""
     from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
     from cuvo.vo.runner import VORunner
 
@@ -104,6 +108,8 @@ def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, re
         variants.append(("{name} + refine", {"refine": True}))
     if flow_dis:
         variants.append((DIS_ROW, {"flow": "dis", "dis_preset": DIS_PRESET}))
+    if full_view:
+        variants.append((FULL_VIEW_ROW, {"view": tuple(int(v) for v in np.asarray(clip.frames[0]).shape[:2])}))
     out = {}
     for name, model in models.items():
         for row, options in variants:
@@ -113,6 +119,8 @@ def run_methods(clip: Clip, models: dict, device: str = "cpu", progress=None, re
                               **options)
             result = runner.run(zip(clip.timestamps, clip.frames), progress=progress)
             out[row.format(name=name)] = (result.trajectory, time.perf_counter() - start)
+            if uncertainty is not None:
+                uncertainty[row.format(name=name)] = result.pose_uncertainty
     start = time.perf_counter()
     classical = ClassicalVO(clip.intrinsics).run(zip(clip.timestamps, clip.frames))
     out["classical (ORB + E)"] = (classical, time.perf_counter() - start)

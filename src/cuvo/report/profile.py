@@ -178,11 +178,11 @@ def _count(module: torch.nn.Module) -> int:
 
 def profile_model(model, device: str | torch.device = "cpu", size: tuple[int, int] = (448, 640), batch: int = 1,
                   warmup: int | None = None, repeats: int | None = None, flow_iters: int | None = None,
-                  precision: str = "auto", measure_memory: bool = True, peak_gflops: float | None = None,
+                  precision: str = "fp32", measure_memory: bool = True, peak_gflops: float | None = None,
                   seed: int = 0, progress: Callable[[str], None] | None = None) -> ProfileReport:
     """Profile a `CUVO` model (weights do not matter; random ones are fine) -> `ProfileReport`.
 
-    Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `precision` "auto": bf16 where the device
+    Defaults: warmup 1 / repeats 3 on the CPU, 10 / 50 on CUDA; `precision` "fp32"; "auto": bf16 where the device
     has native bf16 matrix units (`cuvo.models.flow.accelerate.resolve_precision`). SEA-RAFT runs through
     the inference engine (`accelerate`), as the runner runs it. `progress`, when given, receives one line as
     each phase starts (a CPU profile takes tens of seconds).

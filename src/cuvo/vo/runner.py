@@ -40,7 +40,7 @@ import torch.nn.functional as F
 
 from cuvo.errors import UserError
 from cuvo.models.flow import FrameFeatures
-from cuvo.models.flow.accelerate import resolve_precision
+from cuvo.models.flow.accelerate import DEFAULT_PRECISION, resolve_precision
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.vo.dis import check_preset, pose_on_dis_flow
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
@@ -139,9 +139,9 @@ class VORunner:
         view: (H, W) crop window of each frame before it is resized to `size` (default `paper_view(size)`: the
             field of view of the paper's 448x640 crop; equal to `size` for sizes of height 448 and more).
         flow_iters: SEA-RAFT iterations (default: the model's config).
-        precision: "fp32", "bf16" or "auto" (default): the networks' matrix work in bfloat16 where the
-            hardware has native bf16 matrix units (`cuvo.models.flow.accelerate.resolve_precision`); the
-            resolved value is `self.precision`. Geometry stays float64.
+        precision: "fp32" (default, `DEFAULT_PRECISION`), "bf16" or "auto" (bf16 where the hardware has
+            native bf16 matrix units, `cuvo.models.flow.accelerate.resolve_precision`): the networks' matrix
+            work; the resolved value is `self.precision`. Geometry stays float64.
         emulate_bf16: bf16 numbers on float32 tensors for SEA-RAFT (for hardware without bf16 kernels: tests).
         channels_last: NHWC memory format for the convolutions.
         refine: beyond the paper: refine each pair's motion on its dense flow, weighted by the flow
@@ -156,7 +156,7 @@ class VORunner:
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
-                 flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = "auto", emulate_bf16: bool = False,
+                 flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = DEFAULT_PRECISION, emulate_bf16: bool = False,
                  channels_last: bool = False, refine: RefineConfig | bool | None = None, flow: str = "model",
                  dis_preset: str = "ultrafast"):
         if flow not in FLOW_SOURCES:

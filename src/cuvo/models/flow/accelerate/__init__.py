@@ -1,7 +1,7 @@
 """SEA-RAFT's inference engine: every fast path of SEA-RAFT inference, in one place, applied explicitly.
 
     from cuvo.models.flow.accelerate import accelerate
-    engine = accelerate(model, precision="auto")       # fp32 | bf16 | auto; the plain model when switched off
+    engine = accelerate(model, precision="bf16")       # fp32 | bf16 | auto; the plain model when switched off
     out = engine(image1, image2)
 
 The plain modules (`cuvo.models.flow.searaft`, `extractor`, `update`, `convnext`, `upsample`, `corr`) are
@@ -15,8 +15,8 @@ with float32 where sub-pixel information lives (`precision`, `engine`). One swit
 
 from cuvo.models.flow.accelerate.engine import (FP32_STAGES, STAGES, SWITCH, AcceleratedSEARAFT, accelerate,
                                                 acceleration_enabled)
-from cuvo.models.flow.accelerate.precision import (PRECISIONS, Precision, describe_precision, native_bf16,
-                                                   resolve_precision)
+from cuvo.models.flow.accelerate.precision import (DEFAULT_PRECISION, PRECISIONS, Precision, describe_precision,
+                                                   native_bf16, resolve_precision)
 
-__all__ = ["AcceleratedSEARAFT", "FP32_STAGES", "PRECISIONS", "Precision", "STAGES", "SWITCH", "accelerate",
+__all__ = ["AcceleratedSEARAFT", "DEFAULT_PRECISION", "FP32_STAGES", "PRECISIONS", "Precision", "STAGES", "SWITCH", "accelerate",
            "acceleration_enabled", "describe_precision", "native_bf16", "resolve_precision"]

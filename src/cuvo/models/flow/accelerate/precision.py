@@ -8,7 +8,8 @@ native bfloat16 kernels (where PyTorch's bfloat16 matmul runs ~100x slower than 
 numbers of native bfloat16 up to the accumulation order, at float32 speed — what the accuracy tests run.
 
 `resolve_precision("auto", device)` picks bf16 only where the hardware has native bfloat16 matrix units
-(`native_bf16`).
+(`native_bf16`). The default everywhere is `DEFAULT_PRECISION`, float32, so that a result is the same on
+every CPU; bf16 and auto are opt-ins for speed.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ import torch
 
 PRECISIONS = ("fp32", "bf16", "auto")
 """Values of `--precision`."""
+DEFAULT_PRECISION = "fp32"
+"""The precision of the CLI, the API, the runner, the demo and the profiler unless asked otherwise: float32
+gives the same numbers on CPUs with and without bf16 units."""
 
 CPU_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 """/proc/cpuinfo flags of native bfloat16 matrix units on x86 CPUs (AMX tiles, AVX-512 BF16 dot products)."""
