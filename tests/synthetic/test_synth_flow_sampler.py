@@ -11,9 +11,10 @@ from cuvo.synthetic import FlowSampler, sample_motion
 from cuvo.geometry import in_view, rigid_flow
 
 
-@pytest.mark.parametrize("motion", ["tartanair", "kitti"])
+@pytest.mark.parametrize("motion", ["tartanair", "kitti", "highway", "handheld", "mixed"])
 def test_items_are_exact_rigid_flow(motion):
-    sampler = FlowSampler(size=(448, 640), length=50, seed=3, motion=motion)
+    sampler = FlowSampler(size=(448, 640), length=50, seed=3, motion=motion,
+                          focal_range=None if motion in ("tartanair", "kitti") else (0.7, 3.0))
     layouts = set()
     for i in range(5):
         s = sampler[i]
@@ -69,6 +70,46 @@ def test_motion_distributions():
     assert abs(slip.std() - 0.03) < 0.003 and np.corrcoef(D[turning, 0, 3], yaw[turning])[0, 1] > 0.9
     with pytest.raises(ValueError):
         sample_motion(rng, "drone")
+
+
+def test_highway_and_handheld_motions():
+    rng = np.random.default_rng(1)
+    H = np.stack([sample_motion(rng, "highway") for _ in range(4000)])
+    assert H[:, 2, 3].min() >= 1.0 and H[:, 2, 3].max() <= 3.0  # 1-3 m forward per frame
+    yaw = np.arctan2(H[:, 0, 2], H[:, 2, 2])
+    # the yaw read back from R mixes in a little of the N(0, 0.3 deg) pitch and roll (second order: < 0.01 deg)
+    assert np.abs(yaw).max() <= np.radians(5.01) and abs(np.degrees(yaw.std()) - 2.0) < 0.15
+    slip = H[:, 0, 3] - H[:, 2, 3] * np.sin(yaw / 2)  # the chord turns by half the yaw
+    assert abs(slip.std() - 0.03) < 0.003
+    D = np.stack([sample_motion(rng, "handheld") for _ in range(4000)])
+    angle = np.degrees(np.arccos(np.clip((np.trace(D[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    step = np.linalg.norm(D[:, :3, 3], axis=1)
+    assert step.min() >= 0.005 - 1e-12 and step.max() <= 0.4 + 1e-12
+    # log-uniform length: the median is the geometric mean of the bounds
+    assert abs(np.median(step) - np.sqrt(0.005 * 0.4)) < 0.01
+    # rotation-dominant: a rotation vector of N(0, 4 deg) per axis has a median angle of ~1.54 * 4 deg
+    assert 5.5 < np.median(angle) < 6.8 and angle.max() <= np.sqrt(3) * 15 + 1e-6
+
+
+def test_mixed_motion_shares_and_focal_range():
+    sampler = FlowSampler(size=(28, 40), length=600, seed=5, motion="mixed", focal_range=(0.7, 3.0))
+    rng_items = [sampler.rng(i) for i in range(600)]
+    from cuvo.synthetic.flow_sampler import MIXED, pick_motion, sample_intrinsics
+
+    kinds = [pick_motion(r, "mixed") for r in rng_items]
+    for name, share in MIXED.items():  # binomial: 3 sigma of 600 draws is < 0.06
+        assert abs(kinds.count(name) / 600 - share) < 0.06
+    assert [sampler[i].meta["motion"] for i in range(20)] == kinds[:20]
+    # focal lengths: log-uniform in [0.7, 3.0] * W/2, so KITTI's 2.67 after the paper's crop is covered
+    rng = np.random.default_rng(0)
+    f = np.array([sample_intrinsics(rng, 112, 160, (0.7, 3.0))[0] for _ in range(4000)]) / 80
+    assert f.min() >= 0.7 and f.max() <= 3.0 and abs(np.median(f) - np.sqrt(0.7 * 3.0)) < 0.05
+    # no focal_range: the earlier U(0.7, 1.5) draw, the same numbers as before the option existed
+    a, b = np.random.default_rng(9), np.random.default_rng(9)
+    assert np.array_equal(sample_intrinsics(a, 112, 160), sample_intrinsics(b, 112, 160, None))
+    assert pick_motion(np.random.default_rng(0), "kitti") == "kitti"
+    with pytest.raises(ValueError):
+        FlowSampler(size=(28, 40), length=2, focal_range=(0.0, 1.0))
 
 
 def test_dataloader_batches_and_occlusion_option():

@@ -43,3 +43,20 @@ def test_stage1_refuses_camera_effects():
     cfg = load_config(CONFIGS / "smoke" / "stage1.yaml", ["data.train.camera_effects=true"])
     with pytest.raises(ConfigError, match="camera_effects"):
         build_pairs(cfg.data.train, stage=1)
+
+
+def test_rendered_pairs_mixed_styles_and_focal_range():
+    import numpy as np
+
+    from cuvo.train.datasets import MIXED_STYLES, SyntheticSequencePairs
+
+    ds = SyntheticSequencePairs(3, 3, (24, 32), seed=40, motion="mixed", focal_range=(0.7, 3.0), moving_objects=0)
+    styles = [ds.sequence(k).world.path.style for k in range(3)]
+    focal = [float(ds[k * ds.pairs_per_sequence].intrinsics[0]) / 16 for k in range(3)]
+    assert all(0.7 <= f <= 3.0 for f in focal) and len(set(focal)) == 3  # one camera per sequence
+    again = SyntheticSequencePairs(3, 3, (24, 32), seed=40, motion="mixed", focal_range=(0.7, 3.0), moving_objects=0)
+    assert float(again[ds.pairs_per_sequence].intrinsics[0]) / 16 == focal[1]  # drawn from (seed + k)
+    assert styles == [MIXED_STYLES[k % len(MIXED_STYLES)] for k in range(3)]
+    plain = SyntheticSequencePairs(1, 3, (24, 32), seed=40, motion="driving")
+    assert float(plain[0].intrinsics[0]) == 320 * 32 / 640  # no focal_range: TartanAir's camera scaled
+    assert np.isfinite(ds[0].flow.numpy()).all()
