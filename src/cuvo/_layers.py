@@ -7,7 +7,7 @@ Packages in the same layer do not import each other. `tests/test_layers.py` read
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("_layers", "errors"),  # no cuvo imports
-    ("allocator", "output_folder", "flow_viz", "schema"),  # utilities: malloc, output folders, flow colours, configs
+    ("allocator", "cpu_threads", "output_folder", "flow_viz", "schema"),  # utilities: malloc, threads, output folders, flow colours, configs
     ("geometry", "losses"),  # math on poses, frames and flow
     ("trajectory",),  # trajectories, alignment, metrics (evo's conventions)
     ("models",),  # the networks and their configs; they take state dicts, never files

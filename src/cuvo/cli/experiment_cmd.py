@@ -142,6 +142,20 @@ def register(subparsers) -> None:
     v.add_argument("--out", default="runs/experiments/real_validation", help="output folder (default: %(default)s)")
     v.set_defaults(func=run_real_validation)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+    for q in sub.choices.values():  # every experiment: --threads, applied before it starts
+        q.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                       help="CPU threads for PyTorch (default: the cores idle at start)")
+        q.set_defaults(func=_with_threads(q.get_default("func")))
+
+
+def _with_threads(func):
+    def run(args) -> int:
+        from cuvo.cli.model_args import apply_threads
+
+        apply_threads(args.threads)
+        return func(args)
+
+    return run
 
 
 def _slug(name: str) -> str:

@@ -18,7 +18,9 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
     p.add_argument("--flow-weights", default=None, metavar="PATH",
                    help="official SEA-RAFT weights (.pth or HF model.safetensors) replacing the checkpoint's flow network")
     p.add_argument("--weights-sha256", default=None, metavar="HEX", help="refuse a --weights file with another sha256")
-    p.add_argument("--threads", type=positive_int, default=None, metavar="N", help="CPU threads for PyTorch")
+    p.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                   help="CPU threads for PyTorch (default: the cores idle at start, so that a busy machine does "
+                        "not stall every parallel step)")
     p.add_argument("--variant", default=None, help=argparse.SUPPRESS)  # for --weights random
     if not runtime:
         return
@@ -68,8 +70,7 @@ def build_model(args):
 
     from cuvo.weights.bundled import RANDOM, load_cuvo
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    apply_threads(args.threads)
     config = None
     if getattr(args, "variant", None):
         from cuvo.models.cuvo import CUVOConfig
@@ -78,3 +79,15 @@ def build_model(args):
             raise UserError("--variant only applies to --weights random (a checkpoint stores its own variant)")
         config = CUVOConfig(variant=args.variant)
     return load_cuvo(args.weights, flow_weights=args.flow_weights, expected_sha256=args.weights_sha256, config=config)
+
+
+def apply_threads(threads: int | None) -> int:
+    """Set PyTorch's CPU threads: `threads`, or `cuvo.cpu_threads.default_threads()` (the idle cores). Returns
+    the count."""
+    import torch
+
+    from cuvo.cpu_threads import default_threads
+
+    count = int(threads) if threads else default_threads()
+    torch.set_num_threads(count)
+    return count

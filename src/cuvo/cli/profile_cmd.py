@@ -35,6 +35,11 @@ def register(subparsers) -> None:
     p.add_argument("--precision", choices=PRECISIONS, default=DEFAULT_PRECISION,
                    help="matrix work: fp32 (default), bf16, or auto (bf16 where the device has native bf16 matrix "
                         "units: AMX / AVX-512-BF16 CPUs, CUDA; else fp32)")
+    p.add_argument("--tune", action="store_true",
+                   help="time SEA-RAFT's candidate paths for this precision and size on this machine, print them, "
+                        "and profile with the fastest whose flow stays within the accuracy budget (cached per CPU, "
+                        "torch version and size: cuvo.models.flow.accelerate.tune)")
+    p.add_argument("--retune", action="store_true", help="with --tune: measure again instead of reading the cache")
     p.add_argument("--no-memory", action="store_true", help="skip the peak-memory measurement")
     p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for PyTorch")
     p.add_argument("--json", metavar="FILE", default=None, help="write the profile as JSON")
@@ -43,15 +48,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    import torch
-
     from cuvo.report.profile import format_table, profile_model
     from cuvo.weights.bundled import load_cuvo
 
     if args.batch < 1:
         raise UserError(f"--batch must be >= 1, got {args.batch}")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    from cuvo.cli.model_args import apply_threads
+
+    apply_threads(args.threads)
     if args.weights:
         model = load_cuvo(args.weights)
     else:
@@ -61,6 +65,10 @@ def run(args) -> int:
     from cuvo.vo.runner import check_network_size
 
     check_network_size(model, args.size)
+    if args.retune and not args.tune:
+        raise UserError("--retune goes with --tune")
+    if args.tune:
+        _tune(model, args)
     report = profile_model(model, device=args.device, size=args.size, batch=args.batch, warmup=args.warmup,
                            repeats=args.repeats, flow_iters=args.flow_iters, precision=args.precision,
                            measure_memory=not args.no_memory,
@@ -75,3 +83,21 @@ def run(args) -> int:
             raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
         print(f"json -> {path}")
     return 0
+
+
+def _tune(model, args) -> None:
+    """Measure (or read) the SEA-RAFT path for --precision at --size and make the model use it."""
+    from cuvo.models.flow.accelerate import resolve_precision
+    from cuvo.models.flow.accelerate.tune import format_report, tune
+    from cuvo.vo.runner import resolve_device
+
+    device = resolve_device(args.device)
+    precision = resolve_precision(args.precision, device)
+    model.to(device).eval()
+    iters = model.config.flow_iters if args.flow_iters is None else args.flow_iters
+    if not args.quiet:
+        print(f"cuvo profile: tuning SEA-RAFT paths for {precision} at {args.size[0]}x{args.size[1]}",
+              file=sys.stderr, flush=True)
+    choice = tune(model.flow_net, precision, tuple(args.size), iters, retune=args.retune)
+    print(format_report(choice))
+    model.use_engine_path(precision, choice.path)

@@ -182,6 +182,14 @@ class CUVO(nn.Module):
         self.flow_net.requires_grad_(False)
         self.flow_net.eval()
         self.pose_net = PoseNet(config.pose)
+        self.engine_paths: dict = {}
+        """{precision: `cuvo.models.flow.accelerate.tune.EnginePath`}: a measured SEA-RAFT path that replaces
+        the engine's default for that precision (`use_engine_path`; empty: the defaults)."""
+
+    def use_engine_path(self, precision: str, path) -> None:
+        """Run SEA-RAFT through `path` (an `EnginePath`, e.g. `tune(...).path`) whenever `precision` is asked
+        for; the path's own precision is what then runs (a tuned "bf16" may be an fp32 path)."""
+        self.engine_paths[precision] = path
 
     @property
     def variant(self) -> str:
@@ -268,7 +276,11 @@ class CUVO(nn.Module):
                              intermediate=all_flows)
 
     def _flow_engine(self, precision: str, emulate_bf16: bool):
-        """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off)."""
+        """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off), or
+        through the path set by `use_engine_path` for that precision."""
+        path = None if emulate_bf16 else self.engine_paths.get(precision)
+        if path is not None:
+            return path.engine(self.flow_net)
         return accelerate(self.flow_net, precision, emulate=emulate_bf16)
 
     def _flow_iters(self, flow_iters: int | None) -> int:

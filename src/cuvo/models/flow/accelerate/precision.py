@@ -14,6 +14,7 @@ every CPU; bf16 and auto are opt-ins for speed.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,8 +30,17 @@ CPU_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 """/proc/cpuinfo flags of native bfloat16 matrix units on x86 CPUs (AMX tiles, AVX-512 BF16 dot products)."""
 
 
+CPU_FLAGS_ENV = "CUVO_CPU_FLAGS"
+"""Environment variable that replaces the CPU's flags (space-separated), to run the suite as another CPU kind
+would: `CUVO_CPU_FLAGS="avx2 fma" make test`, `"avx512f avx512_bf16"`, `"amx_tile amx_bf16"`."""
+
+
 def cpu_flags(cpuinfo: Path = Path("/proc/cpuinfo")) -> frozenset[str]:
-    """The first processor's feature flags (empty where /proc/cpuinfo does not exist)."""
+    """The first processor's feature flags: `CPU_FLAGS_ENV` when set, else /proc/cpuinfo's (empty where it does
+    not exist)."""
+    faked = os.environ.get(CPU_FLAGS_ENV)
+    if faked is not None:
+        return frozenset(faked.split())
     try:
         text = cpuinfo.read_text()
     except OSError:

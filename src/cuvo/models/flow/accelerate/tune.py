@@ -1,0 +1,256 @@
+"""Measured dispatch: time the engine's candidate paths for SEA-RAFT on this machine and keep the fastest one
+whose flow stays within the accuracy budget, in the manner of `torch.backends.cudnn.benchmark`.
+
+    choice = tune(model, precision="bf16", size=(448, 640), iters=4)   # measures once, then read from the cache
+    engine = choice.engine(model)                                      # an AcceleratedSEARAFT (or the plain model)
+    print(format_report(choice))                                       # what was chosen and why
+
+Which path is fastest depends on the machine: on an AVX2-only EPYC the engine's fp32 kernels are 1.4x faster
+than the plain modules; on an AVX-512-BF16 EPYC they gain nothing in fp32, and the plain modules under bf16
+autocast beat the engine's bf16 with its float32 context encoder (docs/searaft.md, Precision and Speed). So
+each path of `candidates(precision)` is timed in sequence mode (one new frame encoded, one pair estimated:
+what the runner does per frame) on a probe pair, and its flow is compared with the plain fp32 modules':
+a path is admissible when its mean end-point change is at most `BUDGET_MEAN_PX` and its 99th percentile at
+most `BUDGET_P99_PX`. `bf16` admits the fp32 paths too (on a CPU without bf16 units they win).
+
+The choice is cached per CPU model, torch version, device, threads, SEA-RAFT variant, size, iterations and
+precision in `cache_path()` (`$CUVO_CACHE_DIR`, else `$XDG_CACHE_HOME/cuvo`, else `~/.cache/cuvo`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from cuvo.models.flow.accelerate.engine import FP32_STAGES, accelerate
+from cuvo.models.flow.pairs import encode_frame, pair_flow
+
+BUDGET_MEAN_PX = 0.05
+"""Largest mean end-point change against plain fp32 for an admissible path (pixels at the model's input size)."""
+BUDGET_P99_PX = 0.25
+"""Largest 99th-percentile end-point change against plain fp32 for an admissible path."""
+CACHE_FILE = "engine_tuning.json"
+
+
+@dataclass(frozen=True)
+class EnginePath:
+    """One way to run SEA-RAFT inference."""
+
+    name: str
+    """Short label, e.g. "engine bf16, context bf16"."""
+    precision: str
+    """"fp32" or "bf16": the matrix work."""
+    fused: bool
+    """The engine's kernels (True) or the plain modules (False; under bf16 autocast when `precision` is bf16)."""
+    fp32_stages: tuple[str, ...] = tuple(sorted(FP32_STAGES))
+    """The engine's stages kept in float32 under bf16 (see `cuvo.models.flow.accelerate.STAGES`)."""
+
+    def engine(self, model):
+        """The network to call for this path (`accelerate(model, ...)`)."""
+        if self.precision == "fp32" and not self.fused:
+            return model
+        return accelerate(model, self.precision, enabled=self.fused, fp32_stages=frozenset(self.fp32_stages))
+
+
+def candidates(precision: str) -> list[EnginePath]:
+    """The paths `tune` times for a requested precision ("fp32" or "bf16")."""
+    fp32 = [EnginePath("engine fp32", "fp32", True), EnginePath("plain fp32", "fp32", False)]
+    if precision == "fp32":
+        return fp32
+    if precision != "bf16":
+        raise ValueError(f"tune: precision must be 'fp32' or 'bf16', got {precision!r}")
+    context_bf16 = tuple(sorted(FP32_STAGES - {"context"}))
+    return [EnginePath("engine bf16, context fp32", "bf16", True),
+            EnginePath("engine bf16, context bf16", "bf16", True, context_bf16),
+            EnginePath("plain bf16 autocast", "bf16", False)] + fp32
+
+
+@dataclass
+class Measurement:
+    """One path on the probe pair."""
+
+    path: EnginePath
+    seconds: float
+    """Best sequence-mode time per frame."""
+    epe_mean: float
+    """Mean end-point change of its flow against plain fp32 (pixels)."""
+    epe_p99: float
+    admissible: bool
+
+
+@dataclass
+class Choice:
+    """What `tune` chose, and the measurements behind it."""
+
+    path: EnginePath
+    key: str
+    measurements: list[Measurement] = field(default_factory=list)
+    cached: bool = False
+    """Read from the cache (no timing in this process)."""
+
+    def engine(self, model):
+        return self.path.engine(model)
+
+    def to_json(self) -> dict:
+        return {"path": asdict(self.path), "key": self.key,
+                "measurements": [dict(asdict(m), path=asdict(m.path)) for m in self.measurements]}
+
+    @staticmethod
+    def from_json(data: dict) -> Choice:
+        def path(d):
+            return EnginePath(d["name"], d["precision"], bool(d["fused"]), tuple(d["fp32_stages"]))
+
+        measurements = [Measurement(path(m["path"]), float(m["seconds"]), float(m["epe_mean"]), float(m["epe_p99"]),
+                                    bool(m["admissible"])) for m in data.get("measurements", [])]
+        return Choice(path(data["path"]), str(data["key"]), measurements, cached=True)
+
+
+def cache_path() -> Path:
+    """The tuning cache file (see the module docstring)."""
+    root = os.environ.get("CUVO_CACHE_DIR")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = str(Path(xdg) / "cuvo") if xdg else str(Path.home() / ".cache" / "cuvo")
+    return Path(root) / CACHE_FILE
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), else `platform.processor()`."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def tuning_key(model, precision: str, size: tuple[int, int], iters: int) -> str:
+    """The cache key: machine, software and workload (the module docstring)."""
+    device = next(model.parameters()).device
+    where = torch.cuda.get_device_name(device) if device.type == "cuda" else cpu_model()
+    return "|".join([where, f"torch {torch.__version__}", device.type, f"{torch.get_num_threads()} threads",
+                     f"SEA-RAFT {model.config.name}", f"{size[0]}x{size[1]}", f"{iters} iters", precision])
+
+
+def probe_pair(size: tuple[int, int], device, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A textured (1,3,H,W) frame in [0,255] and a second one seen after a small zoom and pan: multi-scale
+    smooth noise from a fixed seed (no data files), so every path sees the same flow problem."""
+    H, W = size
+    generator = torch.Generator().manual_seed(seed)
+    image = torch.zeros(1, 3, H, W)
+    for cells in (4, 12, 36):
+        coarse = torch.rand(1, 3, cells, max(2, cells * W // H), generator=generator)
+        image += torch.nn.functional.interpolate(coarse, size=(H, W), mode="bicubic", align_corners=False) / 3
+    theta = torch.tensor([[[1.03, 0.0, 0.02], [0.0, 1.03, -0.01]]])
+    grid = torch.nn.functional.affine_grid(theta, (1, 3, H, W), align_corners=False)
+    second = torch.nn.functional.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=False)
+    return (image.clamp(0, 1) * 255).to(device), (second.clamp(0, 1) * 255).to(device)
+
+
+def _sequence_step(net, first, second, iters: int) -> torch.Tensor:
+    """One runner step: encode the new frame, estimate the pair with the previous frame's encoding."""
+    frame0 = encode_frame(net, first, iters)
+    frame1 = encode_frame(net, second, iters)
+
+    def step():
+        encoded = encode_frame(net, second, iters)
+        return pair_flow(net, frame0, encoded, iters, intermediate=False).flow
+
+    return step, pair_flow(net, frame0, frame1, iters, intermediate=False).flow
+
+
+def _best_time(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        sync()
+        start = time.perf_counter()
+        fn()
+        sync()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def measure(model, precision: str, size: tuple[int, int], iters: int, repeats: int = 2,
+            timer: Callable[[EnginePath, Callable[[], object]], float] | None = None) -> list[Measurement]:
+    """Every candidate path on the probe pair: its sequence-mode time and its flow change against plain fp32.
+    `timer(path, step) -> seconds` replaces the clock (tests); by default the best of `repeats` runs after one
+    warm-up."""
+    device = next(model.parameters()).device
+    first, second = probe_pair(size, device)
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    out = []
+    with torch.inference_mode():
+        _, reference = _sequence_step(model, first, second, iters)
+        for path in candidates(precision):
+            step, flow = _sequence_step(path.engine(model), first, second, iters)
+            epe = (flow.float() - reference.float()).norm(dim=1).flatten()
+            epe_mean, epe_p99 = float(epe.mean()), float(torch.quantile(epe, 0.99))
+            seconds = timer(path, step) if timer is not None else _best_time(step, repeats, sync)
+            out.append(Measurement(path, float(seconds), epe_mean, epe_p99,
+                                   epe_mean <= BUDGET_MEAN_PX and epe_p99 <= BUDGET_P99_PX))
+    return out
+
+
+def choose(measurements: list[Measurement]) -> Measurement:
+    """The fastest admissible measurement (plain fp32 is always admissible: it is the reference)."""
+    admissible = [m for m in measurements if m.admissible]
+    if not admissible:
+        raise ValueError("tune: no admissible path")
+    return min(admissible, key=lambda m: m.seconds)
+
+
+def _read_cache(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def tune(model, precision: str, size: tuple[int, int], iters: int, retune: bool = False, repeats: int = 2,
+         timer=None, cache: Path | None = None) -> Choice:
+    """The path for `model` (a `SEARAFT` in eval mode) at `size` (H, W) and `iters`, measured here or read from
+    the cache (`retune`: measure again). A cache that cannot be written is skipped."""
+    if precision not in ("fp32", "bf16"):
+        raise ValueError(f"tune: precision must be 'fp32' or 'bf16', got {precision!r}")
+    key = tuning_key(model, precision, size, iters)
+    cache = cache_path() if cache is None else cache
+    entries = _read_cache(cache)
+    if not retune and key in entries:
+        try:
+            return Choice.from_json(entries[key])
+        except (KeyError, TypeError, ValueError):
+            pass  # an entry of an older layout: measure again
+    measurements = measure(model, precision, size, iters, repeats, timer)
+    choice = Choice(choose(measurements).path, key, measurements)
+    entries[key] = choice.to_json()
+    try:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_name(cache.name + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(entries, indent=2) + "\n")
+        os.replace(tmp, cache)
+    except OSError:
+        pass
+    return choice
+
+
+def format_report(choice: Choice) -> str:
+    """The measurements as a table, the chosen path marked, and why."""
+    lines = [f"engine tuning: {choice.key}" + (" (cached)" if choice.cached else ""),
+             f"  {'path':28s} {'s/frame':>9s} {'EPE mean':>9s} {'EPE p99':>8s}  within budget"]
+    for m in choice.measurements:
+        mark = "<- chosen" if m.path == choice.path else ""
+        lines.append(f"  {m.path.name:28s} {m.seconds:9.3f} {m.epe_mean:9.4f} {m.epe_p99:8.4f}  "
+                     f"{'yes' if m.admissible else 'no ':3s} {mark}")
+    lines.append(f"  chosen: {choice.path.name} (the fastest path whose flow moves at most {BUDGET_MEAN_PX} px on "
+                 f"average and {BUDGET_P99_PX} px at the 99th percentile from plain fp32)")
+    return "\n".join(lines)
