@@ -14,7 +14,11 @@ a repeat, then the median over repeats):
 - `<precision>_pairwise`: the inference engine (`accelerate(model, precision)`), one pair per call;
 - `<precision>_sequence`: the engine frame by frame (`encode_frame` each new frame, `pair_flow` with the
   previous frame's encoding), per new frame in steady state (one feature-encoder pass plus one pair's context
-  encoder and refinement).
+  encoder and refinement);
+- with bf16, also `path[<name>]_sequence` for every bf16 path `cuvo profile --tune` chooses among
+  (`cuvo.models.flow.accelerate.tune.candidates`: the engine with the context encoder in bf16, the plain modules
+  under bf16 autocast). The last line gives the fastest bf16 sequence mode as a ratio to plain fp32 pairwise
+  (issue target: <= 0.40 on an AVX-512-BF16 or AMX CPU).
 
 `--precision` lists the engine precisions (fp32, bf16, auto); bf16 is timed only where the device has
 native bf16 matrix units (`native_bf16`): elsewhere PyTorch's bf16 kernels are emulated and far slower than
@@ -97,6 +101,12 @@ def bench_batch(args, device, batch: int, precisions: list[str], skipped: dict) 
     for p in precisions:
         runs[f"{p}_pairwise"] = pairwise(networks[p])
         runs[f"{p}_sequence"] = sequence(networks[p])
+    if "bf16" in precisions:
+        from cuvo.models.flow.accelerate.tune import candidates
+
+        for path in candidates("bf16"):
+            if path.precision == "bf16" and path.name != "engine bf16, context fp32":  # that one is bf16_sequence
+                runs[f"path[{path.name}]_sequence"] = sequence(path.engine(model))
     peak_dtypes = {"fp32": torch.float32, "bf16": torch.bfloat16}
     with torch.inference_mode():
         flops = {name: counted_flops(run) for name, run in runs.items()}  # also the warm-up
@@ -111,7 +121,7 @@ def bench_batch(args, device, batch: int, precisions: list[str], skipped: dict) 
     peak = {name: max(values) for name, values in peaks.items()}
     configurations = {}
     for name, values in times.items():
-        precision = "fp32" if name.startswith("plain") else name.split("_")[0]
+        precision = "fp32" if name.startswith("plain") else "bf16" if name.startswith("path[") else name.split("_")[0]
         seconds = min(values) / batch
         configurations[name] = {
             "seconds_per_frame_or_pair": seconds, "seconds_all": [v / batch for v in values],
@@ -156,6 +166,13 @@ def main(argv=None) -> int:
                   f"x{row['vs_plain_fp32_pairwise_median']:.3f} of plain fp32 pairwise")
         for name, why in skipped.items():
             print(f"  {name}: skipped, {why}")
+        bf16_sequence = {n: r for n, r in result["configurations"].items()
+                         if n.endswith("_sequence") and (n.startswith("bf16") or n.startswith("path["))}
+        if bf16_sequence:
+            best = min(bf16_sequence, key=lambda n: bf16_sequence[n]["vs_plain_fp32_pairwise_median"])
+            ratio = bf16_sequence[best]["vs_plain_fp32_pairwise_median"]
+            result["best_bf16_sequence"] = {"configuration": best, "vs_plain_fp32_pairwise": ratio}
+            print(f"  fastest bf16 sequence mode: {best}, x{ratio:.3f} of plain fp32 pairwise (target <= 0.40)")
         if args.json_dir:
             args.json_dir.mkdir(parents=True, exist_ok=True)
             path = args.json_dir / f"searaft_{args.variant}_{device.type}_batch{batch}.json"

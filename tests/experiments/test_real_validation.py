@@ -63,3 +63,15 @@ def test_targets_compare_the_model_with_the_classical_vo():
     out = rv.targets({"a": (table(0.05, 0.2, 0.08, 0.1), "CUVO"), "b": (table(0.011, 1.9, 0.008, 0.9), "CUVO")})
     assert out["a"]["ate_met"] and out["a"]["rot_met"] and out["a"]["rot_ratio"] == pytest.approx(2.0)
     assert not out["b"]["ate_met"] and not out["b"]["rot_met"]
+
+
+def test_selection_score_counts_targets_then_averages_the_ratios():
+    def row(ate, rot):
+        return {rv.ATE_KEY: {"ate_rmse": ate, "rpe_rot_deg_rmse": 0.0}, rv.ROT_KEY: {"ate_rmse": 0.0, "rpe_rot_deg_rmse": rot}}
+
+    tables = {rv.VALIDATION_CLIPS[0]: {"M": row(0.04, 0.1), rv.CLASSICAL: row(0.08, 0.1)},  # S = (0.5 + 1) / 2
+              rv.VALIDATION_CLIPS[1]: {"M": row(0.02, 3.0), rv.CLASSICAL: row(0.01, 1.0)},  # S = (2 + 3) / 2
+              "world": {"M": row(0.1, 1.0), rv.CLASSICAL: row(0.1, 1.0)}}                   # S = 1
+    out = rv.selection_score(tables, "M")
+    assert out["targets_met"] == 2  # KITTI's two, none of the second clip's
+    assert out["score"] == pytest.approx((0.75 + 2.5 + 1.0) / 3)

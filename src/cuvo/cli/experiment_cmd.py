@@ -503,6 +503,8 @@ def run_real_validation(args) -> int:
     worlds = {name: v["results"] for name, v in per_clip.items() if name not in rv.VALIDATION_CLIPS}
     mean_worlds = mean_table(list(worlds.values())) if worlds else None
     targets = rv.targets(for_targets)
+    tables = {name: v["results"] for name, v in per_clip.items()}
+    selection = {name: rv.selection_score(tables, name) for name in models}
     lines = []
     for name, v in per_clip.items():
         lines += [f"## {name} ({v['frames']} frames)", "", markdown_table(v["results"]), ""]
@@ -515,13 +517,18 @@ def run_real_validation(args) -> int:
         lines.append(f"| {clip} | {t['ate']:.3f} | {t['ate_classical']:.3f} | {'yes' if t['ate_met'] else 'no'} | "
                      f"{t['rpe_rot_deg']:.3f} | {t['rpe_rot_deg_classical']:.3f} | {t['rot_ratio']:.2f} | "
                      f"{'yes' if t['rot_met'] else 'no'} |")
+    lines += ["", "## selection (targets met on the real clips, then the score S: lower is better, 1 = the classical "
+              "VO's level; `cuvo.experiments.real_validation.selection_score`)", "",
+              "| model | targets met (of 4) | S |", "|---|---|---|"]
+    lines += [f"| {name} | {s['targets_met']} | {s['score']:.3f} |" for name, s in selection.items()]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "clips": list(rv.VALIDATION_CLIPS),
         "worlds": {} if args.no_worlds else {k: list(v) for k, v in rv.VALIDATION_WORLDS.items()},
         "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
-        "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "analysis": analysis},
+        "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "selection": selection,
+        "analysis": analysis},
         indent=2, default=str) + "\n")
-    print("\n".join(lines[-(len(targets) + 4):]))
+    print("\n".join(lines[-(len(targets) + len(selection) + 10):]))
     print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
     return 0

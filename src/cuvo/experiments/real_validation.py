@@ -100,3 +100,19 @@ def targets(clip_tables: dict) -> dict:
                      "rpe_rot_deg": rot, "rpe_rot_deg_classical": rot_classical,
                      "rot_ratio": rot / max(rot_classical, 1e-12), "rot_met": bool(rot <= ROTATION_FACTOR * rot_classical)}
     return out
+
+
+def selection_score(tables: dict, model_row: str) -> dict:
+    """The rule that chooses between candidate models, fixed before the candidates are scored: first the number
+    of `targets` met on the real clips (more is better), then the score S = the mean over every validation
+    sequence (real clips and rendered worlds) of (ATE / ATE_classical + rot / rot_classical) / 2, with ATE under
+    `ATE_KEY` and the per-frame RPE rotation (`ROT_KEY`); lower is better, 1 is the classical VO's level.
+    `tables`: {sequence: `evaluate_methods` table}; `model_row`: the candidate's row."""
+    per_sequence = {}
+    for name, table in tables.items():
+        model, classical = table[model_row], table[CLASSICAL]
+        per_sequence[name] = 0.5 * (model[ATE_KEY]["ate_rmse"] / max(classical[ATE_KEY]["ate_rmse"], 1e-12)
+                                    + model[ROT_KEY]["rpe_rot_deg_rmse"] / max(classical[ROT_KEY]["rpe_rot_deg_rmse"], 1e-12))
+    met = targets({n: (t, model_row) for n, t in tables.items() if n in VALIDATION_CLIPS})
+    return {"targets_met": sum(int(v["ate_met"]) + int(v["rot_met"]) for v in met.values()),
+            "score": float(np.mean(list(per_sequence.values()))), "per_sequence": per_sequence}

@@ -67,6 +67,7 @@ def test_a_path_over_the_budget_is_never_chosen():
         path = T.EnginePath(name, "bf16", True)
         return T.Measurement(path, seconds, mean, p99, mean <= T.BUDGET_MEAN_PX and p99 <= T.BUDGET_P99_PX)
 
+
     ms = [m("fast but wrong", 0.1, 0.2, 0.9), m("p99 too far", 0.2, 0.01, 0.3), m("good", 0.5, 0.01, 0.1),
           m("reference", 1.0, 0.0, 0.0)]
     assert T.choose(ms).path.name == "good"
@@ -92,3 +93,14 @@ def test_chosen_path_runs_in_cuvo(tiny_cuvo, tmp_path, one_thread):
     assert choice.path.name == "plain fp32"
     model.use_engine_path("fp32", choice.path)
     assert model._flow_engine("fp32", False) is model.flow_net  # the plain model itself
+
+
+def test_admissibility_scales_the_probe_to_real_frames(small_searaft, monkeypatch, one_thread):
+    real = T.measure(small_searaft, "bf16", SIZE, 2, timer=lambda path, step: 1.0)
+    for m in real:
+        assert m.admissible == (T.PROBE_FACTOR * m.epe_mean <= T.BUDGET_MEAN_PX
+                                and T.PROBE_FACTOR * m.epe_p99 <= T.BUDGET_P99_PX)
+    monkeypatch.setattr(T, "PROBE_FACTOR", 1e9)  # nothing but the exact fp32 paths survives
+    strict = T.measure(small_searaft, "bf16", SIZE, 2, timer=lambda path, step: 1.0)
+    assert {m.path.name for m in strict if m.admissible} == {"plain fp32"} | (
+        {"engine fp32"} if next(m for m in strict if m.path.name == "engine fp32").epe_p99 == 0 else set())

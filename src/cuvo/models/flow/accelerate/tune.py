@@ -11,7 +11,7 @@ autocast beat the engine's bf16 with its float32 context encoder (docs/searaft.m
 each path of `candidates(precision)` is timed in sequence mode (one new frame encoded, one pair estimated:
 what the runner does per frame) on a probe pair, and its flow is compared with the plain fp32 modules':
 a path is admissible when its mean end-point change is at most `BUDGET_MEAN_PX` and its 99th percentile at
-most `BUDGET_P99_PX`. `bf16` admits the fp32 paths too (on a CPU without bf16 units they win).
+most `BUDGET_P99_PX`, the probe's changes scaled by `PROBE_FACTOR` to what real frames show. `bf16` admits the fp32 paths too (on a CPU without bf16 units they win).
 
 The choice is cached per CPU model, torch version, device, threads, SEA-RAFT variant, size, iterations and
 precision in `cache_path()` (`$CUVO_CACHE_DIR`, else `$XDG_CACHE_HOME/cuvo`, else `~/.cache/cuvo`).
@@ -37,6 +37,11 @@ BUDGET_MEAN_PX = 0.05
 """Largest mean end-point change against plain fp32 for an admissible path (pixels at the model's input size)."""
 BUDGET_P99_PX = 0.25
 """Largest 99th-percentile end-point change against plain fp32 for an admissible path."""
+PROBE_FACTOR = 4.0
+"""The probe pair's flow changes are multiplied by this before they meet the budget: a synthetic pair moves less
+under reduced precision than real frames do (measured with the bundled weights on 26 real KITTI, TUM and
+Middlebury pairs, `benchmarks/bf16_accuracy.py`: up to 3x at the 99th percentile at 448x640). With 4 the probe
+reproduces the real pairs' verdicts at 448x640 and 112x160 (docs/searaft.md, Precision)."""
 CACHE_FILE = "engine_tuning.json"
 
 
@@ -141,19 +146,42 @@ def tuning_key(model, precision: str, size: tuple[int, int], iters: int) -> str:
                      f"SEA-RAFT {model.config.name}", f"{size[0]}x{size[1]}", f"{iters} iters", precision])
 
 
+def _layer(H: int, W: int, generator: torch.Generator, cells=(4, 12, 36, 108)) -> torch.Tensor:
+    """(1,3,H,W) multi-scale noise in [0,1], its finest scale near the pixel grid (real frames have edges)."""
+    image = torch.zeros(1, 3, H, W)
+    for k in cells:
+        coarse = torch.rand(1, 3, k, max(2, k * W // H), generator=generator)
+        image += torch.nn.functional.interpolate(coarse, size=(H, W), mode="bicubic", align_corners=False)
+    return image / len(cells)
+
+
+def _warp(image: torch.Tensor, theta) -> torch.Tensor:
+    grid = torch.nn.functional.affine_grid(torch.tensor([theta]), tuple(image.shape), align_corners=False)
+    return torch.nn.functional.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=False)
+
+
 def probe_pair(size: tuple[int, int], device, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """A textured (1,3,H,W) frame in [0,255] and a second one seen after a small zoom and pan: multi-scale
-    smooth noise from a fixed seed (no data files), so every path sees the same flow problem."""
+    """A (1,3,H,W) frame in [0,255] and the next one: a textured background seen after a zoom and pan, and
+    textured rectangles that move another way (motion boundaries and occlusions, where reduced precision
+    moves the flow most); from a fixed seed, no data files, so every path sees the same flow problem."""
     H, W = size
     generator = torch.Generator().manual_seed(seed)
-    image = torch.zeros(1, 3, H, W)
-    for cells in (4, 12, 36):
-        coarse = torch.rand(1, 3, cells, max(2, cells * W // H), generator=generator)
-        image += torch.nn.functional.interpolate(coarse, size=(H, W), mode="bicubic", align_corners=False) / 3
-    theta = torch.tensor([[[1.03, 0.0, 0.02], [0.0, 1.03, -0.01]]])
-    grid = torch.nn.functional.affine_grid(theta, (1, 3, H, W), align_corners=False)
-    second = torch.nn.functional.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=False)
-    return (image.clamp(0, 1) * 255).to(device), (second.clamp(0, 1) * 255).to(device)
+    background = _layer(H, W, generator)
+    foreground = _layer(H, W, generator)
+    mask = torch.zeros(1, 1, H, W)
+    for _ in range(6):
+        h, w = (int(v) for v in (torch.rand(2, generator=generator) * torch.tensor([H / 3, W / 3]) + 8))
+        top, left = int(torch.randint(0, max(1, H - h), (1,), generator=generator)), \
+            int(torch.randint(0, max(1, W - w), (1,), generator=generator))
+        mask[..., top:top + h, left:left + w] = 1.0
+
+    def frame(theta_bg, theta_fg):
+        fg_mask = _warp(mask, theta_fg).round()
+        return _warp(background, theta_bg) * (1 - fg_mask) + _warp(foreground, theta_fg) * fg_mask
+
+    first = frame([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    second = frame([[1.03, 0.0, 0.02], [0.0, 1.03, -0.01]], [[0.99, 0.02, -0.03], [-0.02, 0.99, 0.02]])
+    return (first.clamp(0, 1) * 255).to(device), (second.clamp(0, 1) * 255).to(device)
 
 
 def _sequence_step(net, first, second, iters: int) -> torch.Tensor:
@@ -196,7 +224,7 @@ def measure(model, precision: str, size: tuple[int, int], iters: int, repeats: i
             epe_mean, epe_p99 = float(epe.mean()), float(torch.quantile(epe, 0.99))
             seconds = timer(path, step) if timer is not None else _best_time(step, repeats, sync)
             out.append(Measurement(path, float(seconds), epe_mean, epe_p99,
-                                   epe_mean <= BUDGET_MEAN_PX and epe_p99 <= BUDGET_P99_PX))
+                                   PROBE_FACTOR * epe_mean <= BUDGET_MEAN_PX and PROBE_FACTOR * epe_p99 <= BUDGET_P99_PX))
     return out
 
 
@@ -251,6 +279,7 @@ def format_report(choice: Choice) -> str:
         mark = "<- chosen" if m.path == choice.path else ""
         lines.append(f"  {m.path.name:28s} {m.seconds:9.3f} {m.epe_mean:9.4f} {m.epe_p99:8.4f}  "
                      f"{'yes' if m.admissible else 'no ':3s} {mark}")
-    lines.append(f"  chosen: {choice.path.name} (the fastest path whose flow moves at most {BUDGET_MEAN_PX} px on "
-                 f"average and {BUDGET_P99_PX} px at the 99th percentile from plain fp32)")
+    lines.append(f"  chosen: {choice.path.name} (the fastest path whose flow, on the probe pair scaled by "
+                 f"{PROBE_FACTOR:g} to real frames, moves at most {BUDGET_MEAN_PX} px on average and {BUDGET_P99_PX} px "
+                 "at the 99th percentile from plain fp32)")
     return "\n".join(lines)
