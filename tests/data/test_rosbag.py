@@ -34,7 +34,7 @@ def _frames(count=4, h=300, w=560):
     return out
 
 
-def write_bag(path, ros: int, frames, encoding="rgb8", compressed=False, camera_info=True, stamps=STAMPS):
+def write_bag(path, ros: int, frames, encoding="rgb8", compressed=False, camera_info=True, stamps=STAMPS, topic=TOPIC):
     """A bag with `frames` on TOPIC (and a CameraInfo of K on /cam/camera_info), receive times 1 s apart."""
     store = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
     types = store.types
@@ -48,7 +48,7 @@ def write_bag(path, ros: int, frames, encoding="rgb8", compressed=False, camera_
     writer = Writer1(path) if ros == 1 else Writer2(path, version=9)
     with writer:
         msgtype = "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image"
-        images = writer.add_connection(TOPIC, msgtype, typestore=store)
+        images = writer.add_connection(topic, msgtype, typestore=store)
         if camera_info:
             info_type = "sensor_msgs/msg/CameraInfo"
             info = writer.add_connection("/cam/camera_info", info_type, typestore=store)
@@ -103,6 +103,16 @@ def test_encodings_and_compressed_images(tmp_path, frames, encoding):
     expected = frames[1] if encoding == "bgr8" else np.repeat(cv2.cvtColor(frames[1], cv2.COLOR_RGB2GRAY)[..., None], 3, 2)
     np.testing.assert_array_equal(seq.image(1), expected)
     seq = open_sequence(write_bag(tmp_path / "c", 2, frames[:2], compressed=True), topic=TOPIC)
+    np.testing.assert_array_equal(seq.image(1), frames[1])
+
+
+@pytest.mark.parametrize("ros", [1, 2])
+def test_compressed_topic_finds_camera_info_by_ros_convention(tmp_path, frames, ros):
+    # image_transport publishes /cam/image_raw/compressed; the camera's CameraInfo is /cam/camera_info
+    topic = TOPIC + "/compressed"
+    seq = open_sequence(write_bag(tmp_path / ("c.bag" if ros == 1 else "c"), ros, frames[:2], compressed=True,
+                                  topic=topic), topic=topic)
+    assert tuple(seq.intrinsics) == K
     np.testing.assert_array_equal(seq.image(1), frames[1])
 
 

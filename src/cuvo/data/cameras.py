@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 import yaml
 
+from cuvo.data import calibration_formats as formats
 from cuvo.errors import DataFormatError, UserError
 
 DISTORTION_MODELS = {
@@ -322,25 +323,34 @@ def parse_intrinsics(text: str) -> Camera:
     return make_camera(*values[:4], distortion=values[4:], path=f"intrinsics '{text}'")
 
 
+def _from_calibration(c, path) -> Camera:
+    return make_camera(c.fx, c.fy, c.cx, c.cy, c.width, c.height, c.distortion, c.distortion_model, path=path)
+
+
 def read_intrinsics_file(path: str | os.PathLike) -> Camera:
     """A camera from a file: YAML/JSON (`fx fy cx cy` keys or `intrinsics: [fx, fy, cx, cy]`, optional `width`,
     `height` / `resolution`, `distortion_model`, `distortion`/`distortion_coefficients`, `camera_model`),
-    an EuRoC `sensor.yaml`, or text: `fx fy cx cy [dist...]` on one line, a 3x3 camera matrix, or a KITTI
-    `calib.txt` (labelled `P0: ...` rows or unlabelled 12-number rows; the camera of P0)."""
+    an EuRoC `sensor.yaml`, the tools' layouts of `cuvo.data.calibration_formats` (ROS camera_info, Kalibr
+    camchain, OpenCV FileStorage / ORB-SLAM, COLMAP `cameras.txt`), or text: `fx fy cx cy [dist...]` on one line
+    (nine numbers are `fx fy cx cy k1 k2 p1 p2 k3` unless they end in `0 0 1`), a 3x3 camera matrix, or a
+    KITTI `calib.txt` (labelled `P0: ...` rows or unlabelled 12-number rows; the camera of P0)."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: intrinsics file not found")
     text = path.read_text()
+    if path.name == "cameras.txt" or text.lstrip().startswith("# Camera list"):
+        return _from_calibration(formats.read_colmap_cameras(path), path)
     if path.suffix.lower() in (".yaml", ".yml", ".json"):
         try:
-            data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(
-                "\n".join(ln for ln in text.splitlines() if not ln.startswith("%YAML")))
-        except (yaml.YAMLError, json.JSONDecodeError) as exc:
+            data = json.loads(text) if path.suffix.lower() == ".json" else formats.load_yaml(text, path)
+        except json.JSONDecodeError as exc:
             raise DataFormatError(path, f"cannot parse ({exc})") from None
         if not isinstance(data, dict):
             raise DataFormatError(path, "expected a mapping of camera parameters")
         if "T_BS" in data:
             return read_euroc_sensor(path)[0]
+        if formats.detect(data) is not None:
+            return _from_calibration(formats.calibration_from_mapping(data, path), path)
         model = str(data.get("camera_model", data.get("model", "pinhole"))).lower()
         if model not in CAMERA_MODELS:
             raise DataFormatError(path, f"unknown camera model '{model}' (supported: {', '.join(CAMERA_MODELS)})")
@@ -371,7 +381,10 @@ def read_intrinsics_file(path: str | os.PathLike) -> Camera:
             except ValueError:
                 raise DataFormatError(path, "non-numeric value", number) from None
     flat = [v for r in rows for v in r]
-    if len(rows) == 3 and all(len(r) == 3 for r in rows) or (len(rows) == 1 and len(flat) == 9):
+    # nine numbers on one line are a flattened 3x3 matrix only when they end in 0 0 1; else DPVO's calib layout
+    # `fx fy cx cy k1 k2 p1 p2 k3`
+    one_line_matrix = len(rows) == 1 and len(flat) == 9 and np.allclose(flat[6:], [0, 0, 1])
+    if len(rows) == 3 and all(len(r) == 3 for r in rows) or one_line_matrix:
         K = np.array(flat).reshape(3, 3)
         if not np.allclose(K[2], [0, 0, 1]):
             raise DataFormatError(path, "3x3 camera matrix must end with row 0 0 1")

@@ -153,8 +153,17 @@ def _camera_from_info(message, where: str) -> Camera:
                        distortion_model=DISTORTION_MODELS.get(model) if any(D) else None, path=where)
 
 
+IMAGE_TRANSPORTS = ("compressed", "compressedDepth", "theora")
+"""image_transport's sub-topics: `<image topic>/compressed` carries `<image topic>`'s frames."""
+
+
 def _info_topic(topic: str) -> str:
-    return topic.rsplit("/", 1)[0] + "/camera_info"
+    """The CameraInfo topic of an image topic, by ROS convention: beside the image topic in the camera's
+    namespace (`/cam/image_raw` and `/cam/image_raw/compressed` -> `/cam/camera_info`)."""
+    base = topic.rstrip("/")
+    if base.rsplit("/", 1)[-1] in IMAGE_TRANSPORTS:
+        base = base.rsplit("/", 1)[0]
+    return base.rsplit("/", 1)[0] + "/camera_info"
 
 
 def image_topics(path: str | os.PathLike) -> dict[str, str]:

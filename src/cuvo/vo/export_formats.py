@@ -22,13 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from cuvo.data.calibration_formats import COLMAP_PIXEL_CENTRE_SHIFT as PIXEL_CENTRE_SHIFT
 from cuvo.errors import UserError
 
 FORMATS = ("colmap", "nerfstudio")
 OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """Right-multiplied onto `T_w_c` (OpenCV camera axes) gives the OpenGL-axes camera-to-world (its own inverse)."""
-PIXEL_CENTRE_SHIFT = 0.5
-"""COLMAP / nerfstudio principal point = ours + 0.5 (their pixel centres are at half-integers)."""
 
 
 def _check_poses(T_w_c) -> np.ndarray:
