@@ -28,9 +28,11 @@ def test_tum_pair_table_and_json(tmp_path, capsys, evo_testdata):
     assert out.splitlines()[0].startswith("protocol: se3")
     assert "ATE [m]" in out and "RPE rot [deg]" in out
     record = json.loads(out_json.read_text())
-    # < 100 m: no kitti; every key of the earlier layout is kept, ate_rot_deg and degenerate are new
-    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "ate_rot_deg", "rpe", "degenerate"]
-    assert record["degenerate"] is False and list(record["ate_rot_deg"]) == STAT_KEYS
+    # < 100 m: no kitti
+    assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "ate_rot_deg", "rpe", "degenerate",
+                            "ill_conditioned"]
+    assert record["degenerate"] is False and record["ill_conditioned"] is False
+    assert list(record["ate_rot_deg"]) == STAT_KEYS
     assert record["protocol"] == "se3" and record["gt_scale"] == "none"
     assert record["num_poses"] == 788 and record["matched"] == 785
     assert list(record["ate"]) == STAT_KEYS
@@ -49,7 +51,7 @@ def test_kitti_pair_json_has_kitti_and_plot(tmp_path, capsys, shared_data):
     assert code == 0, err
     record = json.loads(out_json.read_text())
     assert list(record) == ["protocol", "gt_scale", "num_poses", "matched", "ate", "ate_rot_deg", "rpe", "kitti",
-                            "degenerate"]
+                            "degenerate", "ill_conditioned"]
     assert list(record["kitti"]) == ["variant", "t_rel_pct", "r_rel_deg_per_100m"]
     assert record["kitti"]["variant"] == "devkit"
     assert record["kitti"]["t_rel_pct"] == pytest.approx(3.297839536933298, rel=1e-6)  # kitti-odom-eval 7dof
@@ -443,3 +445,19 @@ def test_existing_output_files_are_kept_unless_overwrite(tmp_path, capsys):
     code, out, err = run_cli(capsys, "--est", est, "--gt", gt, "--format", "tum", "--json", target, "--overwrite")
     assert code == 0, err
     assert json.loads(target.read_text())["ate"]["rmse"] < 1e-12  # estimate = ground truth
+
+
+def test_ill_conditioned_fit_is_warned(tmp_path, capsys, kitti_clip):
+    # the straight 51-frame KITTI 06 clip against a noisy copy of itself: a Sim(3) fit of poorly determined roll
+    import numpy as np
+
+    from cuvo.trajectory.io import read_kitti, write_kitti
+
+    gt = read_kitti(kitti_clip / "poses.txt")
+    T = gt.T_w_c.copy()
+    T[:, :3, 3] += np.random.default_rng(0).normal(0, 0.05, (len(T), 3))
+    est = tmp_path / "est.txt"
+    write_kitti(est, type(gt)(gt.timestamps, T))
+    code, out, err = run_cli(capsys, "--est", est, "--gt", kitti_clip / "poses.txt", "--format", "kitti",
+                             "--protocol", "sim3")
+    assert code == 0 and "ill-conditioned alignment" in err and len(err.strip().splitlines()) == 1

@@ -148,6 +148,8 @@ def _run_single(args) -> int:
                             est_times=args.est_times, gt_times=args.gt_times, **_options(args))
     for note in result.notes:
         _warn(note)
+    if result.alignment_warning and not result.degenerate:  # a degenerate fit is refused or allowed above
+        _warn(result.alignment_warning)
     print(format_table(result, est_name=args.est, gt_name=args.gt))
     if args.json:
         write_json(args.json, result.to_dict())
@@ -181,9 +183,11 @@ def _run_directories(args) -> int:
 
     seq = evaluate_sequences(pairing.pairs, fmt=args.format, est_fmt=args.est_format, progress=progress,
                              unmatched_gt=pairing.unmatched_gt, **_options(args))
-    for result in seq.results:
+    for name, result in zip(seq.names, seq.results):
         for note in result.notes:
             _warn(note)
+        if result.alignment_warning and not result.degenerate:
+            _warn(f"{name}: {result.alignment_warning}")
     r0 = seq.results[0]
     print(f"protocol: {r0.protocol}, gt-scale: {r0.gt_scale}; {len(seq.names)} sequences of {args.est_dir} "
           f"against {args.gt_dir}")

@@ -98,6 +98,11 @@ def _tune(model, args) -> None:
     if not args.quiet:
         print(f"cuvo profile: tuning SEA-RAFT paths for {precision} at {args.size[0]}x{args.size[1]}",
               file=sys.stderr, flush=True)
-    choice = tune(model.flow_net, precision, tuple(args.size), iters, retune=args.retune)
+    from cuvo.report.timing import time_calls
+
+    def timer(path, step) -> float:  # best of 2 after a warm-up: the paths differ by tens of percent
+        return min(time_calls(step, device, warmup=1, repeats=2))
+
+    choice = tune(model.flow_net, precision, tuple(args.size), iters, timer, retune=args.retune)
     print(format_report(choice))
     model.use_engine_path(precision, choice.path)

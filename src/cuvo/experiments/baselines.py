@@ -138,7 +138,8 @@ def evaluate_methods(trajectories: dict, gt) -> dict:
         for protocol, gt_scale in PROTOCOLS:
             result = evaluate_pair(traj, gt, protocol=protocol, gt_scale=gt_scale, match="index")
             row[_key(protocol, gt_scale)] = {"ate_rmse": result.ate.rmse, "rpe_trans_rmse": result.rpe.trans.rmse,
-                                             "rpe_rot_deg_rmse": result.rpe.rot_deg.rmse}
+                                             "rpe_rot_deg_rmse": result.rpe.rot_deg.rmse,
+                                             "alignment_warning": result.alignment_warning}
         table[name] = row
     return table
 
@@ -151,13 +152,20 @@ def mean_table(tables: list[dict]) -> dict:
     for name in tables[0]:
         row = {"seconds": round(sum(t[name]["seconds"] for t in tables), 2)}
         for key in (k for k in tables[0][name] if k != "seconds"):
-            row[key] = {m: float(np.mean([t[name][key][m] for t in tables])) for m in tables[0][name][key]}
+            values = tables[0][name][key]
+            row[key] = {m: float(np.mean([t[name][key][m] for t in tables])) for m in values if m != "alignment_warning"}
+            warnings = sorted({w for t in tables if (w := t[name][key].get("alignment_warning"))})
+            row[key]["alignment_warning"] = "; ".join(warnings) if warnings else None
         out[name] = row
     return out
 
 
 def _key(protocol: str, gt_scale: str) -> str:
     return protocol if gt_scale == "none" else f"{protocol}+gt-scale"
+
+
+MARK = "†"
+"""Marks an ATE whose alignment was degenerate or ill-conditioned (`cuvo.trajectory.align.alignment_condition`)."""
 
 
 def markdown_table(table: dict) -> str:
@@ -169,6 +177,10 @@ def markdown_table(table: dict) -> str:
         cells = []
         for k in keys:
             r = row[k]
-            cells += [f"{r['ate_rmse']:.3f}", f"{r['rpe_trans_rmse']:.4f}", f"{r['rpe_rot_deg_rmse']:.3f}"]
+            mark = MARK if r.get("alignment_warning") else ""
+            cells += [f"{r['ate_rmse']:.3f}{mark}", f"{r['rpe_trans_rmse']:.4f}", f"{r['rpe_rot_deg_rmse']:.3f}"]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {row['seconds']:.1f} |")
+    warnings = sorted({r["alignment_warning"] for row in table.values() for k in keys
+                       if (r := row[k]).get("alignment_warning")})
+    lines += [""] + [f"{MARK} {w}" for w in warnings] if warnings else []
     return "\n".join(lines)

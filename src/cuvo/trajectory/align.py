@@ -44,6 +44,18 @@ class Alignment:
     scale: float = 1.0
     degenerate: bool = False  # computed although the positions were degenerate (allow_degenerate=True)
     num_aligned: int | None = None  # Umeyama on the first num_aligned matched poses only (evo --n_to_align)
+    ill_conditioned: bool = False  # positions nearly on a line: the rotation about it is poorly determined
+
+    @property
+    def warning(self) -> str | None:
+        """One line for the user when the fit is degenerate or ill-conditioned (`alignment_condition`), else None."""
+        if self.degenerate:
+            return "degenerate alignment: the positions lie on a line, the rotation about it is arbitrary"
+        if self.ill_conditioned:
+            return ("ill-conditioned alignment: the positions lie nearly on a line (spread across it below "
+                    f"{ILL_CONDITIONED_SPREAD:.0%} of the spread along it), so the fitted rotation about that line "
+                    "and the ATE rotation are unreliable")
+        return None
 
     def apply(self, traj: Trajectory) -> Trajectory:
         """The aligned copy of `traj` (a new trajectory)."""
@@ -151,9 +163,9 @@ def align_se3(est: Trajectory, gt: Trajectory, *, n: int | None = None, allow_de
     _check_pair(est, gt, 2)
     e, g = _first(est, n), _first(gt, n)
     _check_spread(e, g)
-    degenerate = _is_degenerate(e, g)
+    condition = alignment_condition(e, g)
     R, t, _ = umeyama(e.positions, g.positions, with_scale=False, allow_degenerate=allow_degenerate)
-    return Alignment("se3", R, t, 1.0, degenerate, n)
+    return Alignment("se3", R, t, 1.0, condition.degenerate, n, condition.ill_conditioned)
 
 
 def align_sim3(est: Trajectory, gt: Trajectory, *, n: int | None = None, allow_degenerate: bool = False) -> Alignment:
@@ -162,15 +174,41 @@ def align_sim3(est: Trajectory, gt: Trajectory, *, n: int | None = None, allow_d
     _check_pair(est, gt, 2)
     e, g = _first(est, n), _first(gt, n)
     _check_spread(e, g)
-    degenerate = _is_degenerate(e, g)
+    condition = alignment_condition(e, g)
     R, t, s = umeyama(e.positions, g.positions, with_scale=True, allow_degenerate=allow_degenerate)
-    return Alignment("sim3", R, t, s, degenerate, n)
+    return Alignment("sim3", R, t, s, condition.degenerate, n, condition.ill_conditioned)
 
 
-def _is_degenerate(est: Trajectory, gt: Trajectory) -> bool:
+ILL_CONDITIONED_SPREAD = 0.02
+"""An alignment is ill-conditioned when the matched positions' spread across their main direction is below this
+share of the spread along it (square root of the ratio of the second to the first singular value of their
+cross-covariance). The 51-frame KITTI 06 clip, a straight road, has 0.0025: there a Sim(3) fit gave an ATE of
+0.056 m beside an ATE rotation of 174 deg."""
+
+
+@dataclass(frozen=True)
+class AlignmentCondition:
+    """How well matched positions determine a rigid or similarity fit (`alignment_condition`)."""
+
+    degenerate: bool
+    """The positions lie on a line or a point (covariance rank < 2): the rotation about the line is arbitrary."""
+    ill_conditioned: bool
+    """Not degenerate, but the spread across the main direction is below `ILL_CONDITIONED_SPREAD` of the spread
+    along it."""
+    spread_ratio: float
+    """sqrt(d2 / d1) of the cross-covariance's singular values (0 on a line)."""
+
+
+def alignment_condition(est: Trajectory, gt: Trajectory) -> AlignmentCondition:
+    """The one rule for degenerate and ill-conditioned alignments, applied by every fit of this module and so
+    by every caller that evaluates (`cuvo eval` refuses what is degenerate; the others mark it)."""
     x, y = est.positions, gt.positions
     cov = (y - y.mean(axis=0)).T @ (x - x.mean(axis=0)) / x.shape[0]
-    return covariance_rank(np.linalg.svd(cov, compute_uv=False)) < 2
+    D = np.linalg.svd(cov, compute_uv=False)
+    degenerate = covariance_rank(D) < 2
+    ratio = float(np.sqrt(max(D[1], 0.0) / D[0])) if D[0] > 0 else 0.0
+    return AlignmentCondition(degenerate, not degenerate and ratio < ILL_CONDITIONED_SPREAD, ratio)
+
 
 
 def align_origin(est: Trajectory, gt: Trajectory, with_scale: bool = False, index: int = 0) -> Alignment:
@@ -211,7 +249,7 @@ def align_horn_tartanvo(est: Trajectory, gt: Trajectory, *, allow_degenerate: bo
     """
     _check_pair(est, gt, 2)
     _check_spread(est, gt)
-    degenerate = _is_degenerate(est, gt)
+    condition = alignment_condition(est, gt)
     R, _, _ = umeyama(est.positions, gt.positions, with_scale=False, allow_degenerate=allow_degenerate)
     e = est.positions
     g = gt.positions
@@ -222,7 +260,7 @@ def align_horn_tartanvo(est: Trajectory, gt: Trajectory, *, allow_degenerate: bo
         raise AlignmentError(f"degenerate TartanVO alignment (Σ e·Rᵀg = {dots})")
     s = float((gc * gc).sum()) / dots
     t = g.mean(axis=0) - s * R @ e.mean(axis=0)
-    return Alignment("horn-tartanvo", R, t, s, degenerate)
+    return Alignment("horn-tartanvo", R, t, s, condition.degenerate, None, condition.ill_conditioned)
 
 
 def tartanvo_scale(est: Trajectory, gt: Trajectory, min_step: float = TARTANVO_MIN_STEP) -> float:

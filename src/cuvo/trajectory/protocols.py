@@ -101,6 +101,16 @@ class EvalResult:
         """True when the alignment was computed on degenerate positions (`allow_degenerate`)."""
         return bool(self.alignment.degenerate)
 
+    @property
+    def ill_conditioned(self) -> bool:
+        """True when the positions lie nearly on a line (`cuvo.trajectory.align.alignment_condition`)."""
+        return bool(self.alignment.ill_conditioned)
+
+    @property
+    def alignment_warning(self) -> str | None:
+        """The alignment's one-line warning (degenerate or ill-conditioned), None when the fit is sound."""
+        return self.alignment.warning
+
     def to_dict(self) -> dict:
         """The `--json` record: `protocol, gt_scale, num_poses, matched, ate, ate_rot_deg, rpe[, kitti],
         degenerate` (`num_aligned` too when the alignment used only the first poses)."""
@@ -116,6 +126,7 @@ class EvalResult:
         if self.kitti is not None:
             out["kitti"] = self.kitti.to_dict()
         out["degenerate"] = self.degenerate
+        out["ill_conditioned"] = self.ill_conditioned
         if self.alignment.num_aligned is not None:
             out["num_aligned"] = int(self.alignment.num_aligned)
         return json_safe(out)

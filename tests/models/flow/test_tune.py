@@ -41,7 +41,7 @@ def test_fastest_admissible_path_is_chosen_and_cached(small_searaft, tmp_path, o
     fake = {"engine bf16, context fp32": 0.9, "engine bf16, context bf16": 0.7, "plain bf16 autocast": 0.8,
             "engine fp32": 1.4, "plain fp32": 1.5}
     timer, calls = _timer(fake)
-    choice = T.tune(small_searaft, "bf16", SIZE, 2, timer=timer, cache=cache)
+    choice = T.tune(small_searaft, "bf16", SIZE, 2, timer, cache=cache)
     assert sorted(calls) == sorted(fake)  # every candidate timed once
     by_name = {m.path.name: m for m in choice.measurements}
     assert by_name["plain fp32"].epe_mean == 0.0 and by_name["plain fp32"].admissible
@@ -51,14 +51,14 @@ def test_fastest_admissible_path_is_chosen_and_cached(small_searaft, tmp_path, o
     assert not choice.cached and "<- chosen" in T.format_report(choice)
     # read back without timing anything
     again_timer, again_calls = _timer(fake)
-    again = T.tune(small_searaft, "bf16", SIZE, 2, timer=again_timer, cache=cache)
+    again = T.tune(small_searaft, "bf16", SIZE, 2, again_timer, cache=cache)
     assert again.cached and again.path == choice.path and again_calls == []
     assert choice.key in json.loads(cache.read_text())
     # --retune measures again; a slower bf16 everywhere (a CPU without bf16 units) picks an fp32 path
     slow_bf16 = dict(fake, **{"engine bf16, context fp32": 90.0, "engine bf16, context bf16": 70.0,
                               "plain bf16 autocast": 80.0})
     timer3, _ = _timer(slow_bf16)
-    third = T.tune(small_searaft, "bf16", SIZE, 2, retune=True, timer=timer3, cache=cache)
+    third = T.tune(small_searaft, "bf16", SIZE, 2, timer3, retune=True, cache=cache)
     assert third.path.name == "engine fp32" and third.path.precision == "fp32"
 
 
@@ -89,18 +89,18 @@ def test_cache_location_and_key(monkeypatch, tmp_path, small_searaft):
 def test_chosen_path_runs_in_cuvo(tiny_cuvo, tmp_path, one_thread):
     model = tiny_cuvo("full", flow_iters=1)
     timer, _ = _timer({"engine fp32": 2.0, "plain fp32": 1.0})
-    choice = T.tune(model.flow_net, "fp32", (288, 544), 1, timer=timer, cache=tmp_path / "t.json")
+    choice = T.tune(model.flow_net, "fp32", (288, 544), 1, timer, cache=tmp_path / "t.json")
     assert choice.path.name == "plain fp32"
     model.use_engine_path("fp32", choice.path)
     assert model._flow_engine("fp32", False) is model.flow_net  # the plain model itself
 
 
 def test_admissibility_scales_the_probe_to_real_frames(small_searaft, monkeypatch, one_thread):
-    real = T.measure(small_searaft, "bf16", SIZE, 2, timer=lambda path, step: 1.0)
+    real = T.measure(small_searaft, "bf16", SIZE, 2, lambda path, step: 1.0)
     for m in real:
         assert m.admissible == (T.PROBE_FACTOR * m.epe_mean <= T.BUDGET_MEAN_PX
                                 and T.PROBE_FACTOR * m.epe_p99 <= T.BUDGET_P99_PX)
     monkeypatch.setattr(T, "PROBE_FACTOR", 1e9)  # nothing but the exact fp32 paths survives
-    strict = T.measure(small_searaft, "bf16", SIZE, 2, timer=lambda path, step: 1.0)
+    strict = T.measure(small_searaft, "bf16", SIZE, 2, lambda path, step: 1.0)
     assert {m.path.name for m in strict if m.admissible} == {"plain fp32"} | (
         {"engine fp32"} if next(m for m in strict if m.path.name == "engine fp32").epe_p99 == 0 else set())

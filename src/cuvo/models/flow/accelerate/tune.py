@@ -1,7 +1,7 @@
 """Measured dispatch: time the engine's candidate paths for SEA-RAFT on this machine and keep the fastest one
 whose flow stays within the accuracy budget, in the manner of `torch.backends.cudnn.benchmark`.
 
-    choice = tune(model, precision="bf16", size=(448, 640), iters=4)   # measures once, then read from the cache
+    choice = tune(model, "bf16", (448, 640), 4, timer)   # measures once, then read from the cache
     engine = choice.engine(model)                                      # an AcceleratedSEARAFT (or the plain model)
     print(format_report(choice))                                       # what was chosen and why
 
@@ -20,10 +20,8 @@ precision in `cache_path()` (`$CUVO_CACHE_DIR`, else `$XDG_CACHE_HOME/cuvo`, els
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -196,25 +194,16 @@ def _sequence_step(net, first, second, iters: int) -> torch.Tensor:
     return step, pair_flow(net, frame0, frame1, iters, intermediate=False).flow
 
 
-def _best_time(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        sync()
-        start = time.perf_counter()
-        fn()
-        sync()
-        best = min(best, time.perf_counter() - start)
-    return best
+Timer = Callable[[EnginePath, Callable[[], object]], float]
+"""`timer(path, step) -> seconds` of one sequence-mode step of `path` (the caller's clock and device sync, e.g.
+the best of a few `cuvo.report.timing.time_calls`; fake in tests)."""
 
 
-def measure(model, precision: str, size: tuple[int, int], iters: int, repeats: int = 2,
-            timer: Callable[[EnginePath, Callable[[], object]], float] | None = None) -> list[Measurement]:
-    """Every candidate path on the probe pair: its sequence-mode time and its flow change against plain fp32.
-    `timer(path, step) -> seconds` replaces the clock (tests); by default the best of `repeats` runs after one
-    warm-up."""
+def measure(model, precision: str, size: tuple[int, int], iters: int, timer: Timer) -> list[Measurement]:
+    """Every candidate path on the probe pair: its sequence-mode time by `timer` and its flow change against
+    plain fp32."""
     device = next(model.parameters()).device
     first, second = probe_pair(size, device)
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     out = []
     with torch.inference_mode():
         _, reference = _sequence_step(model, first, second, iters)
@@ -222,7 +211,7 @@ def measure(model, precision: str, size: tuple[int, int], iters: int, repeats: i
             step, flow = _sequence_step(path.engine(model), first, second, iters)
             epe = (flow.float() - reference.float()).norm(dim=1).flatten()
             epe_mean, epe_p99 = float(epe.mean()), float(torch.quantile(epe, 0.99))
-            seconds = timer(path, step) if timer is not None else _best_time(step, repeats, sync)
+            seconds = timer(path, step)
             out.append(Measurement(path, float(seconds), epe_mean, epe_p99,
                                    PROBE_FACTOR * epe_mean <= BUDGET_MEAN_PX and PROBE_FACTOR * epe_p99 <= BUDGET_P99_PX))
     return out
@@ -244,8 +233,8 @@ def _read_cache(path: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
-def tune(model, precision: str, size: tuple[int, int], iters: int, retune: bool = False, repeats: int = 2,
-         timer=None, cache: Path | None = None) -> Choice:
+def tune(model, precision: str, size: tuple[int, int], iters: int, timer: Timer, retune: bool = False,
+         cache: Path | None = None) -> Choice:
     """The path for `model` (a `SEARAFT` in eval mode) at `size` (H, W) and `iters`, measured here or read from
     the cache (`retune`: measure again). A cache that cannot be written is skipped."""
     if precision not in ("fp32", "bf16"):
@@ -258,7 +247,7 @@ def tune(model, precision: str, size: tuple[int, int], iters: int, retune: bool 
             return Choice.from_json(entries[key])
         except (KeyError, TypeError, ValueError):
             pass  # an entry of an older layout: measure again
-    measurements = measure(model, precision, size, iters, repeats, timer)
+    measurements = measure(model, precision, size, iters, timer)
     choice = Choice(choose(measurements).path, key, measurements)
     entries[key] = choice.to_json()
     try:
