@@ -487,7 +487,7 @@ def run_real_validation(args) -> int:
                     u_r = np.nanmean(uncertainty[row][:, 3:], axis=1)
                 analysis[clip.name][row] = {
                     "rotation_error_by_gt_rotation_deg": rv.binned(errors.rotation_error_deg, errors.gt_rotation_deg,
-                                                                   (0, 0.5, 1, 2, 4, 8)),
+                                                                   rv.ROTATION_BINS_DEG),
                     "rotation_error_deg": errors.rotation_error_deg.tolist(),
                     "gt_rotation_deg": errors.gt_rotation_deg.tolist(),
                     "spearman_u_r_vs_rotation_error": rv.spearman(u_r, errors.rotation_error_deg),
@@ -495,7 +495,8 @@ def run_real_validation(args) -> int:
         classical = rv.pair_errors(trajectories[rv.CLASSICAL][0].T_w_c, clip.gt.T_w_c)
         analysis[clip.name][rv.CLASSICAL] = {
             "rotation_error_by_gt_rotation_deg": rv.binned(classical.rotation_error_deg, classical.gt_rotation_deg,
-                                                           (0, 0.5, 1, 2, 4, 8))}
+                                                           rv.ROTATION_BINS_DEG),
+            "rotation_error_deg": classical.rotation_error_deg.tolist()}
         if real:
             for_targets[clip.name] = (table, next(iter(models)))
         print(f"{clip.name} ({len(clip.frames)} frames, ground-truth path {clip.gt.length_m:.2f} m):\n"
@@ -517,6 +518,21 @@ def run_real_validation(args) -> int:
         lines.append(f"| {clip} | {t['ate']:.3f} | {t['ate_classical']:.3f} | {'yes' if t['ate_met'] else 'no'} | "
                      f"{t['rpe_rot_deg']:.3f} | {t['rpe_rot_deg_classical']:.3f} | {t['rot_ratio']:.2f} | "
                      f"{'yes' if t['rot_met'] else 'no'} |")
+    lines += ["", "## error analysis: per-pair rotation error [deg] by the pair's true rotation (median, pairs)", ""]
+    edges = None
+    for clip, rows in analysis.items():
+        for row, a in rows.items():
+            bins = a["rotation_error_by_gt_rotation_deg"]
+            if edges is None:
+                edges = [f"{b['lo']:g}-{b['hi']:g}" if b["hi"] != float("inf") else f">{b['lo']:g}" for b in bins]
+                lines += ["| clip | method | " + " | ".join(f"true {e}" for e in edges) + " | rmse | ρ(u_r, error) |",
+                          "|---|---|" + "---|" * (len(edges) + 2)]
+            errors = a.get("rotation_error_deg")
+            rmse = f"{float(np.sqrt(np.mean(np.square(errors)))):.3f}" if errors else "–"
+            rho = a.get("spearman_u_r_vs_rotation_error")
+            cells = [f"{b['median']:.2f} ({b['pairs']})" if b["median"] is not None else "–" for b in bins]
+            lines.append(f"| {clip} | {row} | " + " | ".join(cells) + f" | {rmse} | "
+                         f"{'–' if rho is None or rho != rho else f'{rho:+.2f}'} |")
     lines += ["", "## selection (targets met on the real clips, then the score S: lower is better, 1 = the classical "
               "VO's level; `cuvo.experiments.real_validation.selection_score`)", "",
               "| model | targets met (of 4) | S |", "|---|---|---|"]

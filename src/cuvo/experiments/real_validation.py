@@ -29,6 +29,8 @@ ATE_KEY = "tartanvo+gt-scale"
 ROT_KEY = "sim3"
 """The protocol whose RPE rotation is the per-frame one (δ = 1 frame; a rotation RPE does not change under the
 global alignment, so this is the rotation error of each pair, as `pair_errors` computes it)."""
+ROTATION_BINS_DEG = (0, 0.5, 1, 2, 4, 8)
+"""Bins of a pair's true rotation angle for the error analysis (the last bin is open)."""
 ROTATION_FACTOR = 2.0
 """Target: the model's per-frame RPE rotation at most this many times the classical VO's."""
 

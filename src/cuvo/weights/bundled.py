@@ -68,7 +68,7 @@ REGISTRY: dict[str, BundledWeights] = {
         name="cuvo_synthetic",
         filename="cuvo_synthetic/model.safetensors",
         card="cuvo_synthetic/README.md",
-        sha256="163032aabd3e4ccdbce39839f37f403707a0a3d53eafe72a8d220bbcd603bfd5",  # sha256sum of the shipped file
+        sha256="1e565c5e191c1ebad0dfe7eb8401f3d89964ad0818937dd73768a75f47ec59ec",  # sha256sum of the shipped file
         description="CUVO (full variant, SEA-RAFT-S, 112x160) trained through both stages on the synthetic generator on a CPU; "
                     "for the demo and for trying the pipeline, not for benchmarks",
     ),
