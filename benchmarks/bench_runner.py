@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     from cuvo.models.summary import model_summary
     from cuvo.vo.frames import paper_view, prepare_frame
     from cuvo.vo.runner import VORunner, resolve_device
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     device = resolve_device(args.device)
     if args.threads:

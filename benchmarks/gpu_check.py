@@ -73,7 +73,7 @@ def agreement(args) -> dict:
 
     from cuvo.models.cuvo import CUVOConfig
     from cuvo.models.flow import SEARAFT
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     device = torch.device(args.device)
     if device.type == "cuda":  # TF32 would round the float32 products to 10 mantissa bits

@@ -18,7 +18,7 @@ _EXPORTS = {
     "VO": "cuvo.api",
     "VOResult": "cuvo.api",
     "Trajectory": "cuvo.trajectory",
-    "load_cuvo": "cuvo.weights.bundled",
+    "load_cuvo": "cuvo.weights.checkpoint",
     "save_pretrained": "cuvo.weights.pretrained",
     "export_poses": "cuvo.vo.export_formats",
 }

@@ -18,6 +18,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("vo",),  # running a model over a sequence
     ("report",),  # tables, figures, profiles
     ("viz", "train"),  # the live viewer; training
+    ("service",),  # the run service: one input -> runner -> run.json and the after-run steps
     ("experiments", "api"),  # the paper's experiments; the `cuvo.VO` library API
     ("cli",),  # the command line
     ("__main__",),  # `python -m cuvo`

@@ -140,6 +140,7 @@ class VO:
         from torch import nn
 
         from cuvo.models.flow.accelerate.precision import resolve_precision
+        from cuvo.models.provenance import network_size
 
         if isinstance(weights, nn.Module):
             self.model = weights.eval()
@@ -150,8 +151,7 @@ class VO:
         self.device = device
         self.precision = resolve_precision(precision, device)
         self.scale = scale
-        info = getattr(self.model, "weights_info", {}) or {}
-        self.size = tuple(size) if size is not None else tuple(info.get("network_size") or self.model.config.image_size)
+        self.size = tuple(size) if size is not None else network_size(self.model)
         self.batch_size = batch_size
         self.flow_iters = flow_iters
         self._stream = None
@@ -170,15 +170,19 @@ class VO:
         return cls(resolve_pretrained(name_or_path, hub=hub, revision=revision), **options)
 
     @property
-    def weights_info(self) -> dict:
-        return dict(getattr(self.model, "weights_info", {}) or {})
+    def weights_record(self):
+        """Where the model's weights came from (`cuvo.models.provenance.WeightsRecord`)."""
+        from cuvo.models.provenance import weights_record
 
-    def _runner(self, intrinsics, ground_truth=None, scale=None):
-        from cuvo.vo.runner import VORunner
+        return weights_record(self.model)
 
-        return VORunner(self.model, intrinsics=intrinsics, scale=self.scale if scale is None else scale,
-                        ground_truth=ground_truth, device=self.device, size=self.size, batch_size=self.batch_size,
-                        flow_iters=self.flow_iters, precision=self.precision)
+    def _options(self, frames, **options):
+        """The run service's `RunOptions` for this `VO` and one input."""
+        from cuvo.service.options import RunOptions
+
+        return RunOptions(frames, scale=self.scale, size=self.size, batch_size=self.batch_size,
+                          flow_iters=self.flow_iters, device=self.device, precision=self.precision, out=None,
+                          plot=False, evaluate=False, **options)
 
     def run(self, frames, intrinsics=None, fps: float | None = None, topic: str | None = None, timestamps=None,
             ground_truth=None, scale=None, max_frames: int | None = None, progress: bool = False) -> VOResult:
@@ -194,42 +198,18 @@ class VO:
             progress: show a progress bar on stderr.
         """
         from cuvo.data.sequence import ImageFiles
-        from cuvo.data.sources import open_source
+        from cuvo.service.run import run_vo
 
-        sequence = open_source(frames, intrinsics=intrinsics, fps=fps, topic=topic, timestamps=timestamps,
-                               ground_truth=ground_truth, max_frames=max_frames)
-        n_frames = len(sequence) if max_frames is None else min(len(sequence), max_frames)
-        if n_frames < 2:
-            raise UserError(f"{n_frames} frame(s); VO needs at least 2")
-        scale_spec = self.scale if scale is None else scale
-        gt_poses = None
-        if str(scale_spec).strip().lower() == "gt":
-            if sequence.poses is None or not np.isfinite(sequence.poses[:n_frames]).all():
-                raise UserError("scale='gt' needs one ground-truth pose per frame (pass ground_truth=)")
-            gt_poses = sequence.poses[:n_frames]
-        runner = self._runner(sequence.intrinsics, gt_poses, scale_spec)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=n_frames, unit="frame", desc="cuvo")
-        try:
-            outcome = runner.run(sequence.frames(), max_frames=max_frames, progress=None if bar is None else bar.update)
-        finally:
-            if bar is not None:
-                bar.close()
-        source = sequence.source
-        paths = list(source.paths[:outcome.frames]) if isinstance(source, ImageFiles) else None
-        metadata = {"command": "cuvo.VO.run", "dataset": sequence.dataset, "sequence": sequence.name,
-                    "network_size": list(runner.size), "view": list(runner.view), "scale": runner.scale.describe(),
-                    "weights": self.weights_info, "variant": self.model.config.variant,
-                    "flow_iters": runner.flow_iters, "device": str(runner.device), "precision": runner.precision,
-                    "batch_size": runner.batch_size,
-                    "timestamps": sequence.meta.get("timestamps"), "seconds": round(outcome.seconds, 3),
-                    "model_seconds": round(outcome.model_seconds, 3)}
+        options = self._options(frames, intrinsics=intrinsics, fps=fps, topic=topic, timestamps=timestamps,
+                                ground_truth=None if ground_truth is None else str(ground_truth),
+                                max_frames=max_frames, progress=progress, command="cuvo.VO.run",
+                                **({} if scale is None else {"scale": scale}))
+        report = run_vo(options, self.model)
+        outcome, sequence = report.result, report.sequence
+        paths = list(sequence.source.paths[:outcome.frames]) if isinstance(sequence.source, ImageFiles) else None
         return VOResult(outcome.trajectory, outcome.pose_uncertainty, outcome.flow_uncertainty,
                         np.asarray(sequence.intrinsics, dtype=np.float64), tuple(sequence.image_size), paths,
-                        sequence.ground_truth if sequence.has_ground_truth else None, metadata)
+                        report.ground_truth, report.record)
 
     # -- streaming -------------------------------------------------------------------------------------
 
@@ -245,7 +225,9 @@ class VO:
                 raise UserError("the first vo.step(frame, intrinsics=(fx, fy, cx, cy)) needs the intrinsics")
             if camera.is_distorted:
                 raise UserError("vo.step takes pinhole intrinsics fx, fy, cx, cy (undistort the frames first)")
-            self._stream = self._runner(camera.intrinsics)
+            from cuvo.service.run import runner_for
+
+            self._stream = runner_for(self.model, self._options(None), camera.intrinsics)
             self._stream_intrinsics = camera.intrinsics
         k = None if intrinsics is None else camera_from(intrinsics).intrinsics
         t = float(len(self._stream_times) if timestamp is None else timestamp)
@@ -267,7 +249,7 @@ class VO:
 
     def result(self) -> VOResult:
         """The frames streamed through `step` since the last `reset`, as a `VOResult`."""
-        from cuvo.vo.baselines import make_trajectory
+        from cuvo.trajectory.trajectory import Trajectory
 
         if not self._stream_poses:
             raise UserError("no frames streamed yet: call vo.step(frame, intrinsics=...) first")
@@ -275,9 +257,9 @@ class VO:
         u_pose = np.stack([p.pose_uncertainty if p.pose_uncertainty is not None else np.full(6, np.nan)
                            for p in pairs]) if pairs else np.zeros((0, 6))
         u_flow = np.array([p.flow_uncertainty for p in pairs], dtype=np.float64)
-        return VOResult(make_trajectory(self._stream_times, np.stack(self._stream_poses)), u_pose, u_flow,
+        return VOResult(Trajectory(self._stream_times, np.stack(self._stream_poses)), u_pose, u_flow,
                         np.asarray(self._stream_intrinsics), self._stream_size, None, None,
-                        {"command": "cuvo.VO.step", "weights": self.weights_info, "network_size": list(self.size),
+                        {"command": "cuvo.VO.step", "weights": self.weights_record.to_json(), "network_size": list(self.size),
                          "scale": self._stream.scale.describe(), "precision": self._stream.precision})
 
     def reset(self) -> None:

@@ -114,7 +114,8 @@ def test_run_over_a_short_video_says_complete_false(tmp_path, capsys):
 
 
 def test_the_sha256_pin_holds_for_bundled_and_random_weights():
-    from cuvo.weights.bundled import REGISTRY, load_cuvo
+    from cuvo.weights.bundled import REGISTRY
+    from cuvo.weights.checkpoint import load_cuvo
     from cuvo.weights.safe_load import WeightsError
 
     with pytest.raises(WeightsError, match="sha256 mismatch"):
@@ -122,13 +123,13 @@ def test_the_sha256_pin_holds_for_bundled_and_random_weights():
     with pytest.raises(WeightsError, match="random weights have no file"):
         load_cuvo("random", expected_sha256="0" * 64)
     model = load_cuvo("cuvo_synthetic", expected_sha256=REGISTRY["cuvo_synthetic"].sha256.upper())
-    assert model.weights_info["sha256"] == REGISTRY["cuvo_synthetic"].sha256
+    assert model.weights_record.sha256 == REGISTRY["cuvo_synthetic"].sha256
 
 
 def test_weights_with_nan_are_refused(tmp_path):
     import torch
 
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
     from cuvo.weights.safe_load import WeightsError
 
     model = load_cuvo("random")
@@ -218,7 +219,7 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
 
 
 def test_random_bytes_as_weights_are_not_called_a_code_carrying_pickle(tmp_path):
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
     from cuvo.weights.safe_load import WeightsError
 
     path = tmp_path / "random.pth"
@@ -270,7 +271,7 @@ def test_the_readme_synth_example_parses():
 
 
 def test_profile_shows_progress(monkeypatch, capsys):
-    import cuvo.weights.bundled
+    import cuvo.weights.checkpoint
 
     def tiny(*args, **kwargs):
         import torch
@@ -285,7 +286,7 @@ def test_profile_shows_progress(monkeypatch, capsys):
         pose = PoseNetConfig.for_variant("full", context_channels=32, decoder_channels=(32, 32, 16, 16, 8))
         return CUVO(CUVOConfig(variant="full", pose=pose, flow_iters=1), flow_net=flow)
 
-    monkeypatch.setattr(cuvo.weights.bundled, "load_cuvo", tiny)
+    monkeypatch.setattr(cuvo.weights.checkpoint, "load_cuvo", tiny)
     assert main(["profile", "--size", "288x544", "--warmup", "0", "--repeats", "1", "--no-memory"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("cuvo profile: full model at 288x544")

@@ -27,9 +27,9 @@ def _tiny_cuvo(*args, **kwargs):
 
 def test_profile_cli_table_and_json(tmp_path, capsys, monkeypatch):
     """The CLI plumbing on a small CUVO (the full-size network is profiled in the slow test below)."""
-    import cuvo.weights.bundled
+    import cuvo.weights.checkpoint
 
-    monkeypatch.setattr(cuvo.weights.bundled, "load_cuvo", _tiny_cuvo)
+    monkeypatch.setattr(cuvo.weights.checkpoint, "load_cuvo", _tiny_cuvo)
     out = tmp_path / "profile.json"
     rc = main(["profile", "--size", "288x544", "--warmup", "0", "--repeats", "1", "--no-memory", "--json", str(out)])
     text = capsys.readouterr().out
@@ -46,9 +46,9 @@ def test_profile_cli_table_and_json(tmp_path, capsys, monkeypatch):
 @pytest.mark.slow
 def test_profile_cli_bf16_prints_the_table(tmp_path, capsys, monkeypatch):
     """`--precision bf16` on a small CUVO (native bf16 tensors: minutes on a CPU without bf16 matrix units)."""
-    import cuvo.weights.bundled
+    import cuvo.weights.checkpoint
 
-    monkeypatch.setattr(cuvo.weights.bundled, "load_cuvo", _tiny_cuvo)
+    monkeypatch.setattr(cuvo.weights.checkpoint, "load_cuvo", _tiny_cuvo)
     out = tmp_path / "profile.json"
     rc = main(["profile", "--size", "288x544", "--warmup", "0", "--repeats", "1", "--no-memory", "--precision", "bf16",
                "--flow-iters", "1", "--json", str(out)])

@@ -181,7 +181,7 @@ def test_run_on_a_video(kitti, tmp_path, capsys):
 def test_demo_quick(tmp_path, capsys):
     """The CI form of the demo on a randomly initialised model of the bundled architecture (112x160)."""
     from cuvo.weights.build_bundled import bundled_config
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
     out = tmp_path / "demo"
@@ -205,7 +205,7 @@ def test_demo_passes_refine_to_the_runner(tmp_path, capsys, monkeypatch):
     """`cuvo demo --refine` refines (it shares the run-time flags of `cuvo run`), and run.json says so."""
     import cuvo.vo.refine as refine_module
     from cuvo.weights.build_bundled import bundled_config
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     calls = []
     original = refine_module.refine_pose
@@ -232,7 +232,7 @@ def test_demo_full_with_a_checkpoint(tmp_path, capsys):
     """The default demo (30 frames at 448x640) end to end, from a checkpoint file standing in for the bundled one."""
     import time
 
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     weights = save_cuvo_checkpoint(load_cuvo("random"), tmp_path / "w.safetensors")
     start = time.perf_counter()

@@ -32,7 +32,7 @@ def test_run_flow_dis_writes_the_dis_runner_trajectory(root, tmp_path, capsys):
     from cuvo.data import registry
     from cuvo.trajectory.io import read_tum
     from cuvo.vo.runner import VORunner
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     out = tmp_path / "dis"
     rc = _run(root, out, "--flow", "dis", "--dis-preset", "fast")

@@ -9,7 +9,7 @@ import pytest
 from cuvo.cli.main import main
 from cuvo.experiments.baselines import render_clip, run_methods
 from cuvo.vo.runner import VORunner
-from cuvo.weights.bundled import load_cuvo
+from cuvo.weights.checkpoint import load_cuvo
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

@@ -77,7 +77,7 @@ def test_error_sources_table_rows(error_sources_run):
 def test_model_row_is_what_cuvo_run_gives(error_sources_run):
     # the pure-CUVO row must be the runner's own result on the same frames (pairwise, unit steps)
     from cuvo.experiments.baselines import evaluate_methods, run_methods
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     results, _ = error_sources_run
     clip, _ = es.render_prepared(5004, (112, 160), frames=5)
@@ -91,7 +91,7 @@ def test_model_row_is_what_cuvo_run_gives(error_sources_run):
 
 
 def test_flow_epe_of_zero_flow_is_the_mean_flow_length(shared_dir):
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     folder = shared_dir / "data" / "middlebury_flow_other" / "RubberWhale"
     rows = evaluate_scene(load_cuvo("cuvo_synthetic").eval(), folder)

@@ -140,7 +140,7 @@ def test_stage1_augmentation_command_bad_row(tmp_path, capsys):
 
 def test_kitti_baselines_command_on_real_frames(tmp_path, capsys, shared_dir):
     from cuvo.weights.build_bundled import bundled_config
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
     out = tmp_path / "kitti"
@@ -162,7 +162,7 @@ def test_synthetic_baselines_command_and_mean_table(tmp_path, capsys):
     """Held-out renders: exact ground truth, so the classical VO with ground-truth step lengths is accurate."""
     from cuvo.experiments.baselines import mean_table
     from cuvo.weights.build_bundled import bundled_config
-    from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     weights = save_cuvo_checkpoint(load_cuvo("random", config=bundled_config()), tmp_path / "w.safetensors")
     out = tmp_path / "synth"
@@ -182,7 +182,8 @@ def _tiny_stage2_setup(tmp_path, monkeypatch) -> tuple[Path, list[str]]:
     (`model.flow_weights` takes a bundled name); returns the stage-1 run and the tiny stage-2 overrides."""
     from cuvo.weights import bundled
     from cuvo.weights.build_bundled import bundled_config
-    from cuvo.weights.bundled import BundledWeights, load_cuvo, save_cuvo_checkpoint
+    from cuvo.weights.bundled import BundledWeights
+    from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 
     folder = tmp_path / "bundled"
     folder.mkdir()

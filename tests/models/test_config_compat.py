@@ -1,6 +1,6 @@
 """Configs and checkpoints written by earlier code still load, to the same config.
 
-The fixtures were written by the code of format 1 (`cuvo.weights.bundled.CHECKPOINT_FORMAT = "cuvo.model"`,
+The fixtures were written by the code of format 1 (`cuvo.weights.config_json.CHECKPOINT_FORMAT = "cuvo.model"`,
 training config `schema_version: 1`): `cuvo_config_format1.json` is the `cuvo_config` metadata of a CUVO
 checkpoint (every field stored, the pose switches too), `train_config_schema1_stage2.yaml` the `config.yaml`
 of a stage-2 run (switches and `model.stage2_size` left out, as `dump_yaml` writes it).
@@ -19,7 +19,8 @@ from cuvo.errors import UserError
 from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig
 from cuvo.train.config import ConfigError, config_from_yaml_text, dump_yaml
-from cuvo.weights.bundled import CHECKPOINT_FORMAT, config_from_dict, load_cuvo
+from cuvo.weights.checkpoint import load_cuvo
+from cuvo.weights.config_json import CHECKPOINT_FORMAT, config_from_dict
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -45,7 +46,7 @@ def test_checkpoint_file_of_format1_loads(tmp_path):
                         "cuvo_config": (FIXTURES / "cuvo_config_format1.json").read_text()})
     loaded = load_cuvo(tmp_path / "m.safetensors")
     assert loaded.config == EXPECTED
-    assert loaded.weights_info["network_size"] == [224, 320]
+    assert loaded.weights_record.network_size == (224, 320)
     for name, value in loaded.state_dict().items():
         assert torch.equal(value, state[name]), name
 
@@ -73,7 +74,7 @@ def test_training_checkpoint_folder_loads_with_its_config(tmp_path):
     (step / "config.yaml").write_text(text)
     loaded = load_cuvo(tmp_path / "run")
     assert loaded.config == cuvo
-    assert loaded.weights_info["network_size"] == [224, 320]
+    assert loaded.weights_record.network_size == (224, 320)
     for name, value in model.state_dict().items():
         assert torch.equal(loaded.state_dict()[name], value), name
 

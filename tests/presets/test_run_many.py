@@ -13,7 +13,7 @@ import pytest
 
 from cuvo.cli import run_many
 from cuvo.cli.main import main
-from cuvo.cli.run_cmd import sequence_folder_name
+from cuvo.service.inputs import sequence_folder_name
 from cuvo.data import folder, registry
 from cuvo.errors import UserError
 from cuvo.report.tables import evaluate_sequence

@@ -8,7 +8,8 @@ import shutil
 
 import pytest
 
-from cuvo.weights.bundled import REGISTRY, bundled_path, is_bundled_available, load_cuvo, model_card_path
+from cuvo.weights.bundled import REGISTRY, bundled_path, is_bundled_available, model_card_path
+from cuvo.weights.checkpoint import load_cuvo
 from cuvo.weights.safe_load import WeightsError
 
 
@@ -26,7 +27,7 @@ def test_the_bundled_model_loads_as_documented():
     assert model.config.pose.use_context and model.config.pose.use_uncertainty
     assert model.config.flow_variant == "S"
     assert next(model.parameters()).dtype.is_floating_point and str(next(model.parameters()).dtype) == "torch.float32"
-    assert model.weights_info["sha256"] == REGISTRY["cuvo_synthetic"].sha256
+    assert model.weights_record.sha256 == REGISTRY["cuvo_synthetic"].sha256
 
 
 def test_the_model_card_names_the_file_and_its_hash():
@@ -39,7 +40,8 @@ def test_the_model_card_names_the_file_and_its_hash():
 
 
 def test_the_bundled_model_is_a_hugging_face_layout_folder():
-    from cuvo.weights.pretrained import is_pretrained_folder, read_card, read_config
+    from cuvo.weights.config_json import is_pretrained_folder, read_config
+    from cuvo.weights.pretrained import read_card
 
     folder = bundled_path("cuvo_synthetic").parent
     assert is_pretrained_folder(folder) and bundled_path("cuvo_synthetic").name == "model.safetensors"

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from cuvo.weights import bundled
-from cuvo.weights.bundled import BundledWeights, load_cuvo, save_cuvo_checkpoint
+from cuvo.weights.bundled import BundledWeights
+from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
 from cuvo.weights.safe_load import WeightsError
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -41,7 +42,7 @@ def test_checkpoint_round_trip_keeps_weights_and_config(random_model, checkpoint
     loaded = load_cuvo(checkpoint)
     assert _same_weights(random_model, loaded)
     assert loaded.config == random_model.config
-    assert loaded.weights_info["sha256"] == hashlib.sha256(checkpoint.read_bytes()).hexdigest()
+    assert loaded.weights_record.sha256 == hashlib.sha256(checkpoint.read_bytes()).hexdigest()
     baseline = load_cuvo("random", config=CUVOConfig(variant="baseline"))
     path = save_cuvo_checkpoint(baseline, checkpoint.with_name("baseline.safetensors"))
     assert load_cuvo(path).config.variant == "baseline"
@@ -74,7 +75,7 @@ def test_bundled_registry_checks_presence_and_hash(tmp_path, monkeypatch, checkp
     good = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
     monkeypatch.setitem(bundled.REGISTRY, "cuvo_synthetic", BundledWeights("cuvo_synthetic", entry.filename, good))
     assert bundled.is_bundled_available()
-    assert load_cuvo("cuvo_synthetic").weights_info["sha256"] == good
+    assert load_cuvo("cuvo_synthetic").weights_record.sha256 == good
     assert bundled.model_card_path() == tmp_path / "README.md"  # beside the weights file
     monkeypatch.setitem(bundled.REGISTRY, "cuvo_synthetic", BundledWeights("cuvo_synthetic", entry.filename, None))
     with pytest.raises(WeightsError, match="no sha256 registered"):
@@ -91,7 +92,7 @@ def test_pose_only_checkpoint_needs_flow_weights(random_model, tmp_path):
     torch.save(random_model.flow_net.state_dict(), official)
     loaded = load_cuvo(path, flow_weights=official)
     assert _same_weights(random_model, loaded)
-    assert loaded.weights_info["flow_weights"]["source"] == str(official)
+    assert loaded.weights_record.flow_weights.source == str(official)
     bad = tmp_path / "bad.safetensors"
     save_file({"something.weight": torch.zeros(2)}, str(bad))
     with pytest.raises(WeightsError, match="not a CUVO checkpoint"):

@@ -13,15 +13,9 @@ import torch
 
 import cuvo
 from cuvo.errors import UserError
-from cuvo.weights.bundled import load_cuvo, save_cuvo_checkpoint
-from cuvo.weights.pretrained import (
-    convert_checkpoint,
-    is_pretrained_folder,
-    read_card,
-    read_config,
-    resolve_pretrained,
-    save_pretrained,
-)
+from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
+from cuvo.weights.config_json import is_pretrained_folder, read_config
+from cuvo.weights.pretrained import convert_checkpoint, read_card, resolve_pretrained, save_pretrained
 from cuvo.weights.safe_load import WeightsError
 
 
@@ -52,7 +46,7 @@ def test_save_pretrained_round_trip(baseline, tmp_path):
     assert body.startswith("# my model")
     for loaded in (load_cuvo(folder), cuvo.VO.from_pretrained(folder).model, cuvo.VO(str(folder)).model):
         assert _same(baseline, loaded) and loaded.config == baseline.config
-        assert loaded.weights_info["network_size"] == [112, 160]
+        assert loaded.weights_record.network_size == (112, 160)
     with pytest.raises(UserError, match="already holds"):
         save_pretrained(baseline, folder)
 
@@ -66,7 +60,7 @@ def test_config_json_is_read_first_and_the_hash_is_checked(baseline, tmp_path):
     plain = save_cuvo_checkpoint(baseline, tmp_path / "plain.safetensors")
     save_file(load_file(str(plain)), str(folder / "model.safetensors"))
     sha = hashlib.sha256((folder / "model.safetensors").read_bytes()).hexdigest()
-    from cuvo.weights.pretrained import config_record
+    from cuvo.weights.config_json import config_record
 
     (folder / "config.json").write_text(json.dumps(config_record(baseline.config, (112, 160), sha)))
     assert load_cuvo(folder).config == baseline.config  # the keys alone would give width 1.0, not 0.25

@@ -14,7 +14,7 @@ from cuvo.vo.frames import prepare_frame
 from cuvo.vo.refine import RefineConfig, refine_motions
 from cuvo.vo.runner import VORunner
 from cuvo.vo.writer import RunWriter, read_uncertainty
-from cuvo.weights.bundled import load_cuvo
+from cuvo.weights.checkpoint import load_cuvo
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

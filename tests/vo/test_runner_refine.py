@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from cuvo.synthetic import SynthConfig, render_sequence
-from cuvo.weights.bundled import load_cuvo
+from cuvo.weights.checkpoint import load_cuvo
 from cuvo.vo.runner import VORunner
 
 H, W = 112, 160

@@ -1,7 +1,8 @@
 """`cuvo demo`: the whole pipeline on an embedded default, in a few minutes on a CPU.
 
-1. generates a synthetic sequence (the built-in renderer, TartanAir-like camera, exact ground truth);
-2. runs the bundled CUVO model on it in sequence mode (trajectory written frame by frame);
+1. generates a synthetic sequence (the built-in renderer, TartanAir-like camera, exact ground truth) and writes
+   it as an image folder with its ground truth;
+2. runs the bundled CUVO model on the folder through the run service, as `cuvo run` does;
 3. prints the ATE under the `sim3` and `tartanvo` protocols (and tartanvo with per-frame ground-truth scale)
    next to a constant-velocity baseline and a classical ORB + essential-matrix VO;
 4. writes the trajectory, a trajectory plot, an uncertainty figure and the per-frame uncertainty plot.
@@ -55,20 +56,25 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    import json
+
+    import cv2
     import numpy as np
 
     from cuvo.cli.model_args import build_model
-    from cuvo.cli.run_cmd import _progress
     from cuvo.models.flow.accelerate import describe_precision
-    from cuvo.synthetic import SynthConfig, build_world
+    from cuvo.models.provenance import network_size, weights_record
+    from cuvo.output_folder import prepare_output_dir
     from cuvo.report.figures import pair_visuals, plot_trajectories, plot_uncertainty_map, plot_uncertainty_series
+    from cuvo.service.options import RunOptions
+    from cuvo.service.run import run_vo
+    from cuvo.synthetic import SynthConfig, build_world
     from cuvo.trajectory.io import write_tum
     from cuvo.trajectory.protocols import evaluate_pair
     from cuvo.trajectory.trajectory import Trajectory
     from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
-    from cuvo.vo.runner import VORunner, check_network_size
-    from cuvo.output_folder import prepare_output_dir
-    from cuvo.vo.writer import RunWriter, read_uncertainty
+    from cuvo.vo.runner import check_network_size
+    from cuvo.vo.writer import read_uncertainty
 
     start = time.perf_counter()
     mode = QUICK if args.quick else FULL
@@ -77,7 +83,7 @@ def run(args) -> int:
         raise UserError(f"--frames {frames}: the demo needs at least 3 frames")
     out = prepare_output_dir(args.out, OWNED, args.overwrite, "cuvo demo")
     model = build_model(args)  # refuses clearly when the bundled weights are missing or altered
-    size = tuple(getattr(model, "weights_info", {}).get("network_size") or model.config.image_size)
+    size = network_size(model)
     check_network_size(model, size)
     render = mode["render"]
 
@@ -89,40 +95,24 @@ def run(args) -> int:
     seq_dir = out / "sequence"
     (seq_dir / "image_left").mkdir(parents=True, exist_ok=True)
     write_tum(seq_dir / "groundtruth.txt", gt)
-    images = []
-
-    def rendered():
-        import cv2
-
-        for i in range(frames):
-            image = world.render(i).image
-            cv2.imwrite(str(seq_dir / "image_left" / f"{i:06d}.png"), image[:, :, ::-1])
-            images.append(image)
-            yield float(world.timestamps[i]), image
-
-    # 2. CUVO, sequence mode, written frame by frame
+    (seq_dir / "synthetic.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     print(f"cuvo demo: {frames} synthetic frames {render[0]}x{render[1]} ({config.style}, seed {config.seed}), "
-          f"network {size[0]}x{size[1]}, weights {getattr(model, 'weights_info', {}).get('source', args.weights)}, "
+          f"network {size[0]}x{size[1]}, weights {weights_record(model).source or args.weights}, "
           f"device {args.device}")
-    runner = VORunner(model, intrinsics=world.intrinsics, scale="unit", device=args.device, size=size,
-                      flow_iters=mode["flow_iters"], precision=args.precision, refine=bool(args.refine))
-    print(describe_precision(args.precision, runner.precision, runner.device))
-    metadata = {"command": "cuvo demo", "dataset": "synthetic", "sequence": f"synthetic_seed{config.seed}",
-                "synthetic": config.to_dict(), "intrinsics": world.intrinsics.tolist(), "network_size": list(size),
-                "precision": runner.precision, "refine": runner.refine is not None,
-                "weights": getattr(model, "weights_info", {}), "flow_iters": runner.flow_iters, "scale": "unit",
-                "ground_truth": str(seq_dir / "groundtruth.txt"),
-                "open_args": {"input": str(seq_dir / "image_left"),
-                              "intrinsics": ",".join(f"{v:g}" for v in world.intrinsics), "fps": config.fps,
-                              "gt": str(seq_dir / "groundtruth.txt")}}
-    progress = _progress(frames, args.no_progress, "cuvo demo")
-    with RunWriter(out / "cuvo", metadata=metadata) as writer:
-        try:
-            result = runner.run(rendered(), writer=writer, progress=progress.update)
-        finally:
-            progress.close()
-        writer.metadata.update(seconds=round(result.seconds, 3), model_seconds=round(result.model_seconds, 3))
-    est = result.trajectory
+    images = [world.render(i).image for i in range(frames)]
+    for i, image in enumerate(images):
+        cv2.imwrite(str(seq_dir / "image_left" / f"{i:06d}.png"), image[:, :, ::-1])
+
+    # 2. CUVO on the written sequence, as `cuvo run` runs it
+    options = RunOptions(input=str(seq_dir / "image_left"), intrinsics=tuple(float(v) for v in world.intrinsics),
+                         fps=config.fps, ground_truth=str(seq_dir / "groundtruth.txt"),
+                         name=f"synthetic_seed{config.seed}", size=size, flow_iters=mode["flow_iters"],
+                         device=args.device, precision=args.precision, refine=args.refine, scale="unit",
+                         out=out / "cuvo", overwrite=args.overwrite, plot=False, evaluate=False,
+                         progress=not args.no_progress, command="cuvo demo")
+    report = run_vo(options, model)
+    print(describe_precision(args.precision, report.record["precision"], report.record["device"]))
+    result, est = report.result, report.trajectory
 
     # 3. baselines and the ATE table
     baseline = constant_velocity_trajectory(gt.timestamps)
@@ -154,11 +144,11 @@ def run(args) -> int:
     k = frames // 2 - 1
     visuals = pair_visuals(model, images[k], images[k + 1], world.intrinsics, size, device=args.device)
     u_map = plot_uncertainty_map(out / "uncertainty.png", visuals, title=f"synthetic frame pair ({k}, {k + 1})")
-    t, values = read_uncertainty(writer.uncertainty_path)
+    t, values = read_uncertainty(report.uncertainty_path)
     series = plot_uncertainty_series(out / "uncertainty_series.png", t, values)
     elapsed = time.perf_counter() - start
     print()
-    print(f"trajectory -> {writer.trajectory_path}; plots -> {plot}, {u_map}, {series}; "
+    print(f"trajectory -> {report.trajectory_path}; plots -> {plot}, {u_map}, {series}; "
           f"sequence -> {seq_dir}")
     print(f"done in {elapsed:.0f} s ({result.frames / max(result.model_seconds, 1e-9):.2f} frames/s in the model)")
     if not np.isfinite(ates["CUVO"]).all():

@@ -305,7 +305,7 @@ def _run_stage2_grid(args, experiment, title: str, sizes: list[int] | None = Non
 
 
 def _models(args) -> tuple[list, dict]:
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     weights = args.weights or [("CUVO", "cuvo_synthetic")]
     return weights, {name: load_cuvo(source) for name, source in weights}
@@ -325,6 +325,7 @@ def _write_clip_results(out: Path, clip, weights, models, trajectories, table, p
 
 
 def run_kitti_baselines(args) -> int:
+    from cuvo.models.provenance import weights_record
     from cuvo.experiments.baselines import evaluate_methods, load_clip, markdown_table, run_methods
 
     out = _writable(args.out)
@@ -335,7 +336,7 @@ def run_kitti_baselines(args) -> int:
     _write_clip_results(out, clip, weights, models, trajectories, table)
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "clip": str(args.clip), "frames": len(clip.frames), "intrinsics": clip.intrinsics,
-        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "weights": {name: {"source": source, **weights_record(models[name]).to_json()} for name, source in weights},
         "results": table}, indent=2, default=str) + "\n")
     print(markdown_table(table))
     print(f"\nresults -> {out / 'results.json'}, plot -> {out / 'trajectories.png'}")
@@ -343,7 +344,8 @@ def run_kitti_baselines(args) -> int:
 
 
 def run_synthetic_baselines(args) -> int:
-    from cuvo.cli.run_cmd import parse_size
+    from cuvo.models.provenance import weights_record
+    from cuvo.cli.argtypes import parse_size
     from cuvo.experiments.baselines import evaluate_methods, markdown_table, mean_table, render_clip, run_methods
 
     try:
@@ -364,7 +366,7 @@ def run_synthetic_baselines(args) -> int:
     (out / "table.md").write_text(markdown_table(mean) + "\n")
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "style": args.style, "frames": args.frames, "size": list(size), "seeds": args.seeds,
-        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "weights": {name: {"source": source, **weights_record(models[name]).to_json()} for name, source in weights},
         "sequences": per_sequence, "mean": mean}, indent=2, default=str) + "\n")
     print(f"mean over {len(per_sequence)} sequences:\n{markdown_table(mean)}")
     print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
@@ -372,13 +374,14 @@ def run_synthetic_baselines(args) -> int:
 
 
 def run_error_sources(args) -> int:
+    from cuvo.models.provenance import network_size, weights_record
     from cuvo.experiments import error_sources as es
     from cuvo.experiments.baselines import evaluate_methods, load_clip, mean_table, run_methods
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     out = _writable(args.out)
     model = load_cuvo(args.weights)
-    size = tuple(model.config.image_size)
+    size = network_size(model)
     sections, results = [], {}
 
     def one(clip, prepared):
@@ -407,7 +410,7 @@ def run_error_sources(args) -> int:
     text = "\n".join(sections)
     (out / "table.md").write_text(text)
     (out / "results.json").write_text(json.dumps({
-        "argv": sys.argv[1:], "weights": {"source": args.weights, **getattr(model, "weights_info", {})},
+        "argv": sys.argv[1:], "weights": {"source": args.weights, **weights_record(model).to_json()},
         "network_size": list(size), "dis_preset": args.dis_preset, "results": results}, indent=2, default=str) + "\n")
     print(text)
     print(f"results -> {out / 'results.json'}, table -> {out / 'table.md'}")
@@ -415,8 +418,9 @@ def run_error_sources(args) -> int:
 
 
 def run_flow_epe(args) -> int:
+    from cuvo.models.provenance import network_size, weights_record
     from cuvo.experiments import flow_epe
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     scenes = flow_epe.find_scenes(args.middlebury)
     out = _writable(args.out)
@@ -429,8 +433,8 @@ def run_flow_epe(args) -> int:
     text = flow_epe.markdown_table(per_scene)
     (out / "table.md").write_text(text)
     (out / "results.json").write_text(json.dumps({
-        "argv": sys.argv[1:], "weights": {"source": args.weights, **getattr(model, "weights_info", {})},
-        "network_size": list(model.config.image_size), "flow_iters": model.config.flow_iters,
+        "argv": sys.argv[1:], "weights": {"source": args.weights, **weights_record(model).to_json()},
+        "network_size": list(network_size(model)), "flow_iters": model.config.flow_iters,
         "scenes": per_scene}, indent=2, default=str) + "\n")
     print(text)
     print(f"results -> {out / 'results.json'}, table -> {out / 'table.md'}")
@@ -438,6 +442,7 @@ def run_flow_epe(args) -> int:
 
 
 def run_real_validation(args) -> int:
+    from cuvo.models.provenance import weights_record
     import warnings
 
     import numpy as np
@@ -505,7 +510,7 @@ def run_real_validation(args) -> int:
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "clips": list(rv.VALIDATION_CLIPS),
         "worlds": {} if args.no_worlds else {k: list(v) for k, v in rv.VALIDATION_WORLDS.items()},
-        "weights": {name: {"source": source, **getattr(models[name], "weights_info", {})} for name, source in weights},
+        "weights": {name: {"source": source, **weights_record(models[name]).to_json()} for name, source in weights},
         "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "analysis": analysis},
         indent=2, default=str) + "\n")
     print("\n".join(lines[-(len(targets) + 4):]))

@@ -38,8 +38,10 @@ def run(args) -> int:
     from cuvo.export.writers import export_graphs
 
     model = build_model(args)
-    info = dict(getattr(model, "weights_info", {}) or {})
-    size = args.size or tuple(info.get("network_size") or model.config.image_size)
+    from cuvo.models.provenance import network_size, weights_record
+
+    info = weights_record(model).to_json()
+    size = args.size or network_size(model)
     parts = PARTS if args.part == "both" else (args.part,)
     specs = graph_specs(model, parts, size=size, flow_iters=args.flow_iters)
     record = export_graphs(specs, args.format, args.out, check=not args.no_check, overwrite=args.overwrite,

@@ -35,9 +35,9 @@ def add_model_arguments(p: argparse.ArgumentParser, default_weights: str | None 
 
 
 def add_flow_arguments(p: argparse.ArgumentParser) -> None:
-    """--flow / --dis-preset: where each pair's flow comes from (`VORunner(flow=...)`)."""
+    """--flow / --dis-preset: where each pair's flow comes from (`cuvo.vo.flow_source`)."""
     from cuvo.vo.dis import PRESETS
-    from cuvo.vo.runner import FLOW_SOURCES
+    from cuvo.vo.flow_source import FLOW_SOURCES
 
     p.add_argument("--flow", choices=FLOW_SOURCES, default="model",
                    help="each pair's flow: the model's SEA-RAFT (model, default: the paper's CUVO) or, beyond the "
@@ -48,7 +48,8 @@ def add_flow_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def flow_options(args) -> dict:
-    """`VORunner` keywords for --flow / --dis-preset, with one-line errors for options that do not apply."""
+    """`RunOptions` fields `flow` and `dis_preset` from --flow / --dis-preset, with one-line errors for options that
+    do not apply."""
     flow = getattr(args, "flow", "model")
     preset = getattr(args, "dis_preset", None)
     if flow == "model":
@@ -66,7 +67,7 @@ def build_model(args):
     """The CUVO model from --weights/--flow-weights (with --variant for `random`)."""
     import torch
 
-    from cuvo.weights.bundled import RANDOM, load_cuvo
+    from cuvo.weights.checkpoint import RANDOM, load_cuvo
 
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -46,7 +46,7 @@ def run(args) -> int:
     import torch
 
     from cuvo.report.profile import format_table, profile_model
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     if args.batch < 1:
         raise UserError(f"--batch must be >= 1, got {args.batch}")

@@ -165,7 +165,7 @@ def run_tables(args) -> int:
 def run_preset_tables(args) -> int:
     """`report tables --preset tableN`: every protocol of `cuvo.report.presets.PROTOCOLS` x every metric of the
     table, in the paper's layout with its numbers; ground truth from the dataset adapters under --root."""
-    from cuvo.cli.run_cmd import DEFAULT_OUT
+    from cuvo.cli.run_args import DEFAULT_OUT
     from cuvo.report import tables as T
     from cuvo.report.presets import PROTOCOLS, get_preset, part_root, preset_markdown
 
@@ -225,11 +225,12 @@ def _read_run(folder: Path) -> dict:
 def run_figures(args) -> int:
     import numpy as np
 
-    from cuvo.cli.run_cmd import OPEN_ARGS, open_input
     from cuvo.report.figures import Fig9Row, fig9, pair_visuals, plot_uncertainty_map, plot_uncertainty_series
+    from cuvo.service.inputs import open_input
+    from cuvo.service.options import RunOptions
     from cuvo.trajectory.protocols import load_trajectory
     from cuvo.vo.writer import check_output_dir, read_uncertainty
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     out = check_output_dir(args.out)
     compare = {}
@@ -242,9 +243,7 @@ def run_figures(args) -> int:
     for run_dir in map(Path, args.run):
         meta = _read_run(run_dir)
         est, _, _ = load_trajectory(run_dir / meta.get("trajectory", "trajectory.txt"), meta.get("format"))
-        open_args = argparse.Namespace(**{k: meta.get("open_args", {}).get(k) for k in OPEN_ARGS})
-        open_args.skip_bad = bool(open_args.skip_bad)
-        sequence = open_input(open_args)
+        sequence = open_input(RunOptions.reopen(meta.get("open_args") or {}))
         gt = sequence.ground_truth if sequence.has_ground_truth else None
         if gt is None and meta.get("ground_truth"):
             gt = load_trajectory(meta["ground_truth"], meta.get("open_args", {}).get("gt_format"))[0]

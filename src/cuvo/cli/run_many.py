@@ -7,7 +7,7 @@
 
 The model is loaded once. Every input is opened and every output folder checked before it loads, so a typo
 in the tenth input fails at once. Each sequence writes `OUT/<sequence>/` as a single run does (see
-`run_cmd.sequence_folder_name`: KITTI's `image_0` is never the name); two inputs with the same name are refused.
+`cuvo.service.inputs.sequence_folder_name`: KITTI's `image_0` is never the name); two inputs with the same name are refused.
 At the end a table gives frames and ATE (sim3) for every sequence with ground truth.
 """
 
@@ -18,6 +18,7 @@ import copy
 import glob
 import re
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from cuvo.errors import UserError
@@ -73,7 +74,7 @@ def expand_sequences(spec: str) -> list[str]:
 
 def plan(args) -> tuple[list[tuple[str, str | None]], Path, list[str]]:
     """([(input spec, dataset root or None)], parent output folder, [notes about sequences not found])."""
-    from cuvo.cli.run_cmd import DEFAULT_OUT
+    from cuvo.cli.run_args import DEFAULT_OUT
 
     chosen = [name for name, value in (("--input", args.input), ("--dataset", args.dataset),
                                         ("--preset", args.preset)) if value]
@@ -119,10 +120,13 @@ def plan(args) -> tuple[list[tuple[str, str | None]], Path, list[str]]:
 
 
 def run_many(args, run_single) -> int:
-    """Open every input, check every output folder, load the model once, run each, print the summary."""
+    """Open every input, check every output folder, load the model once, run each (`run_single(args, spec,
+    out, model)`), print the summary."""
     from cuvo.cli.model_args import build_model
-    from cuvo.cli.run_cmd import _run_owned, open_input, sequence_folder_name
+    from cuvo.cli.run_args import run_options
     from cuvo.output_folder import prepare_output_dir
+    from cuvo.service.inputs import open_input, sequence_folder_name
+    from cuvo.service.run import run_owned
 
     if args.gt is not None or args.timestamps is not None:
         raise UserError("--gt and --timestamps apply to one input; with many inputs each sequence brings its own")
@@ -133,22 +137,21 @@ def run_many(args, run_single) -> int:
     seen: dict[str, str] = {}
     for spec, root in specs:
         one = copy.copy(args)
-        one.input, one.root = spec, root
-        sequence = open_input(one)
+        one.root = root
+        sequence = open_input(run_options(one, spec))
         name = sequence_folder_name(sequence, spec)
         if name in seen:
             raise UserError(f"--input {spec} and {seen[name]} are both named {name!r}: their output folders would "
                             "collide; run them separately with --out")
         seen[name] = spec
-        one.out = str(parent / name)
-        prepare_output_dir(one.out, _run_owned(), args.overwrite, "cuvo run")  # every folder before the model loads
-        jobs.append((one, sequence))
+        out = str(parent / name)
+        prepare_output_dir(out, run_owned(), args.overwrite, "cuvo run")  # every folder before the model loads
+        jobs.append(Job(one, spec, out, sequence))
     print(f"{len(jobs)} sequences -> {parent}/<sequence>/", file=sys.stderr)
     model = build_model(args)
-    for i, (one, _) in enumerate(jobs, start=1):
-        print(f"[{i}/{len(jobs)}] {one.input} -> {one.out}", file=sys.stderr)
-        one.loaded_model = model
-        run_single(one)
+    for i, job in enumerate(jobs, start=1):
+        print(f"[{i}/{len(jobs)}] {job.spec} -> {job.out}", file=sys.stderr)
+        run_single(job.args, job.spec, job.out, model)
     rows = summary_rows(jobs)
     if rows:
         print()
@@ -156,20 +159,34 @@ def run_many(args, run_single) -> int:
     return 0
 
 
+@dataclass(frozen=True)
+class Job:
+    """One input of a multi-input run."""
+
+    args: argparse.Namespace
+    """The arguments, with this input's dataset root."""
+    spec: str
+    """The input (`--input` value or DATASET:SEQUENCE)."""
+    out: str
+    """Its output folder."""
+    sequence: object
+    """The opened `FrameSequence`."""
+
+
 def summary_rows(jobs) -> list[dict]:
     """One row per sequence with ground truth: name, poses, ATE (sim3) or the reason there is none."""
     from cuvo.report.tables import evaluate_sequence
 
     rows = []
-    for one, sequence in jobs:
-        if not sequence.has_ground_truth:
+    for job in jobs:
+        if not job.sequence.has_ground_truth:
             continue
-        path = Path(one.out) / "trajectory.txt"
-        result = evaluate_sequence(path, sequence.ground_truth, method="CUVO", column=str(sequence.name),
-                                   protocol="sim3", est_format=one.format)
-        rows.append({"sequence": Path(one.out).name, "input": one.input, "poses": result.num_poses,
+        path = Path(job.out) / "trajectory.txt"
+        result = evaluate_sequence(path, job.sequence.ground_truth, method="CUVO", column=str(job.sequence.name),
+                                   protocol="sim3", est_format=job.args.format)
+        rows.append({"sequence": Path(job.out).name, "input": job.spec, "poses": result.num_poses,
                      "ate": result.ate_rmse, "partial": result.partial, "gt_poses": result.gt_poses,
-                     "error": result.error, "out": one.out})
+                     "error": result.error, "out": job.out})
     return rows
 
 

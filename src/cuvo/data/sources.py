@@ -5,6 +5,7 @@
     open_source("log.bag", topic="/cam/image_raw")               # ROS 1 / ROS 2 bag (header stamps, CameraInfo)
     open_source(["a.png", "b.png"], intrinsics=K, fps=10)        # image paths, in the given order
     open_source(frames, intrinsics=K)                            # (N,H,W[,3]) array, (N,3,H,W) tensor, or a list of images
+    open_source("kitti:06", root="data/kitti")                   # DATASET:SEQUENCE (root: argument, config or CUVO_DATA_ROOT)
 
 Timestamps: the input's own (folder / video / bag rules), else `fps` (t = index / fps), else the frame index.
 Intrinsics: a `Camera`, `(fx, fy, cx, cy)`, `"fx,fy,cx,cy[,k1,...]"` or an intrinsics file.
@@ -85,39 +86,26 @@ def _in_memory_frames(source) -> Sequence | None:
 
 def open_source(source, intrinsics=None, fps: float | None = None, topic: str | None = None,
                 timestamps=None, ground_truth=None, ground_truth_format: str | None = None,
-                max_frames: int | None = None) -> FrameSequence:
+                max_frames: int | None = None, skip_bad: bool = False, root=None) -> FrameSequence:
     """`source` (see the module docstring) as a `FrameSequence`.
 
     Args:
         intrinsics: of the input frames; optional for inputs that carry them (a folder's intrinsics file,
-            a bag's CameraInfo, a video's `<name>.intrinsics.txt`).
+            a bag's CameraInfo, a video's `<name>.intrinsics.txt`); refused for a dataset sequence.
         fps: frame rate for inputs without timestamps (and overriding a video's).
         topic: the image topic of a ROS bag (optional when it has one image topic).
         timestamps: (N,) seconds for paths / arrays, or a timestamps file for a folder.
         ground_truth: a trajectory file (folders) for the sequence's ground truth.
         max_frames: read at most this many frames of a video or a bag.
+        skip_bad: leave out frames that do not decode (folders, videos, dataset sequences) instead of stopping.
+        root: the dataset root of a `DATASET:SEQUENCE` source.
     """
-    camera = camera_from(intrinsics)
     if isinstance(source, FrameSequence):
         return source
     if isinstance(source, (str, os.PathLike)):
-        path = Path(source)
-        from cuvo.data import rosbag
-
-        if rosbag.is_bag(path):
-            return rosbag.open_sequence(path, camera=camera, topic=topic, max_frames=max_frames)
-        if topic is not None:
-            raise UserError(f"{path}: topic applies to ROS bags; this is not one")
-        if path.is_dir():
-            from cuvo.data import folder
-
-            return folder.open_sequence(path, camera=camera, fps=fps, timestamps=timestamps,
-                                        ground_truth=ground_truth, ground_truth_format=ground_truth_format)
-        if path.is_file():
-            from cuvo.data import video
-
-            return video.open_sequence(path, camera=camera, fps=fps, max_frames=max_frames)
-        raise UserError(f"{path}: no such folder, video or bag")
+        return _open_path(source, intrinsics, fps, topic, timestamps, ground_truth, ground_truth_format,
+                          max_frames, skip_bad, root)
+    camera = camera_from(intrinsics)
     frames = _in_memory_frames(source)
     kind = ARRAYS
     if frames is None:
@@ -143,3 +131,42 @@ def open_source(source, intrinsics=None, fps: float | None = None, topic: str | 
         raise UserError("distorted intrinsics need image files (undistort arrays yourself, or pass fx, fy, cx, cy)")
     return FrameSequence(kind, kind, times, frames, camera.undistorted() if undistorter is not None else camera,
                          undistorter=undistorter, meta={"timestamps": how})
+
+
+def _open_path(source, intrinsics, fps, topic, timestamps, ground_truth, ground_truth_format, max_frames,
+               skip_bad, root) -> FrameSequence:
+    """A folder, a video, a bag or a `DATASET:SEQUENCE` spec as a `FrameSequence`."""
+    from cuvo.data import registry, rosbag
+
+    spec = str(source)
+    path = Path(source)
+    if rosbag.is_bag(path):
+        return rosbag.open_sequence(path, camera=camera_from(intrinsics), topic=topic, max_frames=max_frames)
+    if topic is not None:
+        raise UserError(f"{path}: --topic applies to ROS bags; this is not one (.bag, or a folder with metadata.yaml)")
+    if path.is_dir():
+        from cuvo.data import folder
+
+        return folder.open_sequence(path, camera=camera_from(intrinsics), fps=fps, timestamps=timestamps,
+                                    ground_truth=ground_truth, ground_truth_format=ground_truth_format,
+                                    skip_bad=skip_bad)
+    if path.is_file():
+        from cuvo.data import video
+
+        # FFmpeg prints its own diagnostics ("moov atom not found") on stderr; our error says it in one line
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+        if timestamps is not None:
+            raise UserError(f"{path}: --timestamps applies to image folders; a video has its own frame times (or use --fps)")
+        return video.open_sequence(path, camera=camera_from(intrinsics), fps=fps, max_frames=max_frames,
+                                   skip_bad=skip_bad)
+    dataset, _, sequence = spec.partition(":")
+    if ":" in spec and (dataset.lower() in registry.ADAPTERS or dataset.lower() in registry.ALIASES):
+        from cuvo.data.roots import dataset_root
+
+        if intrinsics is not None:
+            raise UserError(f"{spec}: intrinsics do not apply to a dataset sequence (it has its own calibration)")
+        options = {"skip_bad": True} if skip_bad else {}
+        folder_root = dataset_root(registry.get_adapter(dataset).NAME, root)
+        return registry.open_sequence(dataset, folder_root, sequence or None, **options)
+    raise UserError(f"{spec}: no such folder or file, and not DATASET:SEQUENCE "
+                    f"(datasets: {', '.join(registry.dataset_names())})")

@@ -43,6 +43,7 @@ from cuvo.models.flow import SEARAFT, FlowOutput, FrameFeatures, encode_frame, m
 from cuvo.models.flow.accelerate import accelerate
 from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig
 from cuvo.models.pose.encoding import encoding_to_motion
+from cuvo.models.provenance import WeightsRecord
 from cuvo.models.pose.heads import check_pose_input_size
 from cuvo.models.pose.inputs import (
     NETWORK_SIZE,
@@ -132,7 +133,8 @@ class CUVOOutput:
     pose: torch.Tensor
     """(B,6) final pose in the network encoding (NED axes / POSE_STD)."""
     T_c0_c1: torch.Tensor
-    """(B,4,4) the motion in the OpenCV frame (maps frame-1 points into frame 0), translation up to scale."""
+    """(B,4,4) float64 the motion in the OpenCV frame (maps frame-1 points into frame 0), translation up to
+    scale; decoded from `pose` in float64 whatever precision the networks ran in."""
     pose_global: torch.Tensor
     """(B,6) global-branch pose."""
     pose_local: torch.Tensor | None
@@ -182,6 +184,8 @@ class CUVO(nn.Module):
         self.flow_net.requires_grad_(False)
         self.flow_net.eval()
         self.pose_net = PoseNet(config.pose)
+        self.weights_record: WeightsRecord | None = None
+        """Where the weights came from (set by the loaders of `cuvo.weights`); None for a model built in code."""
 
     @property
     def variant(self) -> str:
@@ -307,7 +311,7 @@ class CUVO(nn.Module):
         )
         return CUVOOutput(
             pose=pose_out.pose,
-            T_c0_c1=encoding_to_motion(pose_out.pose),
+            T_c0_c1=encoding_to_motion(pose_out.pose.double()),
             pose_global=pose_out.pose_global,
             pose_local=pose_out.pose_local,
             pixel_pose=pose_out.pixel_pose,

@@ -45,7 +45,7 @@ class Stage2Task(Task):
         from cuvo.weights.bundled import REGISTRY
 
         if self.cfg.model.flow_weights in REGISTRY:  # the flow network of a bundled CUVO model
-            from cuvo.weights.bundled import load_cuvo
+            from cuvo.weights.checkpoint import load_cuvo
 
             flow_net = load_cuvo(self.cfg.model.flow_weights).flow_net
             if flow_net.config.name != self.cfg.model.cuvo.flow_variant:

@@ -9,7 +9,7 @@ incremental writers.
 
 from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory, integrate_motions
 from cuvo.vo.frames import parse_intrinsics, prepare_frame
-from cuvo.vo.runner import PairEstimate, RunResult, VORunner
+from cuvo.vo.runner import PairEstimate, SequenceResult, VORunner
 from cuvo.vo.scale import FixedScale, GroundTruthScale, RawScale, ScalePolicy, UnitScale, parse_scale
 from cuvo.vo.writer import RunWriter, TrajectoryWriter, UncertaintyWriter, read_uncertainty
 
@@ -19,7 +19,7 @@ __all__ = [
     "GroundTruthScale",
     "PairEstimate",
     "RawScale",
-    "RunResult",
+    "SequenceResult",
     "RunWriter",
     "ScalePolicy",
     "TrajectoryWriter",

@@ -101,7 +101,7 @@ def pose_on_dis_flow(model, first: torch.Tensor, second: torch.Tensor, intrinsic
     flow = dis_flow_batch(first, second, preset).to(next(model.pose_net.parameters()).device)
     pose_out, f_in, k_in = pose_net_on_flow(model, flow, intrinsics, precision)
     return CUVOOutput(
-        pose=pose_out.pose, T_c0_c1=encoding_to_motion(pose_out.pose), pose_global=pose_out.pose_global,
+        pose=pose_out.pose, T_c0_c1=encoding_to_motion(pose_out.pose.double()), pose_global=pose_out.pose_global,
         pose_local=pose_out.pose_local, pixel_pose=pose_out.pixel_pose, uncertainty_T=pose_out.uncertainty_T,
         uncertainty_R=pose_out.uncertainty_R, patch_weights=pose_out.patch_weights, flow=flow, flows=[flow],
         infos=[], uncertainty=torch.full((len(flow), 1, H, W), float("nan"), device=flow.device), context=None,

@@ -1,7 +1,7 @@
 """The VO runner: frames in, trajectory out.
 
     from cuvo.vo import VORunner
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     runner = VORunner(load_cuvo("cuvo_synthetic"), intrinsics=(fx, fy, cx, cy), scale="unit")
     # live camera: one frame at a time
@@ -12,13 +12,13 @@
     result.trajectory                               # cuvo.trajectory.Trajectory
 
 Per frame the runner centre-crops the image to the paper's field of view (`cuvo.vo.frames.paper_view`),
-resizes the crop to the network size (the model's `config.image_size` by
-default), moves the intrinsics the same way, runs SEA-RAFT and the pose network and integrates
+resizes the crop to the network size (`cuvo.models.provenance.network_size(model)` by default: the size the
+weights were trained at), moves the intrinsics the same way, runs SEA-RAFT and the pose network and integrates
 `T_w_c(k+1) = T_w_c(k) @ scale(T_ck_ck+1)`.
 
-With `flow="dis"` (beyond the paper) each pair's flow is OpenCV's DIS on the same prepared frames instead
-(`cuvo.vo.dis.pose_on_dis_flow`): SEA-RAFT is never called, the pose network runs as in stage 1 (no context C,
-a constant U), and the per-pair uncertainties are NaN (DIS gives no U to select by or report).
+With `flow="dis"` (beyond the paper, `cuvo.vo.flow_source`) each pair's flow is OpenCV's DIS on the same
+prepared frames instead: SEA-RAFT is never called, the pose network runs as in stage 1 (no context C, a constant
+U), and the per-pair uncertainties are NaN (DIS gives no U to select by or report).
 
 The runner reaches the model only through its pair API (`CUVO.encode`, `CUVO.pair`). Sequence mode (`run`)
 encodes each frame once (its SEA-RAFT feature-encoder output) and reuses it as the second image of one pair
@@ -41,8 +41,9 @@ import torch.nn.functional as F
 from cuvo.errors import UserError
 from cuvo.models.flow import FrameFeatures
 from cuvo.models.flow.accelerate import DEFAULT_PRECISION, resolve_precision
-from cuvo.models.pose.encoding import encoding_to_motion
-from cuvo.vo.dis import check_preset, pose_on_dis_flow
+from cuvo.models.provenance import network_size
+from cuvo.trajectory.trajectory import Trajectory
+from cuvo.vo.flow_source import FlowSource, flow_source
 from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
 from cuvo.vo.refine import RefineConfig, refine_motions
 from cuvo.vo.scale import ScalePolicy, parse_scale
@@ -70,11 +71,11 @@ class PairEstimate:
 
 
 @dataclass
-class RunResult:
+class SequenceResult:
     """What `VORunner.run` returns."""
 
-    trajectory: object
-    """`cuvo.trajectory.Trajectory` (N poses)."""
+    trajectory: Trajectory
+    """N poses."""
     pairs: list[PairEstimate]
     """N-1 pair estimates."""
     seconds: float
@@ -118,23 +119,19 @@ def pose_uncertainty(output, patch_size: int) -> torch.Tensor | None:
 # -- the runner ------------------------------------------------------------------------------------------
 
 
-FLOW_SOURCES = ("model", "dis")
-"""Where `VORunner` takes each pair's flow from: the model's SEA-RAFT, or OpenCV's DIS (beyond the paper)."""
-
-
 class VORunner:
     """Monocular VO with a CUVO model: streaming (`step`) and sequence mode (`run`).
 
     Args:
-        model: a `cuvo.models.cuvo.CUVO` (see `cuvo.weights.bundled.load_cuvo`); put in eval mode here.
+        model: a `cuvo.models.cuvo.CUVO` (see `cuvo.weights.checkpoint.load_cuvo`); put in eval mode here.
         intrinsics: `fx, fy, cx, cy` of the input frames (pixels of the original images); frames may also carry
             their own (`(timestamp, image, intrinsics)`).
         scale: a `ScalePolicy` or spec (`unit`, `raw`, `fixed:S`, `gt` with `ground_truth`).
         ground_truth: (N,4,4) poses (or a `Trajectory`) for `scale="gt"`.
         device: "cpu", "cuda", "cuda:1", ... (or a torch.device).
-        size: (H, W) of the network input; default the model's `config.image_size`, the size it was trained at
-            (448x640 in the paper; a model runs at other sizes with the same 1/d pose-input rule, but flow values
-            then differ from its training).
+        size: (H, W) of the network input; default `cuvo.models.provenance.network_size(model)`, the size the
+            weights were trained at (448x640 in the paper; a model runs at other sizes with the same 1/d
+            pose-input rule, but flow values then differ from its training).
         batch_size: pairs per batch in sequence mode (default 1 on the CPU, 8 on CUDA; see docs/runner.md).
         view: (H, W) crop window of each frame before it is resized to `size` (default `paper_view(size)`: the
             field of view of the paper's 448x640 crop; equal to `size` for sizes of height 448 and more).
@@ -147,22 +144,19 @@ class VORunner:
         refine: beyond the paper: refine each pair's motion on its dense flow, weighted by the flow
             uncertainty (`cuvo.vo.refine`); True for the default `RefineConfig`, or a `RefineConfig`.
             Off by default: the paper's pure CUVO. With DIS flow every correspondence weighs the same.
-        flow: "model" (default: the model's SEA-RAFT, the paper's CUVO) or "dis": beyond the paper, OpenCV's DIS
-            flow on the prepared frames (`cuvo.vo.dis`), for models without usable flow weights; the pose network
-            then runs without C and with a constant U, `flow_iters`, `emulate_bf16` and SEA-RAFT's weights are
-            unused, and the uncertainties are NaN.
-        dis_preset: DIS preset with `flow="dis"` (`cuvo.vo.dis.PRESETS`).
+        flow: a `cuvo.vo.flow_source.FlowSource`, or its name: "model" (default: the model's SEA-RAFT, the
+            paper's CUVO) or "dis": beyond the paper, OpenCV's DIS flow on the prepared frames (`cuvo.vo.dis`),
+            for models without usable flow weights; the pose network then runs without C and with a constant U,
+            `flow_iters`, `emulate_bf16` and SEA-RAFT's weights are unused, and the uncertainties are NaN.
+        dis_preset: DIS preset with `flow="dis"` (`cuvo.vo.dis.PRESETS`; default ultrafast).
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
                  flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = DEFAULT_PRECISION, emulate_bf16: bool = False,
-                 channels_last: bool = False, refine: RefineConfig | bool | None = None, flow: str = "model",
-                 dis_preset: str = "ultrafast"):
-        if flow not in FLOW_SOURCES:
-            raise UserError(f"unknown flow source {flow!r}; choose one of {', '.join(FLOW_SOURCES)}")
-        self.flow = flow
-        self.dis_preset = check_preset(dis_preset)
+                 channels_last: bool = False, refine: RefineConfig | bool | None = None,
+                 flow: FlowSource | str = "model", dis_preset: str | None = None):
+        self.flow_source = flow_source(flow, dis_preset) if isinstance(flow, str) else flow
         self.device = resolve_device(device)
         self.refine = RefineConfig() if refine is True else (refine or None)
         self.model = model.to(self.device).eval()
@@ -171,7 +165,7 @@ class VORunner:
         self.channels_last = channels_last
         self.intrinsics = None if intrinsics is None else tuple(float(v) for v in np.asarray(intrinsics).reshape(4))
         self.scale = parse_scale(scale, ground_truth)
-        size = model.config.image_size if size is None else size
+        size = network_size(model) if size is None else size
         self.size = (int(size[0]), int(size[1]))
         self.view = paper_view(self.size) if view is None else (int(view[0]), int(view[1]))
         if self.view[0] < self.size[0] or self.view[1] < self.size[1]:
@@ -217,41 +211,31 @@ class VORunner:
         return tensor, k
 
     def _encode(self, images: torch.Tensor) -> FrameFeatures | torch.Tensor:
-        """(B,3,H,W) prepared frames (host) -> their `FrameFeatures` on the device (DIS: the frames themselves,
-        on the host, where DIS runs)."""
-        if self.flow == "dis":
-            return images
-        return self.model.encode(images.to(self.device, non_blocking=True), self.flow_iters, self.precision,
-                                 emulate_bf16=self.emulate_bf16, channels_last=self.channels_last)
+        """(B,3,H,W) prepared frames (host) -> what the flow source pairs (`FlowSource.encode`)."""
+        return self.flow_source.encode(self, images)
 
     def _cat(self, frames: list) -> FrameFeatures | torch.Tensor:
-        """Encoded frames (each from `_encode`) as one batch, in order."""
-        return torch.cat(frames) if self.flow == "dis" else FrameFeatures.cat(frames)
+        return self.flow_source.cat(frames)
 
     def _pairs(self, first: FrameFeatures | torch.Tensor, second: FrameFeatures | torch.Tensor,
                intrinsics: torch.Tensor):
         """Batched pairs (B,...) -> CUVOOutput."""
-        if self.flow == "dis":
-            return pose_on_dis_flow(self.model, first, second, intrinsics, self.dis_preset, self.precision)
-        # only the last iteration is upsampled (all_flows=False): the pose network reads the final flow
-        return self.model.pair(first, second, intrinsics.to(self.device), self.flow_iters, all_flows=False,
-                               precision=self.precision, emulate_bf16=self.emulate_bf16)
+        return self.flow_source.pairs(self, first, second, intrinsics)
 
     def _integrate(self, output, timestamps: list[float],
                    intrinsics: torch.Tensor) -> list[tuple[PairEstimate, np.ndarray]]:
         """Scale and chain the batch's motions -> [(estimate, T_w_c of the pair's second frame)].
         `intrinsics`: (B,4) of the pairs' first frames, in network pixels."""
-        # the motion from the pose encoding in float64 on the host, whatever precision the networks ran in
-        motions = encoding_to_motion(output.pose.detach().double().cpu())
-        dis = self.flow == "dis"
-        if self.refine is not None:  # DIS has no U: uniform weights
+        motions = output.T_c0_c1.detach().cpu()  # float64, whatever precision the networks ran in
+        measured = self.flow_source.has_uncertainty
+        if self.refine is not None:  # without a measured U (DIS): uniform weights
             motions = refine_motions(motions, output.flow.detach().float().cpu(), intrinsics.double().cpu(),
-                                     None if dis else output.uncertainty.detach().float().cpu(), self.refine)
+                                     output.uncertainty.detach().float().cpu() if measured else None, self.refine)
         motions = motions.numpy()
-        u_pose = None if dis else pose_uncertainty(output, self.patch_size)
+        u_pose = pose_uncertainty(output, self.patch_size) if measured else None
         u_pose = None if u_pose is None else u_pose.detach().double().cpu().numpy()
-        u_flow = (np.full(len(timestamps), np.nan) if dis
-                  else output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy())
+        u_flow = (output.uncertainty.detach().float().mean(dim=(1, 2, 3)).double().cpu().numpy() if measured
+                  else np.full(len(timestamps), np.nan))
         estimates = []
         for b, timestamp in enumerate(timestamps):
             pair_index = self._index - 1
@@ -349,8 +333,8 @@ class VORunner:
             yield estimate.timestamp, T_w_c, estimate
 
     def run(self, frames: Iterable, writer=None, progress: Callable | None = None, max_frames: int | None = None,
-            on_output: Callable | None = None) -> RunResult:
-        """Sequence mode over `frames` (items as in `unpack_frame`) -> `RunResult`.
+            on_output: Callable | None = None) -> SequenceResult:
+        """Sequence mode over `frames` (items as in `unpack_frame`) -> `SequenceResult`.
 
         Args:
             writer: a `cuvo.vo.writer.RunWriter` (or anything with `write_frame`): every pose is written and
@@ -359,8 +343,6 @@ class VORunner:
             max_frames: stop after this many frames.
             on_output: see `iter_run`.
         """
-        from cuvo.vo.baselines import make_trajectory
-
         timestamps, poses, pairs = [], [], []
         start = time.perf_counter()
         for timestamp, T_w_c, estimate in self.iter_run(frames, max_frames=max_frames, on_output=on_output):
@@ -378,8 +360,8 @@ class VORunner:
         if not poses:
             raise UserError("the input has no frames")
         seconds = time.perf_counter() - start
-        return RunResult(make_trajectory(timestamps, np.stack(poses)), pairs, seconds, self.model_seconds,
-                         frames=len(poses), scale=self.scale.describe())
+        return SequenceResult(Trajectory(np.asarray(timestamps, dtype=np.float64), np.stack(poses)), pairs, seconds,
+                              self.model_seconds, frames=len(poses), scale=self.scale.describe())
 
 
 def check_network_size(model, size: tuple[int, int]) -> None:

@@ -118,6 +118,15 @@ class GroundTruthScale(ScalePolicy):
 SCALE_CHOICES = "raw | unit | fixed:S (S metres per frame, or just a number) | gt"
 
 
+GROUND_TRUTH_SPECS = ("gt", "ground-truth", "gt-scale")
+"""The spellings of the ground-truth step-length policy."""
+
+
+def needs_ground_truth(spec) -> bool:
+    """True when the scale spec names the ground-truth step-length policy (built from per-frame ground truth)."""
+    return isinstance(spec, str) and spec.strip().lower() in GROUND_TRUTH_SPECS
+
+
 def parse_scale(spec: str | float | ScalePolicy | None, ground_truth=None) -> ScalePolicy:
     """A policy from a spec string: `raw`, `unit` (default for None), `fixed:0.8` or `0.8`, `gt`.
 
@@ -134,7 +143,7 @@ def parse_scale(spec: str | float | ScalePolicy | None, ground_truth=None) -> Sc
         return RawScale()
     if text == "unit":
         return UnitScale()
-    if text in ("gt", "ground-truth", "gt-scale"):
+    if text in GROUND_TRUTH_SPECS:
         if ground_truth is None:
             raise UserError("scale 'gt' (per-frame ground-truth step length) needs ground truth for the sequence")
         poses = getattr(ground_truth, "T_w_c", ground_truth)

@@ -25,7 +25,8 @@ from cuvo.models.cuvo import CUVO, CUVOConfig
 from cuvo.models.pose.config import PoseNetConfig
 from cuvo.models.state_dict import load_strict
 from cuvo.weights import load_searaft
-from cuvo.weights.pretrained import WEIGHTS_FILE, convert_checkpoint, save_pretrained
+from cuvo.weights.config_json import WEIGHTS_FILE
+from cuvo.weights.pretrained import convert_checkpoint, save_pretrained
 from cuvo.weights.safe_load import read_tensor_file, sha256_file, unwrap_state_dict
 
 IMAGE_SIZE = (112, 160)

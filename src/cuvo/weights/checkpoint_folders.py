@@ -1,6 +1,6 @@
 """Where the checkpoints of a training run are: `<run>/checkpoints/step-NNNNNNNN/` folders.
 
-`cuvo.train.checkpoint` writes and verifies them (the files inside are described there); `cuvo.weights.bundled`
+`cuvo.train.checkpoint` writes and verifies them (the files inside are described there); `cuvo.weights.checkpoint`
 finds the newest one to load a run folder as a model. Only complete checkpoints carry the final name (a write
 goes to a `.tmp-*` folder and is renamed into place), so listing needs no verification.
 """

@@ -1,7 +1,7 @@
 """Hugging Face layout for CUVO weights: one folder per model, as `from_pretrained` expects it.
 
     <folder>/
-        model.safetensors   a CUVO checkpoint (`cuvo.weights.bundled`: state dict + `cuvo_config` metadata)
+        model.safetensors   a CUVO checkpoint (`cuvo.weights.checkpoint`: state dict + `cuvo_config` metadata)
         config.json         {"model_type": "cuvo", "cuvo_config": {...}, "network_size": [H, W],
                              "weights_sha256": "<hex of model.safetensors>", ...}
         README.md           model card: YAML front matter (license, library_name, tags) + text
@@ -25,64 +25,13 @@ from pathlib import Path
 
 import yaml
 
-from cuvo import __version__
 from cuvo.errors import UserError, WeightsError
-from cuvo.weights.bundled import CHECKPOINT_FORMAT, config_from_dict, config_to_dict, load_cuvo, save_cuvo_checkpoint
+from cuvo.models.provenance import weights_record
+from cuvo.weights.checkpoint import load_cuvo, save_cuvo_checkpoint
+from cuvo.weights.config_json import CARD_FILE, CONFIG_FILE, FILES, WEIGHTS_FILE, config_record, is_pretrained_folder
 from cuvo.weights.safe_load import sha256_file
 
-WEIGHTS_FILE = "model.safetensors"
-CONFIG_FILE = "config.json"
-CARD_FILE = "README.md"
-MODEL_TYPE = "cuvo"
-FILES = (WEIGHTS_FILE, CONFIG_FILE, CARD_FILE)
 CARD_TAGS = ("visual-odometry", "monocular", "optical-flow", "pose-estimation", "pytorch", "safetensors")
-
-
-def is_pretrained_folder(path: str | os.PathLike) -> bool:
-    """True for a folder holding `model.safetensors` and `config.json`."""
-    path = Path(path)
-    return path.is_dir() and (path / WEIGHTS_FILE).is_file() and (path / CONFIG_FILE).is_file()
-
-
-# -- config.json ---------------------------------------------------------------------------------------
-
-
-def config_record(config, network_size=None, weights_sha256: str | None = None, extra: dict | None = None) -> dict:
-    """The `config.json` content for a `CUVOConfig`."""
-    record = {"model_type": MODEL_TYPE, "format": CHECKPOINT_FORMAT, "cuvo_version": __version__,
-              "cuvo_config": config_to_dict(config),
-              "network_size": list(network_size) if network_size else list(config.image_size)}
-    if weights_sha256:
-        record["weights_sha256"] = weights_sha256
-    record.update(extra or {})
-    return record
-
-
-def read_config(folder: str | os.PathLike) -> tuple[object, tuple[int, int] | None, str | None]:
-    """(CUVOConfig, network size, weights sha256 or None) from a folder's `config.json`."""
-    path = Path(folder) / CONFIG_FILE
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise WeightsError(f"{path}: not found (a Hugging Face-layout folder needs config.json)") from None
-    except json.JSONDecodeError as exc:
-        raise WeightsError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-    if not isinstance(record, dict) or record.get("model_type") != MODEL_TYPE:
-        raise WeightsError(f"{path}: model_type must be {MODEL_TYPE!r}, got "
-                           f"{record.get('model_type') if isinstance(record, dict) else type(record).__name__!r}")
-    if not isinstance(record.get("cuvo_config"), dict):
-        raise WeightsError(f"{path}: no cuvo_config object")
-    try:
-        config = config_from_dict(record["cuvo_config"])
-    except (UserError, TypeError, ValueError) as exc:
-        raise WeightsError(f"{path}: cuvo_config: {exc}") from None
-    size = record.get("network_size")
-    try:
-        size = None if size is None else (int(size[0]), int(size[1]))
-    except (TypeError, ValueError, IndexError):
-        raise WeightsError(f"{path}: network_size must be [H, W], got {size!r}") from None
-    sha = record.get("weights_sha256")
-    return config, size, (str(sha) if sha else None)
 
 
 # -- model card ----------------------------------------------------------------------------------------
@@ -157,7 +106,7 @@ def save_pretrained(model, folder: str | os.PathLike, name: str | None = None, c
     a short generic one); `metadata` goes into the safetensors metadata. Returns the folder."""
     folder = _prepare_folder(Path(folder), overwrite)
     save_cuvo_checkpoint(model, folder / WEIGHTS_FILE, metadata=metadata)
-    size = (getattr(model, "weights_info", {}) or {}).get("network_size")
+    size = weights_record(model).network_size
     return _write_sidecars(folder, name or folder.name, model.config, size, card_text, card_extra, None)
 
 
@@ -173,9 +122,9 @@ def convert_checkpoint(checkpoint: str | os.PathLike, folder: str | os.PathLike,
         tmp = target.with_name(target.name + ".tmp")
         shutil.copyfile(checkpoint, tmp)
         os.replace(tmp, target)
-    if sha256_file(target) != model.weights_info["sha256"]:
+    if sha256_file(target) != model.weights_record.sha256:
         raise WeightsError(f"{target}: the copy differs from {checkpoint}")
-    size = model.weights_info.get("network_size")
+    size = model.weights_record.network_size
     return _write_sidecars(folder, name or folder.name, model.config, size, card_text, card_extra, None)
 
 

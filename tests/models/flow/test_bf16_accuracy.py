@@ -30,7 +30,7 @@ SIZE = (448, 640)
 
 @pytest.fixture(scope="module")
 def bundled():
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     return load_cuvo().eval()
 
