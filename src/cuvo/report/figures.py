@@ -64,16 +64,13 @@ def top_view_axes(traj) -> tuple[int, int]:
 
 def align_to_ground_truth(est, gt, protocol: str = "sim3", gt_scale: str = "none"):
     """(aligned estimate, matched ground truth, ATE rmse) under `protocol` (`cuvo.trajectory.protocols`)."""
+    from cuvo.trajectory.associate import pose_pairing
     from cuvo.trajectory.protocols import evaluate_pair
 
-    both_indexed = _indexed(est) and _indexed(gt) and est.num_poses == gt.num_poses
-    result = evaluate_pair(est, gt, protocol=protocol, gt_scale=gt_scale, match="index" if both_indexed else "time")
+    # trajectories in memory carry their timestamps (frame numbers included)
+    match = pose_pairing(False, False, est.num_poses, gt.num_poses)
+    result = evaluate_pair(est, gt, protocol=protocol, gt_scale=gt_scale, match=match)
     return result.est_aligned, result.gt_matched, float(result.ate.rmse)
-
-
-def _indexed(traj) -> bool:
-    t = np.asarray(traj.timestamps)
-    return bool(np.all(t == np.arange(len(t))))
 
 
 def draw_trajectories(ax, estimates: dict, gt=None, protocol: str = "sim3", gt_scale: str = "none",

@@ -218,6 +218,7 @@ def evaluate_sequence(est_path: Path, gt, *, method: str, column: str, protocol:
                       gt_scale: str = "none", est_format: str | None = None, gt_format: str | None = None,
                       max_diff: float = 0.01) -> SequenceResult:
     """Evaluate one estimate file against ground truth (a path or a Trajectory) -> `SequenceResult`."""
+    from cuvo.trajectory.associate import pose_pairing
     from cuvo.trajectory.protocols import evaluate_pair
 
     result = SequenceResult(method, column, column, str(est_path), protocol, gt_scale)
@@ -226,15 +227,8 @@ def evaluate_sequence(est_path: Path, gt, *, method: str, column: str, protocol:
         if isinstance(gt, (str, Path)):
             gt_traj, _, gt_implicit = _load(gt, gt_format)
         else:
-            gt_traj = gt
-            t = np.asarray(gt.timestamps)
-            gt_implicit = bool(np.all(t == np.arange(len(t))))
-        if est_implicit and gt_implicit:
-            match = "index"
-        elif (est_implicit or gt_implicit) and est.num_poses == gt_traj.num_poses:
-            match = "index"  # one side has no time: the same number of poses is taken as frame-aligned
-        else:
-            match = "time"
+            gt_traj, gt_implicit = gt, False  # a trajectory in memory (a dataset's) has its timestamps
+        match = pose_pairing(est_implicit, gt_implicit, est.num_poses, gt_traj.num_poses)
         ev = evaluate_pair(est, gt_traj, protocol=protocol, gt_scale=gt_scale, match=match, max_diff=max_diff,
                            est_name=str(est_path), gt_name=str(gt if isinstance(gt, (str, Path)) else column))
     except (UserError, ValueError) as exc:

@@ -21,6 +21,20 @@ from cuvo.trajectory.trajectory import Trajectory
 DEFAULT_MAX_DIFF = 0.01
 
 
+def pose_pairing(est_without_time: bool, gt_without_time: bool, est_poses: int, gt_poses: int) -> str:
+    """How an estimate and its ground truth are paired: the one rule of `cuvo eval`, `cuvo report`, the ATE
+    of `cuvo run` and the plots. A side "without time" was read from a file that has none (KITTI without a
+    times file, TartanAir: `cuvo.trajectory.io.timestamps_are_frame_indices`); a trajectory in memory has its
+    timestamps.
+
+    -> "index" (pose by pose, `match_by_index`: the lengths must agree) when both sides are without time, or
+    one is and both have the same number of poses; "time" (`associate`) otherwise, a side without time taken
+    at its pose numbers."""
+    if est_without_time and gt_without_time:
+        return "index"
+    return "index" if (est_without_time or gt_without_time) and est_poses == gt_poses else "time"
+
+
 class AssociationError(UserError):
     """No (or too few) timestamps match."""
 

@@ -36,7 +36,7 @@ from cuvo.trajectory.align import (
     rescale_per_frame,
     tartanvo_scale,
 )
-from cuvo.trajectory.associate import DEFAULT_MAX_DIFF, associate, match_by_index, matched_pair
+from cuvo.trajectory.associate import DEFAULT_MAX_DIFF, associate, match_by_index, matched_pair, pose_pairing
 from cuvo.trajectory.metrics import (
     KITTI_LENGTHS,
     KITTI_VARIANTS,
@@ -441,13 +441,13 @@ def evaluate_files(
     """Read an estimate and its ground truth and evaluate them (`evaluate_pair` options in `options`).
 
     `fmt` is the ground truth's format and, unless `est_fmt` is given, the estimate's; None guesses each
-    from its content. Files without time on both sides (KITTI without times file, TartanAir) are matched
-    pose by pose and must have the same length; otherwise the poses are associated by timestamp. Repeated
+    from its content. The poses are paired by `cuvo.trajectory.associate.pose_pairing`: pose by pose when a
+    file has no time (KITTI without times file, TartanAir) and both have the same length, else by timestamp. Repeated
     timestamps give one note each in `EvalResult.notes`.
     """
     est, _, est_implicit = load_trajectory(est_path, est_fmt or fmt, times_path=est_times)
     gt, _, gt_implicit = load_trajectory(gt_path, fmt, times_path=gt_times)
-    match = "index" if (est_implicit and gt_implicit) else "time"
+    match = pose_pairing(est_implicit, gt_implicit, est.num_poses, gt.num_poses)
     result = evaluate_pair(est, gt, match=match, est_name=str(est_path), gt_name=str(gt_path), **options)
     notes = tuple(n for n in (repeated_timestamps_note(est, str(est_path)),
                               repeated_timestamps_note(gt, str(gt_path))) if n)
