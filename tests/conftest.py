@@ -87,3 +87,44 @@ def tiny_cuvo():
         return CUVO(CUVOConfig(variant=variant, pose=pose, flow_iters=flow_iters), flow_net=flow).eval()
 
     return make
+
+
+class TartanVOIntrinsicsLayer:
+    """The test oracle of K^c: TartanVO's construction step by step on full-size maps (numpy-like float32 layer
+    at the original size, torch bilinear with `align_corners=False` = cv2 `INTER_LINEAR`, crop, 1/downscale),
+    against which `cuvo.models.pose.inputs.transformed_intrinsics_layer` is checked."""
+
+    @staticmethod
+    def full_size(width: int, height: int, fx: float, fy: float, cx: float, cy: float):
+        """(2,H,W) `[(u - cx + 0.5)/fx, (v - cy + 0.5)/fy]` float32."""
+        import torch
+
+        u = torch.arange(width, dtype=torch.float64)
+        v = torch.arange(height, dtype=torch.float64)
+        k_x = ((u - cx + 0.5) / fx).view(1, width).expand(height, width)
+        k_y = ((v - cy + 0.5) / fy).view(height, 1).expand(height, width)
+        return torch.stack([k_x, k_y]).to(torch.float32)
+
+    @staticmethod
+    def resize(layer, size):
+        import torch.nn.functional as F
+
+        return F.interpolate(layer[None], size=size, mode="bilinear", align_corners=False, antialias=False)[0]
+
+    def center_crop(self, width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+                    crop=(448, 640), downscale: int = 4):
+        """TartanVO's `CropCenter` (upscaled first when smaller) and `DownscaleFlow` of the layer."""
+        from cuvo.models.pose.inputs import center_crop_size
+
+        layer = self.full_size(width, height, fx, fy, cx, cy)
+        new_h, new_w, top, left = center_crop_size(height, width, crop)
+        if (new_h, new_w) != (height, width):
+            layer = self.resize(layer, (new_h, new_w))
+        layer = layer[:, top:top + crop[0], left:left + crop[1]]
+        return self.resize(layer, (round(crop[0] / downscale), round(crop[1] / downscale)))
+
+
+@pytest.fixture(scope="session")
+def kc_reference():
+    """The step-by-step K^c construction (`TartanVOIntrinsicsLayer`)."""
+    return TartanVOIntrinsicsLayer()

@@ -15,7 +15,7 @@ from cuvo.data.preprocess import (
 )
 from cuvo.data.sample import PairSample, collate_pairs
 from cuvo.geometry import pixel_grid, rigid_flow
-from cuvo.models.pose.inputs import flow_input, make_intrinsics_layer, tartanvo_intrinsics_layer
+from cuvo.models.pose.inputs import flow_input
 
 EXPANSION = 0.1  # forward motion towards a fronto-parallel plane: flow = (x - c) * EXPANSION, linear in x
 
@@ -45,7 +45,7 @@ def interior(x, margin=2):
 
 
 @pytest.mark.parametrize("case", ["tartanair", "kitti", "euroc", "small"])
-def test_to_network_exact_intrinsics_and_official_layer(case):
+def test_to_network_exact_intrinsics_and_official_layer(case, kc_reference):
     W, H, fx, fy, cx, cy = {
         "tartanair": (640, 480, 320.0, 320.0, 320.0, 240.0),
         "kitti": (1226, 370, 707.0912, 707.0912, 601.8873, 183.1104),
@@ -58,7 +58,7 @@ def test_to_network_exact_intrinsics_and_official_layer(case):
     # the flow stays the expansion field about the new principal point: the intrinsics update is exact
     torch.testing.assert_close(interior(s.flow.double()), interior(expected_flow(s)), atol=2e-4, rtol=0)
     # the official TartanVO K^c (built at the original size, cropped, resized by 1/4)
-    official = tartanvo_intrinsics_layer(W, H, fx, fy, cx, cy)
+    official = kc_reference.center_crop(W, H, fx, fy, cx, cy)
     assert s.intrinsics_layer.shape == (2, 112, 160)
     torch.testing.assert_close(s.intrinsics_layer, official, atol=1e-6, rtol=0)
     if case == "tartanair":  # 480 -> 448: a pure crop of 16 rows
@@ -93,7 +93,7 @@ def test_batched_equals_per_sample():
         torch.testing.assert_close(getattr(both, name), getattr(one, name))
 
 
-def test_random_resize_crop_is_tartanvo_like_and_exact():
+def test_random_resize_crop_is_tartanvo_like_and_exact(kc_reference):
     rrc = RandomResizeCrop()
     s = linear_sample(480, 640, 320.0, 320.0, 320.0, 240.0)
     g = torch.Generator().manual_seed(3)
@@ -118,7 +118,7 @@ def test_random_resize_crop_is_tartanvo_like_and_exact():
     torch.testing.assert_close(out.intrinsics_layer[0, 50].double(), (u_src - 320 + 0.5) / 320, atol=1e-5, rtol=0)
     # ... and equal to transforming the original-size layer like the image (TartanVO's construction)
     for q in params[:6]:
-        layer = make_intrinsics_layer(640, 480, 320.0, 320.0, 320.0, 240.0)[None]
+        layer = kc_reference.full_size(640, 480, 320.0, 320.0, 320.0, 240.0)[None]
         layer = layer[..., q["y1"]:q["y1"] + q["crop_h"], q["x1"]:q["x1"] + q["crop_w"]]
         layer = F.interpolate(layer, scale_factor=(q["scale_h"], q["scale_w"]), mode="bilinear",
                               align_corners=False, recompute_scale_factor=False)[..., :448, :640]

@@ -53,7 +53,7 @@ def test_variants_forward_backward_at_paper_size(variant, iters, flow_net):
     out = model(image0, image1, intrinsics_for(448, 640))
     assert out.pose.shape == out.pose_global.shape == (1, 6)
     assert out.T_c0_c1.shape == (1, 4, 4)
-    assert torch.allclose(out.T_c0_c1, encoding_to_motion(out.pose))
+    assert out.T_c0_c1.dtype == torch.float64 and torch.allclose(out.T_c0_c1, encoding_to_motion(out.pose.double()))
     assert out.flow.shape == (1, 2, 448, 640) and len(out.flows) == len(out.infos) == 1
     assert out.flow_input.shape == out.intrinsics_layer.shape == (1, 2, 112, 160)
     assert out.uncertainty.shape == (1, 1, 448, 640) and out.context.shape == (1, 128, 56, 80)

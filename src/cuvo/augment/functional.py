@@ -26,6 +26,7 @@ from cuvo.augment.splat import forward_splat, invert_flow_splat, splat_mask
 from cuvo.errors import UserError
 from cuvo.geometry.flow import in_view
 from cuvo.geometry.se3 import pose6_to_transform, se3_inverse, transform_to_pose6
+from cuvo.models.pose.inputs import Resize, transformed_intrinsics_layer
 
 __all__ = [
     "affine_intrinsics",
@@ -626,17 +627,7 @@ def affine_roll(K: torch.Tensor, A: torch.Tensor) -> torch.Tensor:
 
 
 def tartanvo_layer(K: torch.Tensor, size: tuple[int, int], layer_size: tuple[int, int]) -> torch.Tensor:
-    """TartanVO's intrinsics layer (B,2,h,w) for images of `size` with intrinsics `K`: `K_x = (u - cx + 0.5)/fx`
-    at (H, W), resized bilinearly (cv2 `INTER_LINEAR` / half-pixel centres) to `layer_size` — closed form
-    (the layer is linear, so the resize samples it exactly at `(d + 0.5)·W/w - 0.5`, clamped to the image).
-    Equal to `cuvo.models.pose.intrinsics_layer` for integer downscales."""
+    """TartanVO's intrinsics layer (B,2,h,w) for images of `size` with intrinsics `K`: the layer at (H, W)
+    resized bilinearly to `layer_size` (`cuvo.models.pose.inputs.transformed_intrinsics_layer`)."""
     _check_K(K)
-    H, W = size
-    h, w = layer_size
-    k = K.to(torch.float64)
-    fx, fy, cx, cy = (k[:, i].view(-1, 1, 1) for i in range(4))
-    u = ((torch.arange(w, dtype=torch.float64) + 0.5) * (W / w) - 0.5).clamp(0, W - 1)
-    v = ((torch.arange(h, dtype=torch.float64) + 0.5) * (H / h) - 0.5).clamp(0, H - 1)
-    k_x = ((u.view(1, 1, w) - cx + 0.5) / fx).expand(-1, h, w)
-    k_y = ((v.view(1, h, 1) - cy + 0.5) / fy).expand(-1, h, w)
-    return torch.stack([k_x, k_y], dim=1).to(torch.float32)
+    return transformed_intrinsics_layer(K, size, (Resize(int(layer_size[0]), int(layer_size[1])),))

@@ -13,9 +13,9 @@ crop in a direction, then cut the centre; `RandomResizeCrop` is TartanVO's train
 resize-crop (crop a random window, upscale it by a random factor in [1, max_scale] per axis, keep the
 top-left target size), with the flow scaled by the same factors. Both also give the TartanVO intrinsics
 layer K^c of the official construction — made at the original image size, transformed like the image, then
-resized by 1/4 — in `PairSample.intrinsics_layer` (for the centre crop `tartanvo_intrinsics_layer`, cached per
-camera; for the random crop its closed form: the layer is linear in the source pixel, so crop + resizes
-reduce to sampling that line; tests compare both with the step-by-step construction). `pose_network_input` concatenates the 1/4 flow
+resized by 1/4 — in `PairSample.intrinsics_layer` (`cuvo.models.pose.inputs.transformed_intrinsics_layer` with
+the image's steps, cached per camera for the centre crop; tests compare both with the step-by-step
+construction). `pose_network_input` concatenates the 1/4 flow
 (× 0.05) and K^c into the pose network's 4-channel input (`cuvo.models.pose.inputs`).
 """
 
@@ -33,10 +33,13 @@ from cuvo.errors import UserError
 from cuvo.models.pose.inputs import (
     DOWNSCALE,
     NETWORK_SIZE,
+    Crop,
+    Resize,
     center_crop_size,
+    center_crop_steps,
     flow_input,
     intrinsics_layer,
-    tartanvo_intrinsics_layer,
+    transformed_intrinsics_layer,
 )
 
 __all__ = [
@@ -147,38 +150,18 @@ def crop_sample(sample: PairSample, top: int, left: int, height: int, width: int
     return sample.replace(**changes, intrinsics_layer=None)
 
 
-def _layer_axis(n_out: int, downscale: int, scale: float, start: int, crop_len: int, c: torch.Tensor,
-                f: torch.Tensor) -> torch.Tensor:
-    """One axis of TartanVO's K^c after crop [start, start+crop_len), bilinear resize by `scale` (source
-    positions clamped to the crop, as the resize does) and a bilinear 1/`downscale` resize to `n_out` values.
-    The layer is linear in the source pixel, so the pipeline collapses to sampling this formula.
-    c, f: (B,) principal point and focal length of the original camera -> (B, n_out)."""
-    n_full = n_out * downscale
-    d = torch.arange(n_out, dtype=torch.float64, device=c.device)
-    p = ((d + 0.5) * downscale - 0.5).clamp(0, n_full - 1)
-    i0 = p.floor()
-    i1 = (i0 + 1).clamp(max=n_full - 1)
-    w = p - i0
-
-    def value(u):
-        src = ((u + 0.5) / scale - 0.5).clamp(0, crop_len - 1) + start
-        return (src.view(1, -1) - c.view(-1, 1) + 0.5) / f.view(-1, 1)
-
-    return (1 - w) * value(i0) + w * value(i1)
-
-
-def _rrc_layer(intrinsics: torch.Tensor, params: dict, size: tuple[int, int], downscale: int) -> torch.Tensor:
-    """K^c of a random resize-crop, (2,h,w) or (B,2,h,w) float32, equal to transforming the original-size
-    layer like the image (crop, resize by the scale, top-left `size`, 1/downscale)."""
+def _rrc_layer(intrinsics: torch.Tensor, image_size: tuple[int, int], params: dict, size: tuple[int, int],
+               downscale: int) -> torch.Tensor:
+    """K^c of a random resize-crop of an image of `image_size`, (2,h,w) or (B,2,h,w) float32: the original-size
+    layer transformed like the image (crop, resize by the scale, top-left `size`, 1/downscale)."""
     th, tw = size
     if th % downscale or tw % downscale:
         raise UserError(f"network input {th}x{tw} is not a multiple of the pose-network downscale {downscale}")
-    k = intrinsics.reshape(-1, 4).to(torch.float64)
-    kx = _layer_axis(tw // downscale, downscale, params["scale_w"], params["x1"], params["crop_w"], k[:, 2], k[:, 0])
-    ky = _layer_axis(th // downscale, downscale, params["scale_h"], params["y1"], params["crop_h"], k[:, 3], k[:, 1])
-    B, h, w = k.shape[0], th // downscale, tw // downscale
-    layer = torch.stack([kx.view(B, 1, w).expand(B, h, w), ky.view(B, h, 1).expand(B, h, w)], dim=1)
-    layer = layer.to(torch.float32)
+    k = intrinsics.reshape(-1, 4)
+    steps = (Crop(params["y1"], params["x1"], params["crop_h"], params["crop_w"]),
+             Resize(th, tw, step=(1 / params["scale_h"], 1 / params["scale_w"])),  # keeps the top-left `size`
+             Resize(th // downscale, tw // downscale))
+    layer = transformed_intrinsics_layer(k, image_size, steps)
     return layer if intrinsics.ndim == 2 else layer[0]
 
 
@@ -187,7 +170,11 @@ def _center_layer_cached(width, height, fx, fy, cx, cy, size, downscale) -> torc
     H, W = size
     if H % downscale or W % downscale:
         raise UserError(f"network input {H}x{W} is not a multiple of the pose-network downscale {downscale}")
-    return tartanvo_intrinsics_layer(width, height, fx, fy, cx, cy, crop=size, downscale=downscale)
+    if fx <= 0 or fy <= 0:
+        raise UserError(f"focal lengths must be positive, got fx={fx}, fy={fy}")
+    intrinsics = torch.tensor([[fx, fy, cx, cy]], dtype=torch.float64)
+    return transformed_intrinsics_layer(intrinsics, (height, width),
+                                        center_crop_steps(height, width, size, downscale))[0]
 
 
 def _center_layer(width, height, fx, fy, cx, cy, size, downscale) -> torch.Tensor:
@@ -279,7 +266,8 @@ class RandomResizeCrop:
         sw, sh = params["scale_w"], params["scale_h"]
         if math.floor(params["crop_w"] * sw) < tw or math.floor(params["crop_h"] * sh) < th:
             raise UserError(f"random resize-crop params {params} do not cover the output size {th}x{tw}")
-        layer = _rrc_layer(sample.intrinsics, params, self.size, self.downscale) if self.with_intrinsics_layer else None
+        layer = (_rrc_layer(sample.intrinsics, sample.size, params, self.size, self.downscale)
+                 if self.with_intrinsics_layer else None)
         changes = _crop_all(sample, params["y1"], params["x1"], params["crop_h"], params["crop_w"])
         sample = sample.replace(**changes)
         changes = _resize_all(sample, scale=(sh, sw), keep=(th, tw))

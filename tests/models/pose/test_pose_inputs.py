@@ -11,9 +11,11 @@ from cuvo.errors import UserError
 from cuvo.models.pose.inputs import (
     center_crop_size,
     flow_input,
+    Crop,
+    Resize,
+    center_crop_steps,
     intrinsics_layer,
-    make_intrinsics_layer,
-    tartanvo_intrinsics_layer,
+    transformed_intrinsics_layer,
     uncertainty_input,
 )
 
@@ -25,12 +27,32 @@ def ref(shared_dir):
 
 
 @pytest.mark.parametrize("camera", ["tartanair", "euroc", "kitti10"])
-def test_official_construction_matches_the_reference(ref, camera):
+def test_official_construction_matches_the_reference(ref, camera, kc_reference):
     w, h, fx, fy, cx, cy = ref["params"][camera].tolist()
-    layer = tartanvo_intrinsics_layer(int(w), int(h), fx, fy, cx, cy)
     expected = ref["intrinsics"][camera]
-    assert layer.shape == expected.shape == (2, 112, 160)
-    assert (layer - expected).abs().max() <= 1e-6
+    oracle = kc_reference.center_crop(int(w), int(h), fx, fy, cx, cy)
+    layer = transformed_intrinsics_layer(torch.tensor([[fx, fy, cx, cy]]), (int(h), int(w)),
+                                         center_crop_steps(int(h), int(w)))[0]
+    assert layer.shape == oracle.shape == expected.shape == (2, 112, 160)
+    assert (oracle - expected).abs().max() <= 1e-6
+    assert (layer - expected).abs().max() <= 1e-6 and (layer - oracle).abs().max() <= 1e-6
+
+
+@pytest.mark.parametrize("size", [(370, 1226), (480, 640), (376, 1241), (300, 560), (600, 900)])
+def test_the_builder_equals_the_step_by_step_construction(kc_reference, size):
+    """The one builder against the oracle: centre crops with and without upscaling, and an arbitrary chain."""
+    h, w = size
+    fx, fy, cx, cy = 0.9 * w, 0.85 * w, 0.52 * w - 3.25, 0.47 * h + 1.5
+    K = torch.tensor([[fx, fy, cx, cy]], dtype=torch.float64)
+    layer = transformed_intrinsics_layer(K, size, center_crop_steps(h, w))[0]
+    torch.testing.assert_close(layer, kc_reference.center_crop(w, h, fx, fy, cx, cy), atol=1e-6, rtol=0)
+    chain = (Crop(7, 11, h - 20, w - 30), Resize(2 * h, 3 * w), Resize(h // 4, w // 4))
+    full = kc_reference.full_size(w, h, fx, fy, cx, cy)[:, 7:h - 13, 11:w - 19]
+    expected = kc_reference.resize(kc_reference.resize(full, (2 * h, 3 * w)), (h // 4, w // 4))
+    torch.testing.assert_close(transformed_intrinsics_layer(K, size, chain)[0], expected, atol=1e-6, rtol=0)
+    # no steps: the full-size layer itself
+    torch.testing.assert_close(transformed_intrinsics_layer(K, size)[0], kc_reference.full_size(w, h, fx, fy, cx, cy),
+                               atol=1e-6, rtol=0)
 
 
 def test_reference_input_channels_are_those_layers(ref):
@@ -66,7 +88,7 @@ def test_kitti_recomputed_from_resized_intrinsics_is_off(ref):
 
 
 def test_full_resolution_layer_formula():
-    layer = make_intrinsics_layer(5, 3, fx=2.0, fy=4.0, cx=1.0, cy=2.0)
+    layer = transformed_intrinsics_layer(torch.tensor([[2.0, 4.0, 1.0, 2.0]]), (3, 5))[0]
     assert torch.allclose(layer[0, 1], torch.tensor([-0.25, 0.25, 0.75, 1.25, 1.75]))
     assert torch.allclose(layer[1, :, 0], torch.tensor([-0.375, -0.125, 0.125]))
 

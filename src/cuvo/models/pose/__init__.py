@@ -15,9 +15,8 @@ from cuvo.models.pose.heads import PoseHead
 from cuvo.models.pose.inputs import (
     flow_input,
     intrinsics_layer,
-    make_intrinsics_layer,
     pose_downscale,
-    tartanvo_intrinsics_layer,
+    transformed_intrinsics_layer,
     uncertainty_input,
 )
 from cuvo.models.pose.posenet import PoseNet, PoseNetOutput
@@ -28,6 +27,6 @@ from cuvo.models.pose.uncertainty import UncertaintyMaps
 __all__ = [
     "ChannelAttention", "ContextAttention", "PixelAttention", "PoseHead", "PoseNet", "PoseNetConfig",
     "PoseNetOutput", "STAGES", "Selection", "TartanVOEncoder", "TartanVOPoseNet", "UNetDecoder", "UncertaintyMaps",
-    "VARIANTS", "flow_input", "fuse_poses", "intrinsics_layer", "make_intrinsics_layer", "pose_downscale",
-    "scaled_widths", "select_by_uncertainty", "tartanvo_intrinsics_layer", "uncertainty_input",
+    "VARIANTS", "flow_input", "fuse_poses", "intrinsics_layer", "pose_downscale", "scaled_widths",
+    "select_by_uncertainty", "transformed_intrinsics_layer", "uncertainty_input",
 ]

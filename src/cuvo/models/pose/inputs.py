@@ -3,10 +3,10 @@
 TartanVO builds K^c at the original image size, `K_x = (u - cx + 0.5)/fx`, `K_y = (v - cy + 0.5)/fy`, then
 transforms it exactly like the image: `CropCenter` to the network size (upscaling first with cv2 bilinear when
 the image is smaller than the crop) and `DownscaleFlow` (cv2 bilinear resize by 1/4). Recomputing K^c from
-resized intrinsics is close but off by sub-pixel offsets, so `tartanvo_intrinsics_layer` performs the official
-construction step by step (torch bilinear with `align_corners=False` samples the same points as cv2
-`INTER_LINEAR`, clamped at the borders the same way). `intrinsics_layer` is the batched form for images that
-are already at the network size (only the 1/4 downscale remains; it is exact and closed-form there).
+resized intrinsics is close but off by sub-pixel offsets, so `transformed_intrinsics_layer`, the one builder,
+follows the image's crops and resizes (`center_crop_steps` for TartanVO's); `intrinsics_layer` is its form for
+images already at the network size (only the 1/4 downscale remains). The tests compare it with the
+step-by-step construction on full-size maps.
 
 The flow input is the full-resolution flow resized bilinearly to 1/4 (cv2 `INTER_LINEAR` semantics) with its
 values multiplied by 0.05, *not* divided by 4 (TartanVO's PWC-Net output scale).
@@ -15,6 +15,7 @@ values multiplied by 0.05, *not* divided by 4 (TartanVO's PWC-Net output scale).
 from __future__ import annotations
 
 import operator
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -51,21 +52,67 @@ def pose_downscale(image_size: tuple[int, int], pose_size: tuple[int, int] = POS
     return height // ph
 
 
-def make_intrinsics_layer(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
-                          dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
-    """TartanVO's intrinsics layer at the image's own size: (2,H,W), `[(u - cx + 0.5)/fx, (v - cy + 0.5)/fy]`."""
-    if fx <= 0 or fy <= 0:
-        raise UserError(f"focal lengths must be positive, got fx={fx}, fy={fy}")
-    u = torch.arange(width, dtype=torch.float64, device=device)
-    v = torch.arange(height, dtype=torch.float64, device=device)
-    k_x = ((u - cx + 0.5) / fx).view(1, width).expand(height, width)
-    k_y = ((v - cy + 0.5) / fy).view(height, 1).expand(height, width)
-    return torch.stack([k_x, k_y]).to(dtype)
+@dataclass(frozen=True)
+class Crop:
+    """Cut the window [top:top+height, left:left+width]."""
+
+    top: int
+    left: int
+    height: int
+    width: int
 
 
-def _bilinear_resize(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """cv2 `INTER_LINEAR` resize of a (C,H,W) map to `size` (torch bilinear, half-pixel centres, no antialias)."""
-    return F.interpolate(x[None], size=size, mode="bilinear", align_corners=False, antialias=False)[0]
+@dataclass(frozen=True)
+class Resize:
+    """Bilinear resize to (height, width) (cv2 `INTER_LINEAR`: half-pixel centres, source positions clamped
+    to the image, no antialias)."""
+
+    height: int
+    width: int
+    step: tuple[float, float] | None = None
+    """(y, x) source pixels per output pixel; default input size / output size (a resize by explicit factors
+    s gives 1/s)."""
+
+
+def transformed_intrinsics_layer(intrinsics: torch.Tensor, image_size: tuple[int, int], steps=(),
+                                 dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """K^c of images of `image_size` (H, W) with (B,4) `fx, fy, cx, cy`, transformed like the images by `steps`
+    (`Crop`, `Resize`, in order) -> (B,2,h,w): TartanVO's construction (the layer `[(u - cx + 0.5)/fx,
+    (v - cy + 0.5)/fy]` at the image's own size, then every step). The one K^c builder.
+
+    The layer is separable and affine in the pixel position, so each axis follows its pixel positions (`u +
+    0.5`) through the steps in float64 and the layer is evaluated once at the end: the same numbers as
+    transforming the map, without building it at full size.
+    """
+    k = intrinsics.to(torch.float64)
+    rows = torch.arange(int(image_size[0]), dtype=torch.float64, device=k.device) + 0.5
+    cols = torch.arange(int(image_size[1]), dtype=torch.float64, device=k.device) + 0.5
+    for step in steps:
+        if isinstance(step, Crop):
+            rows = rows[step.top:step.top + step.height]
+            cols = cols[step.left:step.left + step.width]
+        elif isinstance(step, Resize):
+            y, x = step.step if step.step is not None else (len(rows) / step.height, len(cols) / step.width)
+            rows = _resample(rows, step.height, y)
+            cols = _resample(cols, step.width, x)
+        else:
+            raise TypeError(f"steps are Crop or Resize, got {type(step).__name__}")
+    fx, fy, cx, cy = (k[:, i].view(-1, 1, 1) for i in range(4))
+    k_x = ((cols.view(1, 1, -1) - cx) / fx).expand(-1, len(rows), -1)
+    k_y = ((rows.view(1, -1, 1) - cy) / fy).expand(-1, -1, len(cols))
+    return torch.stack([k_x, k_y], dim=1).to(dtype)
+
+
+def _resample(positions: torch.Tensor, size: int, step: float) -> torch.Tensor:
+    """One axis of a bilinear resize applied to (n,) values -> (size,): output j samples input
+    `(j + 0.5)·step − 0.5`, clamped to [0, n − 1]."""
+    n = len(positions)
+    p = ((torch.arange(size, dtype=torch.float64, device=positions.device) + 0.5) * step - 0.5).clamp(0, n - 1)
+    i0 = p.floor()
+    w = p - i0
+    i0 = i0.long()
+    i1 = (i0 + 1).clamp(max=n - 1)
+    return (1 - w) * positions[i0] + w * positions[i1]
 
 
 def center_crop_size(height: int, width: int, crop: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -85,31 +132,21 @@ def center_crop_size(height: int, width: int, crop: tuple[int, int]) -> tuple[in
     return new_h, new_w, int((new_h - th) / 2), int((new_w - tw) / 2)
 
 
-def tartanvo_intrinsics_layer(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
-                              crop: tuple[int, int] = NETWORK_SIZE, downscale: int = DOWNSCALE,
-                              dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    """The official K^c for one camera: (2, crop_h/downscale, crop_w/downscale), e.g. (2,112,160).
-
-    `width, height, fx, fy, cx, cy` describe the original image; the layer is built at that size (float32, as
-    TartanVO's numpy code), centre-cropped (upscaled first if smaller) to `crop`, then resized by 1/downscale.
-    """
-    layer = make_intrinsics_layer(width, height, fx, fy, cx, cy, dtype=torch.float32)
+def center_crop_steps(height: int, width: int, crop: tuple[int, int] = NETWORK_SIZE,
+                      downscale: int = DOWNSCALE) -> tuple:
+    """The steps of TartanVO's `CropCenter` and `DownscaleFlow` for an image of (height, width): upscale when
+    smaller than `crop` (`center_crop_size`), cut the centre `crop`, resize by 1/downscale."""
     new_h, new_w, top, left = center_crop_size(height, width, crop)
-    if (new_h, new_w) != (height, width):
-        layer = _bilinear_resize(layer, (new_h, new_w))
-    layer = layer[:, top:top + crop[0], left:left + crop[1]]
-    if downscale != 1:
-        layer = _bilinear_resize(layer, (round(crop[0] / downscale), round(crop[1] / downscale)))
-    return layer.to(dtype)
+    upscale = (Resize(new_h, new_w),) if (new_h, new_w) != (height, width) else ()
+    return (*upscale, Crop(top, left, crop[0], crop[1]),
+            Resize(round(crop[0] / downscale), round(crop[1] / downscale)))
 
 
 def intrinsics_layer(intrinsics: torch.Tensor, image_size: tuple[int, int], downscale: int = DOWNSCALE,
                      dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """K^c at 1/downscale for images already at the network size: (B,4) `fx, fy, cx, cy` of the (H, W) images
-    -> (B,2,H/downscale,W/downscale).
-
-    Equal to TartanVO's construction (layer at (H, W), bilinear resize by 1/downscale): the resize samples the
-    linear layer at `(d + 0.5)·downscale − 0.5`, inside the image, so `K_x[d] = ((d + 0.5)·downscale − cx)/fx`.
+    -> (B,2,H/downscale,W/downscale); `transformed_intrinsics_layer` with one resize, where it samples the
+    layer at `(d + 0.5)·downscale − 0.5`, so `K_x[d] = ((d + 0.5)·downscale − cx)/fx`.
     """
     if not isinstance(intrinsics, torch.Tensor) or intrinsics.ndim != 2 or intrinsics.shape[1] != 4:
         shape = tuple(intrinsics.shape) if isinstance(intrinsics, torch.Tensor) else type(intrinsics).__name__
@@ -120,13 +157,8 @@ def intrinsics_layer(intrinsics: torch.Tensor, image_size: tuple[int, int], down
     # a value check cannot be part of an exported graph (torch.export refuses data-dependent branches)
     if not torch.compiler.is_compiling() and not bool((intrinsics[:, :2] > 0).all()):
         raise UserError(f"focal lengths must be positive, got {intrinsics[:, :2].tolist()}")
-    k = intrinsics.to(torch.float64)
-    fx, fy, cx, cy = (k[:, i].view(-1, 1, 1) for i in range(4))
-    u = (torch.arange(width // downscale, dtype=torch.float64, device=k.device) + 0.5) * downscale
-    v = (torch.arange(height // downscale, dtype=torch.float64, device=k.device) + 0.5) * downscale
-    k_x = ((u.view(1, 1, -1) - cx) / fx).expand(-1, height // downscale, -1)
-    k_y = ((v.view(1, -1, 1) - cy) / fy).expand(-1, -1, width // downscale)
-    return torch.stack([k_x, k_y], dim=1).to(dtype)
+    return transformed_intrinsics_layer(intrinsics, (height, width), (Resize(height // downscale,
+                                                                            width // downscale),), dtype)
 
 
 def flow_input(flow: torch.Tensor, downscale: int = DOWNSCALE, scale: float = FLOW_SCALE) -> torch.Tensor:
