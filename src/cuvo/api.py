@@ -260,7 +260,7 @@ class VO:
         return VOResult(Trajectory(self._stream_times, np.stack(self._stream_poses)), u_pose, u_flow,
                         np.asarray(self._stream_intrinsics), self._stream_size, None, None,
                         {"command": "cuvo.VO.step", "weights": self.weights_record.to_json(), "network_size": list(self.size),
-                         "scale": self._stream.scale.describe(), "precision": self._stream.precision})
+                         "scale": self._stream.scale.describe(), "precision": self._stream.precision.name})
 
     def reset(self) -> None:
         """Forget the stream: the next `step` is frame 0 of a new trajectory."""

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from cuvo.models.flow.accelerate import accelerate
+from cuvo.models.flow.accelerate.precision import Precision
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.vo.frames import paper_view, prepare_frame
 from cuvo.vo.runner import VORunner
@@ -38,8 +39,8 @@ def engine_pair_motion(model, frames, index, precision, emulate):
 
 def test_emulated_bf16_runner_is_the_engine_pair_by_pair(frames, tiny_cuvo):
     model = tiny_cuvo()
-    runner = VORunner(model, K, size=SIZE, scale="raw", precision="bf16", emulate_bf16=True, batch_size=1)
-    assert runner.precision == "bf16"
+    runner = VORunner(model, K, size=SIZE, scale="raw", precision=Precision("bf16", emulate=True), batch_size=1)
+    assert runner.precision == Precision("bf16", emulate=True)
     result = runner.run([(float(k), f) for k, f in enumerate(frames)])
     fp32 = VORunner(model, K, size=SIZE, scale="raw", precision="fp32", batch_size=1).run(
         [(float(k), f) for k, f in enumerate(frames)])

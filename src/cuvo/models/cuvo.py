@@ -41,6 +41,7 @@ from torch import nn
 from cuvo.errors import UserError
 from cuvo.models.flow import SEARAFT, FlowOutput, FrameFeatures, encode_frame, mol_uncertainty, pair_flow
 from cuvo.models.flow.accelerate import accelerate
+from cuvo.models.flow.accelerate.precision import Precision
 from cuvo.models.pose.config import SWITCHES, VARIANTS, PoseNetConfig
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.models.provenance import WeightsRecord
@@ -208,7 +209,8 @@ class CUVO(nn.Module):
         self.pose_net.load_global_from(source)
 
     def forward(self, image0: torch.Tensor, image1: torch.Tensor, intrinsics: torch.Tensor,
-                flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32") -> CUVOOutput:
+                flow_iters: int | None = None, all_flows: bool = False,
+                precision: Precision | str = "fp32") -> CUVOOutput:
         """image0, image1 (B,3,H,W) RGB in [0,255] at the network size `config.image_size` (paper: 448x640; H, W
         multiples of d = `config.downscale`, of 8d for the +U variants, and a 1/d size the FC heads take);
         intrinsics (B,4) `fx, fy, cx, cy` of these images. Returns a `CUVOOutput`:
@@ -216,9 +218,9 @@ class CUVO(nn.Module):
 
         `all_flows=True` also upsamples SEA-RAFT's intermediate iterations into `flows`/`infos` (for
         inspection); by default only the final flow is, the only one the pose network reads. The frozen SEA-RAFT
-        runs through the inference engine (`cuvo.models.flow.accelerate`); `precision` "bf16" runs both
-        networks' matrix work in bfloat16 where it keeps the accuracy ("fp32" or "bf16"; see
-        `cuvo.models.flow.accelerate.resolve_precision` for "auto")."""
+        runs through the inference engine (`cuvo.models.flow.accelerate`); `precision` (a `Precision`, or its
+        name "fp32" / "bf16") "bf16" runs both networks' matrix work in bfloat16 where it keeps the accuracy
+        (`cuvo.models.flow.accelerate.resolve_precision` turns "auto" into one of them for a device)."""
         for name, image in (("image0", image0), ("image1", image1)):
             _check_image(name, image)
         if image0.shape != image1.shape:
@@ -230,50 +232,50 @@ class CUVO(nn.Module):
         frame1 = self.encode(image1, flow_iters, precision)
         return self.pair(frame0, frame1, intrinsics, flow_iters, all_flows, precision)
 
-    def encode(self, image: torch.Tensor, flow_iters: int | None = None, precision: str = "fp32",
-               emulate_bf16: bool = False, channels_last: bool = False) -> FrameFeatures:
+    def encode(self, image: torch.Tensor, flow_iters: int | None = None, precision: Precision | str = "fp32",
+               channels_last: bool = False) -> FrameFeatures:
         """The per-frame half of a pair: image (B,3,H,W) RGB in [0,255] at the network size -> `FrameFeatures`
         (the prepared image (B,3,H',W') and SEA-RAFT's feature-encoder output (B,256,H'/8,W'/8), H', W' = H, W
         padded to multiples of 8), to be passed to `pair` as the first or second frame of any pair.
 
         `flow_iters` (default `config.flow_iters`): the iterations the frame will be used with; at 0 the feature
-        encoder is skipped. `precision` as in `forward`; `emulate_bf16`: bf16 numbers on float32 tensors (for
-        hardware without bf16 kernels); `channels_last`: the prepared image in NHWC memory format (for a model
-        converted with `.to(memory_format=torch.channels_last)`). Use the same `flow_iters`, `precision` and
-        `emulate_bf16` for `pair`."""
+        encoder is skipped. `precision` as in `forward` (`Precision(emulate=True)`: bf16 numbers on float32
+        tensors, for hardware without bf16 kernels); `channels_last`: the prepared image in NHWC memory format
+        (for a model converted with `.to(memory_format=torch.channels_last)`). Use the same `flow_iters` and
+        `precision` for `pair`."""
         _check_image("image", image)
         self.check_image_size(*image.shape[-2:])
         with torch.no_grad():
             memory_format = torch.channels_last if channels_last else torch.contiguous_format
-            return encode_frame(self._flow_engine(precision, emulate_bf16), image, self._flow_iters(flow_iters),
+            return encode_frame(self._flow_engine(precision), image, self._flow_iters(flow_iters),
                                 memory_format=memory_format)
 
     def pair(self, first: FrameFeatures, second: FrameFeatures, intrinsics: torch.Tensor,
-             flow_iters: int | None = None, all_flows: bool = False, precision: str = "fp32",
-             emulate_bf16: bool = False) -> CUVOOutput:
+             flow_iters: int | None = None, all_flows: bool = False,
+             precision: Precision | str = "fp32") -> CUVOOutput:
         """The per-pair half: B pairs (`first[b]`, `second[b]`), each frame from `encode` (a batch of pairs by
         `FrameFeatures.cat` and slices), intrinsics (B,4) `fx, fy, cx, cy` of the (H, W) images -> `CUVOOutput`.
 
-        `pose_from_flow(flow(first, second), intrinsics)`; the options are `forward`'s (and `encode`'s
-        `emulate_bf16`)."""
+        `pose_from_flow(flow(first, second), intrinsics)`; the options are `forward`'s."""
         for name, frame in (("first", first), ("second", second)):
             if not isinstance(frame, FrameFeatures):
                 raise TypeError(f"CUVO.pair: {name} must be FrameFeatures (see CUVO.encode), got {type(frame).__name__}")
         _check_intrinsics(intrinsics, first.batch)
         self.check_image_size(*first.size)
-        flow_out = self.flow(first, second, flow_iters, all_flows, precision, emulate_bf16)
+        flow_out = self.flow(first, second, flow_iters, all_flows, precision)
         return self.pose_from_flow(flow_out, intrinsics, precision)
 
     def flow(self, first: FrameFeatures, second: FrameFeatures, flow_iters: int | None = None,
-             all_flows: bool = False, precision: str = "fp32", emulate_bf16: bool = False) -> FlowOutput:
+             all_flows: bool = False, precision: Precision | str = "fp32") -> FlowOutput:
         """The SEA-RAFT half of `pair`: the flow of B pairs from `encode` -> `FlowOutput` (flow (B,2,H,W))."""
         with torch.no_grad():
-            return pair_flow(self._flow_engine(precision, emulate_bf16), first, second, self._flow_iters(flow_iters),
+            return pair_flow(self._flow_engine(precision), first, second, self._flow_iters(flow_iters),
                              intermediate=all_flows)
 
-    def _flow_engine(self, precision: str, emulate_bf16: bool):
+    def _flow_engine(self, precision: Precision | str):
         """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off)."""
-        return accelerate(self.flow_net, precision, emulate=emulate_bf16)
+        precision = as_precision(precision)
+        return accelerate(self.flow_net, precision.name, emulate=precision.emulate)
 
     def _flow_iters(self, flow_iters: int | None) -> int:
         return self.config.flow_iters if flow_iters is None else flow_iters
@@ -291,7 +293,8 @@ class CUVO(nn.Module):
             raise UserError(f"CUVO: the {H // d}x{W // d} pose input of {H}x{W} images does not split "
                             f"into {k}x{k} selection patches (H, W must be multiples of {d * k})")
 
-    def pose_from_flow(self, flow_out: FlowOutput, intrinsics: torch.Tensor, precision: str = "fp32") -> CUVOOutput:
+    def pose_from_flow(self, flow_out: FlowOutput, intrinsics: torch.Tensor,
+                       precision: Precision | str = "fp32") -> CUVOOutput:
         """The pose half of `pair` on SEA-RAFT outputs (`flow`'s, or computed elsewhere): `flow_out` a
         `FlowOutput` with flow (B,2,H,W); intrinsics (B,4) of the (H, W) images. U from the last MoL head, flow and K^c at 1/d, C = hidden or context. `precision`
         "bf16" runs the pose network's matrix work in bfloat16 (`cuvo.models.pose.precision`; outputs float32)."""
@@ -305,7 +308,7 @@ class CUVO(nn.Module):
         f_in = flow_input(flow_out.flow.to(dtype), downscale=d)
         k_in = intrinsics_layer(intrinsics, (H, W), downscale=d, dtype=dtype).to(f_in.device)
         pose_out = run_pose_net(
-            self.pose_net, f_in, k_in, precision=precision,
+            self.pose_net, f_in, k_in, precision=as_precision(precision).name,
             context=context.to(dtype) if self.pose_net.config.use_context else None,
             uncertainty=uncertainty_input(U.to(dtype), downscale=d) if self.pose_net.config.use_uncertainty else None,
         )
@@ -327,6 +330,11 @@ class CUVO(nn.Module):
             intrinsics_layer=k_in,
             pose_output=pose_out,
         )
+
+
+def as_precision(precision: Precision | str) -> Precision:
+    """A `Precision` from itself or its name ("fp32", "bf16")."""
+    return precision if isinstance(precision, Precision) else Precision(precision)
 
 
 def _check_image(name: str, image) -> None:

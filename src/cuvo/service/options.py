@@ -75,7 +75,8 @@ class RunOptions:
     device: str = "cpu"
     """"cpu" or "cuda[:N]"."""
     precision: str = "fp32"
-    """The networks' matrix work: "fp32", "bf16" or "auto" (`cuvo.models.flow.accelerate.precision`)."""
+    """The networks' matrix work as asked: "fp32", "bf16" or "auto" (bf16 where the device has native bf16 units);
+    the runner resolves it once into a `cuvo.models.flow.accelerate.precision.Precision` for the device."""
     flow: str = "model"
     """Each pair's flow: "model" (the model's SEA-RAFT, the paper's CUVO) or "dis" (OpenCV's DIS, beyond the
     paper; `cuvo.vo.flow_source`)."""

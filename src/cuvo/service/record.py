@@ -38,7 +38,7 @@ def run_record(options: RunOptions, sequence, runner, result=None) -> dict:
         "dis_preset": flow.describe_preset(),
         "flow_iters": runner.flow_iters if flow.uses_model_flow else None,
         "device": str(runner.device),
-        "precision": runner.precision,
+        "precision": runner.precision.name,
         "refine": runner.refine is not None,
         "batch_size": runner.batch_size,
         "timestamps": sequence.meta.get("timestamps"),

@@ -120,7 +120,7 @@ def run_vo(options: RunOptions, model: nn.Module | Callable[[], nn.Module],
     if not isinstance(model, nn.Module):
         model = model()
     runner = runner_for(model, options, sequence.intrinsics, scale)
-    say(describe_precision(options.precision, runner.precision, runner.device))
+    say(describe_precision(options.precision, runner.precision.name, runner.device))
     result = _run(runner, sequence, options, gt, out_dir, n_frames, say)
     report = RunReport(sequence, result, gt, run_record(options, sequence, runner, result), out_dir)
     if out_dir is not None:

@@ -29,7 +29,7 @@ class ModelFlow:
     name = "model"
     has_uncertainty = True
     uses_model_flow = True
-    """The model's flow network runs (so `flow_iters`, SEA-RAFT's weights and bf16 emulation apply)."""
+    """The model's flow network runs (so `flow_iters` and SEA-RAFT's weights apply)."""
 
     def describe_preset(self) -> str | None:
         return None
@@ -37,7 +37,7 @@ class ModelFlow:
     def encode(self, runner, images: torch.Tensor) -> FrameFeatures:
         """(B,3,H,W) prepared frames (host) -> their `FrameFeatures` on the runner's device."""
         return runner.model.encode(images.to(runner.device, non_blocking=True), runner.flow_iters, runner.precision,
-                                   emulate_bf16=runner.emulate_bf16, channels_last=runner.channels_last)
+                                   channels_last=runner.channels_last)
 
     def cat(self, frames: list) -> FrameFeatures:
         """Encoded frames (each from `encode`) as one batch, in order."""
@@ -47,7 +47,7 @@ class ModelFlow:
         """Batched pairs (B,...) with (B,4) intrinsics in network pixels -> `CUVOOutput`."""
         # only the last iteration is upsampled (all_flows=False): the pose network reads the final flow
         return runner.model.pair(first, second, intrinsics.to(runner.device), runner.flow_iters, all_flows=False,
-                                 precision=runner.precision, emulate_bf16=runner.emulate_bf16)
+                                 precision=runner.precision)
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class DISFlow:
         return torch.cat(frames)
 
     def pairs(self, runner, first: torch.Tensor, second: torch.Tensor, intrinsics: torch.Tensor):
-        return pose_on_dis_flow(runner.model, first, second, intrinsics, self.preset, runner.precision)
+        return pose_on_dis_flow(runner.model, first, second, intrinsics, self.preset, runner.precision.name)
 
 
 FlowSource = ModelFlow | DISFlow

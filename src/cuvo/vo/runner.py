@@ -41,6 +41,7 @@ import torch.nn.functional as F
 from cuvo.errors import UserError
 from cuvo.models.flow import FrameFeatures
 from cuvo.models.flow.accelerate import DEFAULT_PRECISION, resolve_precision
+from cuvo.models.flow.accelerate.precision import Precision
 from cuvo.models.provenance import network_size
 from cuvo.trajectory.trajectory import Trajectory
 from cuvo.vo.flow_source import FlowSource, flow_source
@@ -136,10 +137,11 @@ class VORunner:
         view: (H, W) crop window of each frame before it is resized to `size` (default `paper_view(size)`: the
             field of view of the paper's 448x640 crop; equal to `size` for sizes of height 448 and more).
         flow_iters: SEA-RAFT iterations (default: the model's config).
-        precision: "fp32" (default, `DEFAULT_PRECISION`), "bf16" or "auto" (bf16 where the hardware has
-            native bf16 matrix units, `cuvo.models.flow.accelerate.resolve_precision`): the networks' matrix
-            work; the resolved value is `self.precision`. Geometry stays float64.
-        emulate_bf16: bf16 numbers on float32 tensors for SEA-RAFT (for hardware without bf16 kernels: tests).
+        precision: the networks' matrix work: a `Precision` (`Precision("bf16", emulate=True)`: bf16 numbers on
+            float32 tensors, for hardware without bf16 kernels), or a name resolved for the device: "fp32"
+            (default, `DEFAULT_PRECISION`), "bf16" or "auto" (bf16 where the hardware has native bf16 matrix
+            units, `cuvo.models.flow.accelerate.resolve_precision`). The `Precision` used is `self.precision`.
+            Geometry stays float64.
         channels_last: NHWC memory format for the convolutions.
         refine: beyond the paper: refine each pair's motion on its dense flow, weighted by the flow
             uncertainty (`cuvo.vo.refine`); True for the default `RefineConfig`, or a `RefineConfig`.
@@ -147,13 +149,13 @@ class VORunner:
         flow: a `cuvo.vo.flow_source.FlowSource`, or its name: "model" (default: the model's SEA-RAFT, the
             paper's CUVO) or "dis": beyond the paper, OpenCV's DIS flow on the prepared frames (`cuvo.vo.dis`),
             for models without usable flow weights; the pose network then runs without C and with a constant U,
-            `flow_iters`, `emulate_bf16` and SEA-RAFT's weights are unused, and the uncertainties are NaN.
+            `flow_iters` and SEA-RAFT's weights are unused, and the uncertainties are NaN.
         dis_preset: DIS preset with `flow="dis"` (`cuvo.vo.dis.PRESETS`; default ultrafast).
     """
 
     def __init__(self, model, intrinsics=None, scale: ScalePolicy | str | float | None = "unit", ground_truth=None,
                  device: str | torch.device = "cpu", size: tuple[int, int] | None = None, batch_size: int | None = None,
-                 flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: str = DEFAULT_PRECISION, emulate_bf16: bool = False,
+                 flow_iters: int | None = None, view: tuple[int, int] | None = None, precision: Precision | str = DEFAULT_PRECISION,
                  channels_last: bool = False, refine: RefineConfig | bool | None = None,
                  flow: FlowSource | str = "model", dis_preset: str | None = None):
         self.flow_source = flow_source(flow, dis_preset) if isinstance(flow, str) else flow
@@ -177,8 +179,8 @@ class VORunner:
             raise UserError(f"batch size must be at least 1, got {batch_size}")
         self.batch_size = int(batch_size)
         self.flow_iters = model.config.flow_iters if flow_iters is None else int(flow_iters)
-        self.precision = resolve_precision(precision, self.device)
-        self.emulate_bf16 = bool(emulate_bf16)
+        self.precision = (precision if isinstance(precision, Precision)
+                          else Precision(resolve_precision(precision, self.device)))
         self.patch_size = model.pose_net.config.patch_size
         self._check_size()
         self.reset()

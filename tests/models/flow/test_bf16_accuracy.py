@@ -109,6 +109,7 @@ def test_bf16_pose_within_one_percent_of_its_norm(bundled, shared_dir):
 def test_bf16_run_ate_on_the_kitti_clip_within_two_percent(bundled, shared_dir):
     from cuvo.trajectory.io import read_kitti
     from cuvo.trajectory.protocols import evaluate_pair
+    from cuvo.models.flow.accelerate.precision import Precision
     from cuvo.vo.runner import VORunner
 
     clip = shared_dir / "data" / "kitti_odom_06_clip"
@@ -118,8 +119,8 @@ def test_bf16_run_ate_on_the_kitti_clip_within_two_percent(bundled, shared_dir):
     gt = read_kitti(clip / "poses.txt")
     ates = {}
     for precision in ("fp32", "bf16"):
-        runner = VORunner(bundled, K, precision=precision, emulate_bf16=True)
-        assert runner.precision == precision
+        runner = VORunner(bundled, K, precision=Precision(precision, emulate=True))
+        assert runner.precision.name == precision
         result = runner.run(frames)
         ates[precision] = evaluate_pair(result.trajectory, gt, match="index").ate.rmse
     assert ates["fp32"] > 0 and abs(ates["bf16"] - ates["fp32"]) <= 0.02 * ates["fp32"], ates
