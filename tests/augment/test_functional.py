@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from cuvo.augment import functional as fn
 from cuvo.augment import mirror_flow, mirror_intrinsics, mirror_motion, reverse_motion, rotate_motion
-from cuvo.augment._scene import mirrored_pose, rolled_pose
+from .scene import mirrored_pose, rolled_pose
 from cuvo.errors import UserError
 from cuvo.geometry import pose6_to_transform, se3_inverse, transform_to_pose6
 

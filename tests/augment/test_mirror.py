@@ -8,7 +8,7 @@ import torch
 
 from cuvo.augment import HorizontalMirror, MirrorParams, VerticalMirror, apply_mirror
 from cuvo.augment import functional as fn
-from cuvo.augment._scene import mirrored_pose, render_pair, standard_setup
+from .scene import mirrored_pose, render_pair, standard_setup
 from cuvo.data.sample import collate_pairs
 from cuvo.geometry import rigid_flow, warp_backward
 

@@ -8,7 +8,7 @@ import torch
 
 from cuvo.augment import ReversalParams, TemporalReversal, apply_reversal, invert_flow_splat
 from cuvo.augment import functional as fn
-from cuvo.augment._scene import render_pair, standard_setup
+from .scene import render_pair, standard_setup
 from cuvo.data.sample import collate_pairs
 from cuvo.errors import UserError
 from cuvo.geometry import in_view, rigid_flow, se3_inverse, transform_to_pose6, warp_backward

@@ -11,7 +11,7 @@ import torch
 
 from cuvo.augment import Rotation, RotationParams, apply_rotation, largest_inscribed_rect, rotation_affine
 from cuvo.augment import functional as fn
-from cuvo.augment._scene import render_pair, rolled_pose, standard_setup
+from .scene import render_pair, rolled_pose, standard_setup
 from cuvo.data.sample import collate_pairs
 from cuvo.errors import UserError
 from cuvo.geometry import rigid_flow, warp_backward

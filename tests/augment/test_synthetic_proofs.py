@@ -10,7 +10,7 @@ import torch
 
 import cuvo.synthetic.world as world_mod
 from cuvo.augment import ReversalParams, RotationParams, apply_reversal, apply_rotation
-from cuvo.augment._scene import rolled_pose
+from .scene import rolled_pose
 
 SIZE = (160, 224)
 

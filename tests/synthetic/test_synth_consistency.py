@@ -95,7 +95,7 @@ def test_pose_file_reads_back_to_the_renderer_motion(tmp_path):
 
 def test_occlusion_codes_at_a_known_occluder():
     """Camera slides right past a box in front of a wall: wall pixels beside the box get hidden (code 1)."""
-    from cuvo.synthetic.render import pair_flow, render_view
+    from cuvo.synthetic.render import exact_flow, render_view
     from cuvo.synthetic.scene import Lighting, Scene, SceneBuilder, TexturePool
 
     rng = np.random.default_rng(0)
@@ -110,7 +110,7 @@ def test_occlusion_codes_at_a_known_occluder():
     T1[0, 3] = 0.4
     v0 = render_view(scene, T0, intr, (240, 320))
     v1 = render_view(scene, T1, intr, (240, 320))
-    flow, mask = pair_flow(scene, v0, v1)
+    flow, mask = exact_flow(scene, v0, v1)
     wall = v0.prim == 0
     box = v0.prim >= 1
     assert (mask[wall] == 1).sum() > 100, "wall pixels behind the box in frame 1 must be cross-occluded"
@@ -122,7 +122,7 @@ def test_occlusion_codes_at_a_known_occluder():
     T2[:3, :3] = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     T2[:3, 3] = np.array([0, 0, 3]) - T2[:3, :3] @ np.array([0, 0, 3])  # orbit about the box centre
     v2 = render_view(scene, T2, intr, (240, 320))
-    _, mask2 = pair_flow(scene, v0, v2)
+    _, mask2 = exact_flow(scene, v0, v2)
     assert (mask2[box] == 10).sum() > 50, "a box face turning away is hidden by its own box (self-occlusion)"
 
 

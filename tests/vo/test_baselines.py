@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cuvo.errors import UserError
-from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory, integrate_motions, to_gray_uint8
+from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory, to_gray_uint8
 from cuvo.vo.scale import GroundTruthScale
 
 K = (500.0, 500.0, 320.0, 240.0)
@@ -27,9 +27,11 @@ def test_constant_velocity_goes_straight_ahead():
     np.testing.assert_allclose(scaled.positions[:, 2], np.concatenate([[0], np.cumsum(lengths)]))
 
 
-def test_integrate_motions_composes_on_the_right():
+def test_motions_compose_on_the_right():
+    from cuvo.trajectory.trajectory import Trajectory
+
     m = _motion([0, 0.2, 0], [0, 0, 1])
-    poses = integrate_motions([m, m])
+    poses = Trajectory.from_motions(np.stack([m, m])).T_w_c
     np.testing.assert_allclose(poses[2], m @ m)
 
 

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from cuvo.errors import UserError
-from cuvo.vo.frames import paper_view, parse_intrinsics, prepare_frame, unpack_frame
+from cuvo.vo.frames import paper_view, prepare_frame, unpack_frame
 from cuvo.vo.runner import VORunner, check_network_size, pose_uncertainty
 from cuvo.vo.writer import RunWriter
 
@@ -169,14 +169,6 @@ def test_prepare_frame_accepts_gray_and_tensors():
     assert a.shape == b.shape == (3, *SIZE) and float(a.max()) == float(b.min()) == 7.0
     with pytest.raises(UserError, match="frame must be"):
         prepare_frame(np.zeros((4, 4, 4)), K, SIZE)
-
-
-def test_parse_intrinsics_errors():
-    assert parse_intrinsics("1,2,3,4") == (1.0, 2.0, 3.0, 4.0)
-    for bad, why in (("1,2,3", "four numbers"), ("a,b,c,d", "four numbers"), ("0,1,2,3", "positive"),
-                     ("1,2,nan,4", "finite")):
-        with pytest.raises(UserError, match=why):
-            parse_intrinsics(bad)
 
 
 def test_unpack_frame_forms():

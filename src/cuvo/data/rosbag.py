@@ -157,12 +157,6 @@ def _info_topic(topic: str) -> str:
     return topic.rsplit("/", 1)[0] + "/camera_info"
 
 
-def image_topics(path: str | os.PathLike) -> dict[str, str]:
-    """{topic: message type} of the image topics in a bag."""
-    with _any_reader(_bag_path(Path(path))) as reader:
-        return {c.topic: c.msgtype for c in reader.connections if c.msgtype in IMAGE_TYPES}
-
-
 def open_sequence(root: str | os.PathLike, sequence: str | None = None, camera: Camera | str | os.PathLike | None = None,
                   topic: str | None = None, camera_info_topic: str | None = None, max_frames: int | None = None,
                   undistort: bool = True) -> FrameSequence:

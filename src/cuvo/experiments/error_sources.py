@@ -34,7 +34,6 @@ from cuvo.experiments.baselines import Clip, evaluate_methods, mean_table
 from cuvo.models.flow import endpoint_error
 from cuvo.models.pose.encoding import encoding_to_motion
 from cuvo.trajectory.trajectory import Trajectory
-from cuvo.vo.baselines import integrate_motions, make_trajectory
 from cuvo.vo.dis import dis_flow_batch, pose_net_on_flow
 from cuvo.vo.frames import paper_view, prepare_frame
 from cuvo.vo.scale import parse_scale
@@ -142,8 +141,8 @@ def evaluate_clip(model, clip: PreparedClip, dis_preset: str = "ultrafast") -> d
     sources["model"] = (motions, flows, time.perf_counter() - start)
 
     unit = parse_scale("unit")  # every row chains unit steps, as `cuvo run` and the baselines experiment do
-    trajectories = {name: (make_trajectory(clip.timestamps,
-                                           integrate_motions([unit.apply(k, step) for k, step in enumerate(m)])),
+    trajectories = {name: (Trajectory.from_motions(np.stack([unit.apply(k, step) for k, step in enumerate(m)]),
+                                                   timestamps=clip.timestamps),
                            seconds)
                     for name, (m, _, seconds) in sources.items()}
     table = evaluate_methods(trajectories, clip.gt)

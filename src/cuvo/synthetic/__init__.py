@@ -22,7 +22,7 @@ from cuvo.synthetic.render import (
     SKY_DEPTH,
     View,
     decode_mask,
-    pair_flow,
+    exact_flow,
     render_view,
 )
 from cuvo.synthetic.scene import SCENE_PRESETS, Scene, build_scene
@@ -43,7 +43,7 @@ __all__ = [
     "CameraPath", "FlowSampler", "LAYOUTS", "MASK_CROSS_OCCLUSION", "MASK_MOVING", "MASK_OUT_OF_VIEW",
     "MASK_SELF_OCCLUSION", "MASK_VALID", "MOTIONS", "MOTION_STYLES", "MovingObject", "SCENE_PRESETS", "SKY_DEPTH",
     "Scene", "SynthConfig", "SyntheticSequence", "View", "World", "build_scene", "build_world", "decode_mask",
-    "generate_sequence", "iter_frames", "make_contact_sheet", "make_trajectory", "pair_flow", "render_pair",
+    "generate_sequence", "iter_frames", "make_contact_sheet", "make_trajectory", "exact_flow", "render_pair",
     "render_sequence", "render_view", "render_views", "sample_intrinsics", "sample_motion",
 ]
 

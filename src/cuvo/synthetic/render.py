@@ -105,13 +105,6 @@ class View:
         return np.clip(seg, 0, 255).astype(np.uint8)
 
 
-def _pixel_rays(H: int, W: int, intr) -> tuple[torch.Tensor, torch.Tensor]:
-    fx, fy, cx, cy = (float(v) for v in intr)
-    x = (torch.arange(W, dtype=torch.float32) - cx) / fx
-    y = (torch.arange(H, dtype=torch.float32) - cy) / fy
-    return x, y
-
-
 def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
     """Sutherland-Hodgman clip of a convex polygon (k,3) to z >= near."""
     out = []
@@ -474,7 +467,7 @@ def _transform_rows(T: np.ndarray, x: torch.Tensor, y: torch.Tensor, z: torch.Te
 
 
 @_threaded
-def pair_flow(scene: Scene, view0: View, view1: View,
+def exact_flow(scene: Scene, view0: View, view1: View,
               tolerance: float = OCCLUSION_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Exact flow (H,W,2) float32 (u, v) from view0 to view1 and the mask (H,W) uint8 (codes in the module
     docstring). The views may differ in pose, time, intrinsics and size. Computed in float64."""

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from cuvo.synthetic.moving_objects import add_moving_objects
-from cuvo.synthetic.render import View, decode_mask, pair_flow, render_view
+from cuvo.synthetic.render import View, decode_mask, exact_flow, render_view
 from cuvo.synthetic.scene import SCENE_PRESETS, Scene, TexturePool, build_scene
 from cuvo.synthetic.trajectories import MOTION_STYLES, CameraPath, make_trajectory
 from cuvo.errors import UserError
@@ -205,7 +205,7 @@ def iter_frames(world: World) -> Iterator[FrameRecord]:
     previous = world.render(0)
     for i in range(1, n):
         current = world.render(i)
-        flow, mask = pair_flow(world.scene, previous, current)
+        flow, mask = exact_flow(world.scene, previous, current)
         yield FrameRecord(i - 1, previous, flow, mask)
         previous = current
     yield FrameRecord(n - 1, previous, None, None)
@@ -310,7 +310,7 @@ def render_pair(world: World | Scene, T_w_c0, T_w_c1, intrinsics=None, size: tup
     v0 = render_views(world, T_w_c0, intrinsics, size, [t0])[0]
     v1 = render_views(world, T_w_c1, intrinsics if intrinsics1 is None else intrinsics1,
                       size if size1 is None else size1, [t1])[0]
-    flow, mask = pair_flow(scene, v0, v1)
+    flow, mask = exact_flow(scene, v0, v1)
     valid, dynamic = decode_mask(mask)
     return PairSample(
         image0=torch.from_numpy(v0.image).permute(2, 0, 1).float(),

@@ -150,19 +150,6 @@ def collate_views(items: list[Item]) -> ViewBatch:
     return ViewBatch(views=views, sample_weight=weight, keys=keys, bad=bad)
 
 
-class ListDataset(Dataset):
-    """A Dataset over a list of `PairSample`s (tests, small held-out sets)."""
-
-    def __init__(self, samples: list[PairSample]):
-        self.samples = list(samples)
-
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def __getitem__(self, index: int) -> PairSample:
-        return self.samples[index]
-
-
 class Subset(Dataset):
     """The first `count` indices of a seeded shuffle of `base` (the paper's 27k / 90k / 270k subsets)."""
 

@@ -103,28 +103,12 @@ def all_reduce_sum(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
     return values
 
 
-def all_reduce_mean(values: torch.Tensor, info: DistInfo) -> torch.Tensor:
-    """Mean of a tensor over all ranks."""
-    if info.distributed:
-        return all_reduce_sum(values, info) / info.world_size
-    return values
-
-
 def any_rank(flag: bool, info: DistInfo, device: torch.device | str = "cpu") -> bool:
     """True when `flag` is true on at least one rank (so every rank takes the same branch)."""
     if not info.distributed:
         return bool(flag)
     t = torch.tensor([1.0 if flag else 0.0], device=device)
     return bool(all_reduce_sum(t, info).item() > 0)
-
-
-def broadcast_object(obj, info: DistInfo, src: int = 0):
-    """`obj` from rank `src` on every rank."""
-    if not info.distributed:
-        return obj
-    box = [obj]
-    dist.broadcast_object_list(box, src=src)
-    return box[0]
 
 
 def wrap_ddp(model: torch.nn.Module, info: DistInfo, device: torch.device, find_unused: bool = False) -> torch.nn.Module:
@@ -150,7 +134,7 @@ def rank_seed(seed: int, rank: int) -> int:
     return (int(seed) * 1_000_003 + 7919 * int(rank)) % (2**63 - 1)
 
 
-def resolve_device(name: str, info: DistInfo) -> torch.device:
+def device_for_rank(name: str, info: DistInfo) -> torch.device:
     """The torch device for `trainer.device` ("auto", "cpu", "cuda", "cuda:N"); torchrun ranks use
     cuda:LOCAL_RANK."""
     if name == "auto":

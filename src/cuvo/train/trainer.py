@@ -50,7 +50,7 @@ from cuvo.train.distributed import (
     barrier,
     init_distributed,
     rank_seed,
-    resolve_device,
+    device_for_rank,
     unwrap,
     wrap_ddp,
 )
@@ -131,7 +131,7 @@ class Trainer:
         self.task = task
         self.info = dist_info or init_distributed(cfg.trainer.device, cfg.distributed.backend,
                                                   cfg.distributed.timeout_s)
-        self.device = resolve_device(cfg.trainer.device, self.info)
+        self.device = device_for_rank(cfg.trainer.device, self.info)
         self.run_dir = Path(run_dir) if run_dir is not None else Path(cfg.output_dir) / cfg.name
         self.resume = resume
         # "auto" keeps CPU runs in float32, so CPU results stay comparable with earlier runs; "bf16" asks for

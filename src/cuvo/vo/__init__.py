@@ -7,8 +7,8 @@ incremental writers.
     result = runner.run(frames, writer=RunWriter("out/"))  # a sequence, written as it goes
 """
 
-from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory, integrate_motions
-from cuvo.vo.frames import parse_intrinsics, prepare_frame
+from cuvo.vo.baselines import ClassicalVO, constant_velocity_trajectory
+from cuvo.vo.frames import prepare_frame
 from cuvo.vo.runner import PairEstimate, SequenceResult, VORunner
 from cuvo.vo.scale import FixedScale, GroundTruthScale, RawScale, ScalePolicy, UnitScale, parse_scale
 from cuvo.vo.writer import RunWriter, TrajectoryWriter, UncertaintyWriter, read_uncertainty
@@ -27,8 +27,6 @@ __all__ = [
     "UnitScale",
     "VORunner",
     "constant_velocity_trajectory",
-    "integrate_motions",
-    "parse_intrinsics",
     "parse_scale",
     "prepare_frame",
     "read_uncertainty",

@@ -22,26 +22,11 @@ import cv2
 import numpy as np
 
 from cuvo.errors import UserError
+from cuvo.trajectory.trajectory import Trajectory
 from cuvo.vo.scale import ScalePolicy, UnitScale, parse_scale
 
 FORWARD_STEP = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 1.0], [0, 0, 0, 1.0]])
 """One unit straight ahead (OpenCV camera: +z is the optical axis)."""
-
-
-def make_trajectory(timestamps, T_w_c):
-    """A `cuvo.trajectory.Trajectory` from timestamps (N,) and poses (N,4,4) (float64)."""
-    from cuvo.trajectory.trajectory import Trajectory
-
-    return Trajectory(np.asarray(timestamps, dtype=np.float64), np.asarray(T_w_c, dtype=np.float64))
-
-
-def integrate_motions(motions, T_w_c0=None) -> np.ndarray:
-    """(N-1,4,4) consecutive motions `T_ci_ci+1` -> (N,4,4) poses `T_w_ci` (float64)."""
-    motions = np.asarray(motions, dtype=np.float64).reshape(-1, 4, 4)
-    poses = [np.eye(4) if T_w_c0 is None else np.asarray(T_w_c0, dtype=np.float64)]
-    for motion in motions:
-        poses.append(poses[-1] @ motion)
-    return np.stack(poses)
 
 
 def constant_velocity_trajectory(timestamps, step: np.ndarray | None = None, scale: ScalePolicy | str | None = "raw"):
@@ -55,7 +40,7 @@ def constant_velocity_trajectory(timestamps, step: np.ndarray | None = None, sca
         raise ValueError(f"step must be (4,4), got {step.shape}")
     policy = parse_scale(scale)
     motions = [policy.apply(k, step) for k in range(len(timestamps) - 1)]
-    return make_trajectory(timestamps, integrate_motions(np.array(motions).reshape(-1, 4, 4)))
+    return Trajectory.from_motions(np.array(motions).reshape(-1, 4, 4), timestamps=timestamps)
 
 
 def to_gray_uint8(image) -> np.ndarray:
@@ -199,4 +184,4 @@ class ClassicalVO:
             timestamps.append(float(timestamp))
         if not poses:
             raise UserError("classical VO: the sequence has no frames")
-        return make_trajectory(timestamps, np.stack(poses))
+        return Trajectory(np.asarray(timestamps, dtype=np.float64), np.stack(poses))

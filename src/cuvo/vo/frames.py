@@ -1,4 +1,4 @@
-"""Frames for the runner: parse intrinsics, turn any image into (H,W,3) uint8 RGB, crop it to the paper's
+"""Frames for the runner: turn any image into (H,W,3) uint8 RGB, crop it to the paper's
 field of view and resize it to the network size with the intrinsics moved the same way, unpack sequence items.
 
 `paper_view(size)` is the crop window: the network size itself from height 448 up, else a 448-high window
@@ -17,22 +17,6 @@ from cuvo.errors import UserError
 from cuvo.geometry.camera import resize_intrinsics
 
 NETWORK_SIZE = (448, 640)
-
-
-def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
-    """"fx,fy,cx,cy" -> 4 floats (positive focal lengths); raises `UserError` with the reason."""
-    parts = [p for p in str(text).replace(" ", ",").split(",") if p != ""]
-    if len(parts) != 4:
-        raise UserError(f"--intrinsics must be four numbers fx,fy,cx,cy; got {text!r} ({len(parts)} values)")
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise UserError(f"--intrinsics must be four numbers fx,fy,cx,cy; got {text!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise UserError(f"--intrinsics values must be finite; got {text!r}")
-    if values[0] <= 0 or values[1] <= 0:
-        raise UserError(f"--intrinsics focal lengths fx, fy must be positive; got {text!r}")
-    return values
 
 
 def image_to_rgb_array(image) -> np.ndarray:

@@ -99,12 +99,6 @@ def _read_source(source) -> tuple[dict, str, dict]:
     return _strip_wrapper_prefixes(state_dict), what, meta
 
 
-def searaft_state_dict(source, model: SEARAFT) -> dict:
-    """The state dict of `source` with wrapper prefixes removed and aliases filled for `model`."""
-    state_dict, _, _ = _read_source(source)
-    return fill_aliases(state_dict, model)
-
-
 def load_searaft(source, variant: str | SEARAFTConfig | None = "S") -> SEARAFT:
     """SEA-RAFT with weights from `source`, in eval mode, on the CPU.
 

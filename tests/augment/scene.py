@@ -1,4 +1,4 @@
-"""A tiny analytic ray-cast scene for the geometric proofs, figures and benchmarks of the analogy transforms.
+"""A tiny analytic ray-cast scene for the geometric proofs of the analogy transforms (the tests of `cuvo.augment`).
 
 Not a dataset (that is `cuvo.synthetic`): a ground plane, walls and boxes with smooth procedural colour,
 rendered per pixel by exact ray casting. It takes any linear camera-to-world map, including the reflected
