@@ -19,7 +19,7 @@ import sys
 import warnings
 from pathlib import PurePath
 
-# subcommand name -> module under cuvo.cli; a module that is not there yet is simply not offered.
+# subcommand name -> module under cuvo.cli
 SUBCOMMANDS = {
     "eval": "cuvo.cli.eval_cmd",
     "synth": "cuvo.cli.synth_cmd",
@@ -48,14 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="cuvo", description="CUVO learned monocular visual odometry")
     parser.add_argument("--version", action="version", version=f"cuvo {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module_name in SUBCOMMANDS.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:
-                continue
-            raise
-        module.register(subparsers)
+    for module_name in SUBCOMMANDS.values():
+        importlib.import_module(module_name).register(subparsers)
     return parser
 
 
