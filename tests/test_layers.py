@@ -105,3 +105,15 @@ def test_the_check_sees_upward_and_lazy_imports(tmp_path):
         f"cuvo/models/rel.py:1: cuvo.models (layer {models}) imports cuvo.train (layer {train})",
         "cuvo/models/root.py:1: imports ['VO'] from the root package; import the defining module",
     ]
+
+
+def test_the_design_notes_list_the_layers_as_declared():
+    """docs/design.md §10.1 names every layer's packages in the order of `LAYERS`."""
+    import re
+
+    text = (PACKAGE.parents[1] / "docs" / "design.md").read_text(encoding="utf-8")
+    section = text.split("### 10.1 Layers", 1)[1].split("### 10.2", 1)[0]
+    rows = re.findall(r"^\| (\d+) \| ([^|]+) \|", section, re.M)
+    listed = [tuple(re.findall(r"`([\w_]+)`", packages)) for _, packages in rows]
+    assert [int(n) for n, _ in rows] == list(range(len(LAYERS)))
+    assert [tuple(sorted(names)) for names in listed] == [tuple(sorted(names)) for names in LAYERS]
