@@ -77,9 +77,12 @@ def example_intrinsics(size: tuple[int, int], batch: int = 1) -> torch.Tensor:
 
 def graph_specs(model, parts=PARTS, size: tuple[int, int] | None = None, flow_iters: int | None = None,
                 batch: int = 1) -> list[GraphSpec]:
-    """The `GraphSpec`s of `parts` for a `CUVO` model at the network size `size` (default the model's)."""
+    """The `GraphSpec`s of `parts` for a `CUVO` model at the network size `size` (default
+    `cuvo.models.provenance.network_size(model)`)."""
+    from cuvo.models.provenance import network_size
+
     model = model.eval()
-    size = tuple(size or model.config.image_size)
+    size = tuple(size or network_size(model))
     model.check_image_size(*size)
     image0, image1 = example_images(size, batch)
     intrinsics = example_intrinsics(size, batch)
