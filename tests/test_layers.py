@@ -1,4 +1,5 @@
-"""Layers only point down: no module imports a top-level package of `cuvo` from a higher (or its own) layer.
+"""Layers only point down: no module imports a top-level package of `cuvo` from a higher (or its own) layer;
+and no two files import each other, directly or through others.
 
 The order lives in `cuvo._layers.LAYERS`. Imports are read from the source (AST), including the ones inside
 functions and `TYPE_CHECKING` blocks, so a lazy import cannot hide an upward dependency.
@@ -117,3 +118,68 @@ def test_the_design_notes_list_the_layers_as_declared():
     listed = [tuple(re.findall(r"`([\w_]+)`", packages)) for _, packages in rows]
     assert [int(n) for n, _ in rows] == list(range(len(LAYERS)))
     assert [tuple(sorted(names)) for names in listed] == [tuple(sorted(names)) for names in LAYERS]
+
+
+# -- no circles of files ------------------------------------------------------------------------------
+# `from package import name` counts as an import of `package.name` when that is a module, else of the package's
+# `__init__`; importing a submodule does not count as importing its package. Lazy imports count: they tie two
+# files together as much as the others.
+
+
+def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
+    """{module: the modules of `cuvo` it imports}, from the source (AST; imports inside functions too)."""
+    files = {module_name(path, root): path for path in sorted(root.rglob("*.py"))}
+    graph: dict[str, set[str]] = {name: set() for name in files}
+    for name, path in files.items():
+        for _, module, names in imported_modules(path, root):
+            targets = [f"{module}.{n}" if f"{module}.{n}" in files else module for n in names] or [module]
+            graph[name] |= {target for target in targets if target in files and target != name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for other in sorted(graph[node]):
+            if other not in index:
+                visit(other)
+                low[node] = min(low[node], low[other])
+            elif other in on_stack:
+                low[node] = min(low[node], index[other])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return found
+
+
+def test_no_import_cycles_between_files():
+    """No module imports, directly or through others, a module that imports it."""
+    assert cycles(import_graph()) == []
+
+
+def test_the_search_finds_a_lazy_cycle(tmp_path):
+    (tmp_path / "__init__.py").write_text("")
+    (tmp_path / "a.py").write_text("from cuvo.b import f\n")
+    (tmp_path / "b.py").write_text("def f():\n    from cuvo import a\n")
+    (tmp_path / "c.py").write_text("import cuvo.a\n")
+    assert cycles(import_graph(tmp_path)) == [["cuvo.a", "cuvo.b"]]
