@@ -11,7 +11,6 @@ writes `OUT/<sequence>/` (OUT = `--out`, default `cuvo-out`, `cuvo-out/<preset>`
 
 from __future__ import annotations
 
-import sys
 from cuvo.cli.argtypes import nonneg_int, parse_size, positive_float, positive_int
 from cuvo.cli.model_args import add_flow_arguments, add_model_arguments, build_model, flow_options
 from cuvo.cli.run_args import DEFAULT_OUT, run_options

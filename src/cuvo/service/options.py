@@ -84,9 +84,9 @@ class RunOptions:
     """DIS preset with `flow="dis"` (default: ultrafast)."""
     refine: bool = False
     """Beyond the paper: refine each pair's pose on the dense flow, weighted by the flow uncertainty."""
-    scale: str = "unit"
-    """Scale of each monocular step: "unit", "raw", "fixed:S" or "gt" (the ground-truth step; needs ground
-    truth), `cuvo.vo.scale`."""
+    scale: str | float = "unit"
+    """Scale of each monocular step: "unit", "raw", "fixed:S" (or the number S) or "gt" (the ground-truth step;
+    needs ground truth), `cuvo.vo.scale`."""
 
     out: str | Path | None = None
     """Output folder; None runs without writing files (the caller saves the result, `cuvo.VO`)."""
