@@ -142,6 +142,20 @@ def register(subparsers) -> None:
     v.add_argument("--out", default="runs/experiments/real_validation", help="output folder (default: %(default)s)")
     v.set_defaults(func=run_real_validation)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+    for q in sub.choices.values():  # every experiment: --threads, applied before it starts
+        q.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                       help="CPU threads for PyTorch (default: the cores idle at start)")
+        q.set_defaults(func=_with_threads(q.get_default("func")))
+
+
+def _with_threads(func):
+    def run(args) -> int:
+        from cuvo.cli.model_args import apply_threads
+
+        apply_threads(args.threads)
+        return func(args)
+
+    return run
 
 
 def _slug(name: str) -> str:
@@ -494,6 +508,8 @@ def run_real_validation(args) -> int:
     worlds = {name: v["results"] for name, v in per_clip.items() if name not in rv.VALIDATION_CLIPS}
     mean_worlds = mean_table(list(worlds.values())) if worlds else None
     targets = rv.targets(for_targets)
+    tables = {name: v["results"] for name, v in per_clip.items()}
+    selection = {name: rv.selection_score(tables, name) for name in models}
     lines = []
     for name, v in per_clip.items():
         lines += [f"## {name} ({v['frames']} frames)", "", markdown_table(v["results"]), ""]
@@ -506,13 +522,18 @@ def run_real_validation(args) -> int:
         lines.append(f"| {clip} | {t['ate']:.3f} | {t['ate_classical']:.3f} | {'yes' if t['ate_met'] else 'no'} | "
                      f"{t['rpe_rot_deg']:.3f} | {t['rpe_rot_deg_classical']:.3f} | {t['rot_ratio']:.2f} | "
                      f"{'yes' if t['rot_met'] else 'no'} |")
+    lines += ["", "## selection (targets met on the real clips, then the score S: lower is better, 1 = the classical "
+              "VO's level; `cuvo.experiments.real_validation.selection_score`)", "",
+              "| model | targets met (of 4) | S |", "|---|---|---|"]
+    lines += [f"| {name} | {s['targets_met']} | {s['score']:.3f} |" for name, s in selection.items()]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     (out / "results.json").write_text(json.dumps({
         "argv": sys.argv[1:], "clips": list(rv.VALIDATION_CLIPS),
         "worlds": {} if args.no_worlds else {k: list(v) for k, v in rv.VALIDATION_WORLDS.items()},
         "weights": {name: {"source": source, **weights_record(models[name]).to_json()} for name, source in weights},
-        "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "analysis": analysis},
+        "sequences": per_clip, "mean_worlds": mean_worlds, "targets": targets, "selection": selection,
+        "analysis": analysis},
         indent=2, default=str) + "\n")
-    print("\n".join(lines[-(len(targets) + 4):]))
+    print("\n".join(lines[-(len(targets) + len(selection) + 10):]))
     print(f"\nresults -> {out / 'results.json'}, tables -> {out / 'table.md'}")
     return 0

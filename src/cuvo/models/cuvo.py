@@ -187,6 +187,14 @@ class CUVO(nn.Module):
         self.pose_net = PoseNet(config.pose)
         self.weights_record: WeightsRecord | None = None
         """Where the weights came from (set by the loaders of `cuvo.weights`); None for a model built in code."""
+        self.engine_paths: dict = {}
+        """{precision: `cuvo.models.flow.accelerate.tune.EnginePath`}: a measured SEA-RAFT path that replaces
+        the engine's default for that precision (`use_engine_path`; empty: the defaults)."""
+
+    def use_engine_path(self, precision: str, path) -> None:
+        """Run SEA-RAFT through `path` (an `EnginePath`, e.g. `tune(...).path`) whenever `precision` is asked
+        for; the path's own precision is what then runs (a tuned "bf16" may be an fp32 path)."""
+        self.engine_paths[precision] = path
 
     @property
     def variant(self) -> str:
@@ -273,8 +281,12 @@ class CUVO(nn.Module):
                              intermediate=all_flows)
 
     def _flow_engine(self, precision: Precision | str):
-        """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off)."""
+        """SEA-RAFT through the inference engine in `precision` (the plain model where the engine is off), or
+        through the path set by `use_engine_path` for that precision."""
         precision = as_precision(precision)
+        path = None if precision.emulate else self.engine_paths.get(precision.name)
+        if path is not None:
+            return path.engine(self.flow_net)
         return accelerate(self.flow_net, precision.name, emulate=precision.emulate)
 
     def _flow_iters(self, flow_iters: int | None) -> int:
