@@ -26,7 +26,7 @@ from cuvo.experiments.baselines import load_clip
 from cuvo.models.flow import encode_frame, pair_flow
 from cuvo.models.flow.accelerate.tune import EnginePath, candidates
 from cuvo.vo.frames import paper_view, prepare_frame
-from cuvo.weights.bundled import load_cuvo
+from cuvo.weights.checkpoint import load_cuvo
 
 SIZES = ((448, 640), (112, 160))
 

@@ -47,8 +47,8 @@ def test_runner_and_api_default_to_fp32_on_every_kind(cpu_kind, tiny_model, fram
     from cuvo.vo.runner import VORunner
 
     runner = VORunner(tiny_model, K, size=SIZE, scale="raw")
-    assert runner.precision == "fp32"
-    assert VORunner(tiny_model, K, size=SIZE, precision="auto").precision == ("fp32" if cpu_kind == "avx2" else "bf16")
+    assert runner.precision.name == "fp32"
+    assert VORunner(tiny_model, K, size=SIZE, precision="auto").precision.name == ("fp32" if cpu_kind == "avx2" else "bf16")
     seq = runner.run(list(frames))
     a, k = prepare_frame(frames[1], K, SIZE, paper_view(SIZE))
     b, _ = prepare_frame(frames[2], K, SIZE, paper_view(SIZE))

@@ -49,7 +49,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from cuvo.report.profile import format_table, profile_model
-    from cuvo.weights.bundled import load_cuvo
+    from cuvo.weights.checkpoint import load_cuvo
 
     if args.batch < 1:
         raise UserError(f"--batch must be >= 1, got {args.batch}")

@@ -92,7 +92,7 @@ def test_chosen_path_runs_in_cuvo(tiny_cuvo, tmp_path, one_thread):
     choice = T.tune(model.flow_net, "fp32", (288, 544), 1, timer, cache=tmp_path / "t.json")
     assert choice.path.name == "plain fp32"
     model.use_engine_path("fp32", choice.path)
-    assert model._flow_engine("fp32", False) is model.flow_net  # the plain model itself
+    assert model._flow_engine("fp32") is model.flow_net  # the plain model itself
 
 
 def test_admissibility_scales_the_probe_to_real_frames(small_searaft, monkeypatch, one_thread):
