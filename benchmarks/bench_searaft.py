@@ -140,6 +140,24 @@ def bench_batch(args, device, batch: int, precisions: list[str], skipped: dict) 
     }
 
 
+def fastest_admissible_bf16(args, device, configurations: dict) -> dict:
+    """The fastest bf16 sequence-mode path that `cuvo profile --tune` would admit at this size (the bundled
+    SEA-RAFT-S's flow on the tuner's probe pair within the budget: random weights say nothing about accuracy),
+    by this run's timings."""
+    from cuvo.models.flow.accelerate.tune import measure
+    from cuvo.weights.checkpoint import load_cuvo
+
+    names = {"engine bf16, context fp32": "bf16_sequence"}
+    bundled = load_cuvo("cuvo_synthetic").to(device)
+    ratios = {}
+    for m in measure(bundled.flow_net, "bf16", (args.height, args.width), args.iters, lambda path, step: 0.0):
+        key = names.get(m.path.name, f"path[{m.path.name}]_sequence")
+        if m.path.precision == "bf16" and m.admissible and key in configurations:
+            ratios[m.path.name] = configurations[key]["vs_plain_fp32_pairwise_median"]
+    best = min(ratios, key=ratios.get)
+    return {"configuration": best, "vs_plain_fp32_pairwise": ratios[best], "admissible": sorted(ratios)}
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.quick:
@@ -166,13 +184,12 @@ def main(argv=None) -> int:
                   f"x{row['vs_plain_fp32_pairwise_median']:.3f} of plain fp32 pairwise")
         for name, why in skipped.items():
             print(f"  {name}: skipped, {why}")
-        bf16_sequence = {n: r for n, r in result["configurations"].items()
-                         if n.endswith("_sequence") and (n.startswith("bf16") or n.startswith("path["))}
-        if bf16_sequence:
-            best = min(bf16_sequence, key=lambda n: bf16_sequence[n]["vs_plain_fp32_pairwise_median"])
-            ratio = bf16_sequence[best]["vs_plain_fp32_pairwise_median"]
-            result["best_bf16_sequence"] = {"configuration": best, "vs_plain_fp32_pairwise": ratio}
-            print(f"  fastest bf16 sequence mode: {best}, x{ratio:.3f} of plain fp32 pairwise (target <= 0.40)")
+        if "bf16" in precisions:
+            best = fastest_admissible_bf16(args, device, result["configurations"])
+            result["best_bf16_sequence"] = best
+            print(f"  fastest bf16 sequence mode within the accuracy budget: {best['configuration']}, "
+                  f"x{best['vs_plain_fp32_pairwise']:.3f} of plain fp32 pairwise (target <= 0.40); "
+                  f"admissible: {', '.join(best['admissible'])}")
         if args.json_dir:
             args.json_dir.mkdir(parents=True, exist_ok=True)
             path = args.json_dir / f"searaft_{args.variant}_{device.type}_batch{batch}.json"

@@ -51,10 +51,20 @@ def real_pairs(data: Path) -> dict[str, list]:
     return out
 
 
-def flow_of(net, first, second, iters):
+def through(model, path: EnginePath, a, b, K=None):
+    """SEA-RAFT's flow of one pair through `path` at any size (the flow network alone), and with intrinsics also
+    the pose at the model's size (the pair API, SEA-RAFT through the same path)."""
+    precision = path.precision
     with torch.inference_mode():
-        f0, f1 = encode_frame(net, first, iters), encode_frame(net, second, iters)
-        return pair_flow(net, f0, f1, iters, intermediate=False)
+        net, iters = path.engine(model.flow_net), model.config.flow_iters
+        flow = pair_flow(net, encode_frame(net, a[None], iters), encode_frame(net, b[None], iters), iters,
+                         intermediate=False).flow
+        if K is None:
+            return flow, None
+        model.engine_paths.clear()
+        model.use_engine_path(precision, path)
+        first, second = model.encode(a[None], precision=precision), model.encode(b[None], precision=precision)
+        return flow, model.pair(first, second, K[None].float(), precision=precision).pose[0].double()
 
 
 def main(argv=None) -> int:
@@ -66,7 +76,6 @@ def main(argv=None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     model = load_cuvo("cuvo_synthetic").eval()
-    iters = model.config.flow_iters
     paths = [c for c in candidates("bf16") if c.precision == "bf16"]
     reference = EnginePath("plain fp32", "fp32", False)
     pairs = real_pairs(args.data)
@@ -79,17 +88,12 @@ def main(argv=None) -> int:
             for a, b, K in items:
                 ta, k = prepare_frame(a, K, size, paper_view(size))
                 tb, _ = prepare_frame(b, K, size, paper_view(size))
-                ref = flow_of(reference.engine(model.flow_net), ta[None], tb[None], iters)
-                ref_pose = None
-                if size == tuple(model.config.image_size):
-                    with torch.inference_mode():
-                        ref_pose = model.pose_from_flow(ref, k[None].float(), "fp32").pose[0].double()
+                at_model_size = size == tuple(model.config.image_size)
+                ref_flow, ref_pose = through(model, reference, ta, tb, k if at_model_size else None)
                 for c in paths:
-                    out = flow_of(c.engine(model.flow_net), ta[None], tb[None], iters)
-                    changes[c.name].append((out.flow - ref.flow).norm(dim=1).flatten().double())
-                    if ref_pose is not None:
-                        with torch.inference_mode():
-                            pose = model.pose_from_flow(out, k[None].float(), "bf16").pose[0].double()
+                    flow, pose = through(model, c, ta, tb, k if at_model_size else None)
+                    changes[c.name].append((flow - ref_flow).norm(dim=1).flatten().double())
+                    if pose is not None:
                         pose_changes[c.name].append(float((pose - ref_pose).norm() / ref_pose.norm()))
             print(f"{key}: {source} done", flush=True)
         result["flow"][key] = {}

@@ -28,7 +28,11 @@ def test_quick_run_writes_one_json_per_batch_with_every_configuration(tmp_path):
     rows = result["configurations"]
     expected = {"plain_fp32_pairwise", "fp32_pairwise", "fp32_sequence"}
     if result["native_bf16"]:
+        from cuvo.models.flow.accelerate.tune import candidates
+
         expected |= {"bf16_pairwise", "bf16_sequence"}
+        expected |= {f"path[{c.name}]_sequence" for c in candidates("bf16")
+                     if c.precision == "bf16" and c.name != "engine bf16, context fp32"}
     else:
         assert "bf16" in result["skipped"]
     assert set(rows) == expected

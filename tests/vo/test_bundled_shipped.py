@@ -33,9 +33,10 @@ def test_the_bundled_model_loads_as_documented():
 def test_the_model_card_names_the_file_and_its_hash():
     card = model_card_path("cuvo_synthetic").read_text()
     assert REGISTRY["cuvo_synthetic"].sha256 in card
-    for fact in ("configs/bundled/stage1_full.yaml", "configs/bundled/stage1_turns.yaml",
-                 "configs/bundled/stage2_full.yaml", "flow_pretrain",
-                 "kitti_odom_06_clip", "ATE", "Limits"):
+    for fact in ("configs/bundled/stage1_real.yaml", "stage2_real.yaml", "stage2_real_more.yaml",
+                 "configs/bundled/stage1_full.yaml", "configs/bundled/stage1_turns.yaml",
+                 "configs/bundled/stage2_full.yaml", "flow_pretrain", "real-validation",
+                 "kitti_odom_06_clip", "tum_fr1_rpy_clip", "ATE", "Limits"):
         assert fact in card
 
 

@@ -38,8 +38,9 @@ def _timer(seconds: dict[str, float]):
 
 def test_fastest_admissible_path_is_chosen_and_cached(small_searaft, tmp_path, one_thread):
     cache = tmp_path / "tune.json"
-    fake = {"engine bf16, context fp32": 0.9, "engine bf16, context bf16": 0.7, "plain bf16 autocast": 0.8,
-            "engine fp32": 1.4, "plain fp32": 1.5}
+    fake = {"engine bf16, context fp32": 0.9, "engine bf16, context bf16": 0.7,
+            "engine bf16, context bf16 but its stem": 0.75, "plain bf16 autocast": 0.8, "engine fp32": 1.4,
+            "plain fp32": 1.5}
     timer, calls = _timer(fake)
     choice = T.tune(small_searaft, "bf16", SIZE, 2, timer, cache=cache)
     assert sorted(calls) == sorted(fake)  # every candidate timed once
@@ -56,7 +57,7 @@ def test_fastest_admissible_path_is_chosen_and_cached(small_searaft, tmp_path, o
     assert choice.key in json.loads(cache.read_text())
     # --retune measures again; a slower bf16 everywhere (a CPU without bf16 units) picks an fp32 path
     slow_bf16 = dict(fake, **{"engine bf16, context fp32": 90.0, "engine bf16, context bf16": 70.0,
-                              "plain bf16 autocast": 80.0})
+                              "engine bf16, context bf16 but its stem": 75.0, "plain bf16 autocast": 80.0})
     timer3, _ = _timer(slow_bf16)
     third = T.tune(small_searaft, "bf16", SIZE, 2, timer3, retune=True, cache=cache)
     assert third.path.name == "engine fp32" and third.path.precision == "fp32"
@@ -96,11 +97,36 @@ def test_chosen_path_runs_in_cuvo(tiny_cuvo, tmp_path, one_thread):
 
 
 def test_admissibility_scales_the_probe_to_real_frames(small_searaft, monkeypatch, one_thread):
-    real = T.measure(small_searaft, "bf16", SIZE, 2, lambda path, step: 1.0)
-    for m in real:
-        assert m.admissible == (T.PROBE_FACTOR * m.epe_mean <= T.BUDGET_MEAN_PX
-                                and T.PROBE_FACTOR * m.epe_p99 <= T.BUDGET_P99_PX)
-    monkeypatch.setattr(T, "PROBE_FACTOR", 1e9)  # nothing but the exact fp32 paths survives
+    # a SEA-RAFT other than S (here "tiny") has no real-pair measurement: the probe, scaled, decides
+    measured = T.measure(small_searaft, "bf16", SIZE, 2, lambda path, step: 1.0)
+    for m in measured:
+        if m.path.precision == "bf16":
+            assert m.basis.startswith("probe") and m.admissible == (
+                T.PROBE_FACTOR * m.epe_mean <= T.BUDGET_MEAN_PX and T.PROBE_FACTOR * m.epe_p99 <= T.BUDGET_P99_PX)
+        else:
+            assert m.admissible and m.basis == "fp32"  # the fp32 paths equal the reference up to rounding
+    monkeypatch.setattr(T, "PROBE_FACTOR", 1e9)  # no bf16 path survives
     strict = T.measure(small_searaft, "bf16", SIZE, 2, lambda path, step: 1.0)
-    assert {m.path.name for m in strict if m.admissible} == {"plain fp32"} | (
-        {"engine fp32"} if next(m for m in strict if m.path.name == "engine fp32").epe_p99 == 0 else set())
+    assert {m.path.name for m in strict if m.admissible} == {"engine fp32", "plain fp32"}
+
+
+def test_real_pair_table_is_the_committed_measurement():
+    """REAL_PAIR_EPE holds docs/benchmarks/bf16_accuracy.json's flow changes (benchmarks/bf16_accuracy.py) to
+    the 4 decimals it keeps, and judges with the budget: at 448x640 the context encoder in bf16 is refused
+    unless its stem stays float32."""
+    from pathlib import Path
+
+    record = json.loads((Path(__file__).resolve().parents[3] / "docs" / "benchmarks" / "bf16_accuracy.json").read_text())
+    for (h, w), paths in T.REAL_PAIR_EPE.items():
+        measured = record["flow"][f"{h}x{w}"]
+        assert set(paths) == set(measured)
+        for name, (mean, p99) in paths.items():
+            assert (mean, p99) == (round(measured[name]["mean_px"], 4), round(measured[name]["p99_px"], 4)), name
+    verdict = {name: T._admissible(T.EnginePath(name, "bf16", True), (448, 640), 0.0, 0.0, "S")[0]
+               for name in T.REAL_PAIR_EPE[(448, 640)]}
+    assert verdict == {"engine bf16, context fp32": True, "engine bf16, context bf16": False,
+                       "engine bf16, context bf16 but its stem": True, "plain bf16 autocast": False}
+    assert T.real_pair_epe(T.EnginePath("engine bf16, context bf16", "bf16", True), (200, 300))[0] == (112, 160)
+    # other weights than SEA-RAFT-S, or a path never measured: the probe decides
+    assert T._admissible(T.EnginePath("engine bf16, context bf16", "bf16", True), (448, 640), 0.1, 0.2, "M")[1] \
+        .startswith("probe")

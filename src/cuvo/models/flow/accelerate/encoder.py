@@ -25,12 +25,16 @@ def residual_block(block: ResidualBlock, x: torch.Tensor, precision: Precision) 
     return precision.round_(y.add_(x))
 
 
-def encode(encoder: ResNetEncoder, x: torch.Tensor, precision: Precision) -> torch.Tensor:
+def encode(encoder: ResNetEncoder, x: torch.Tensor, precision: Precision, stem: Precision | None = None,
+           head: Precision | None = None) -> torch.Tensor:
     """`encoder(x)`: (B, input_dim, H, W) -> (B, output_dim, H/8, W/8) in `precision`, channels-last memory
-    (what the correlation and the refinement read fastest)."""
-    x = precision.cast(x).contiguous(memory_format=torch.channels_last)
-    x = conv(encoder.conv1, x, precision, "relu", fold=encoder.bn1)
+    (what the correlation and the refinement read fastest). `stem` / `head`: another precision for the first
+    convolution / the final one (default `precision`); each layer's input is cast to the layer's precision."""
+    stem, head = stem or precision, head or precision
+    x = stem.cast(x).contiguous(memory_format=torch.channels_last)
+    x = conv(encoder.conv1, x, stem, "relu", fold=encoder.bn1)
+    x = precision.cast(x)
     for layer in (encoder.layer1, encoder.layer2, encoder.layer3):
         for block in layer:
             x = residual_block(block, x, precision)
-    return conv(encoder.final_conv, x, precision)
+    return conv(encoder.final_conv, head.cast(x), head)

@@ -39,9 +39,12 @@ from cuvo.models.flow.searaft import SEARAFT, FlowOutput, coords_grid
 SWITCH = "CUVO_ACCELERATE"
 """Environment variable: "0" (or "off", "false") turns the engine off everywhere."""
 
-STAGES = ("features", "context", "refinement", "flow_head", "upsample")
+STAGES = ("features", "context", "context_stem", "context_head", "refinement", "flow_head", "upsample")
 """The parts of the network a precision applies to: the feature encoder, the context encoder with
-`init_conv`, the motion encoder and ConvNeXt blocks, the flow/MoL head, the upsampling-weight head."""
+`init_conv`, within it its first convolution (`context_stem`) and its last two (`context_head`: the encoder's
+final convolution and `init_conv`, which write the initial hidden state and the context; both stay float32
+whenever `context` does), the motion encoder and ConvNeXt blocks, the flow/MoL head, the upsampling-weight
+head."""
 
 FP32_STAGES = frozenset({"context", "flow_head", "upsample"})
 """Stages that stay float32 in bf16 (measured: docs/searaft.md, Precision)."""
@@ -157,8 +160,10 @@ class AcceleratedSEARAFT:
             return self._estimate_plain_cast(image1, image2, features1, features2, padder, iters, intermediate)
         model, dim = self.model, self.config.dim
         context_precision, refinement = self.stage("context"), self.stage("refinement")
-        context_features = conv(model.init_conv, encode(model.cnet, torch.cat([image1, image2], dim=1), context_precision),
-                                context_precision)
+        stem = FP32 if "context_stem" in self.fp32_stages else context_precision
+        head = FP32 if "context_head" in self.fp32_stages else context_precision
+        context_features = conv(model.init_conv, head.cast(encode(model.cnet, torch.cat([image1, image2], dim=1),
+                                                                  context_precision, stem, head)), head)
         hidden, context = (refinement.cast(x).contiguous(memory_format=torch.channels_last)
                            for x in torch.split(context_features, [dim, dim], dim=1))
 

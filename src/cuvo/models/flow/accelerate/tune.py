@@ -1,4 +1,4 @@
-"""Measured dispatch: time the engine's candidate paths for SEA-RAFT on this machine and keep the fastest one
+"""Measured dispatch: time the engine's candidate paths for SEA-RAFT on the machine it runs on and keep the fastest one
 whose flow stays within the accuracy budget, in the manner of `torch.backends.cudnn.benchmark`.
 
     choice = tune(model, "bf16", (448, 640), 4, timer)   # measures once, then read from the cache
@@ -11,7 +11,10 @@ autocast beat the engine's bf16 with its float32 context encoder (docs/searaft.m
 each path of `candidates(precision)` is timed in sequence mode (one new frame encoded, one pair estimated:
 what the runner does per frame) on a probe pair, and its flow is compared with the plain fp32 modules':
 a path is admissible when its mean end-point change is at most `BUDGET_MEAN_PX` and its 99th percentile at
-most `BUDGET_P99_PX`, the probe's changes scaled by `PROBE_FACTOR` to what real frames show. `bf16` admits the fp32 paths too (on a CPU without bf16 units they win).
+most `BUDGET_P99_PX`. The verdict comes from real frames where they were measured (`REAL_PAIR_EPE`: 26 real
+KITTI, TUM and Middlebury pairs through the bundled SEA-RAFT-S, `benchmarks/bf16_accuracy.py`), for the measured
+size nearest the asked one; a path or weights without such a measurement are judged on the probe, its changes
+scaled by `PROBE_FACTOR`. `bf16` admits the fp32 paths too (on a CPU without bf16 units they win).
 
 The choice is cached per CPU model, torch version, device, threads, SEA-RAFT variant, size, iterations and
 precision in `cache_path()` (`$CUVO_CACHE_DIR`, else `$XDG_CACHE_HOME/cuvo`, else `~/.cache/cuvo`).
@@ -20,6 +23,7 @@ precision in `cache_path()` (`$CUVO_CACHE_DIR`, else `$XDG_CACHE_HOME/cuvo`, els
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 from collections.abc import Callable
@@ -40,6 +44,16 @@ PROBE_FACTOR = 4.0
 under reduced precision than real frames do (measured with the bundled weights on 26 real KITTI, TUM and
 Middlebury pairs, `benchmarks/bf16_accuracy.py`: up to 3x at the 99th percentile at 448x640). With 4 the probe
 reproduces the real pairs' verdicts at 448x640 and 112x160 (docs/searaft.md, Precision)."""
+REAL_PAIR_EPE = {
+    (448, 640): {"engine bf16, context fp32": (0.0051, 0.0260), "engine bf16, context bf16": (0.0406, 0.3355),
+                 "engine bf16, context bf16 but its stem": (0.0208, 0.1502), "plain bf16 autocast": (0.0519, 0.4275)},
+    (112, 160): {"engine bf16, context fp32": (0.0027, 0.0153), "engine bf16, context bf16": (0.0119, 0.0661),
+                 "engine bf16, context bf16 but its stem": (0.0090, 0.0541), "plain bf16 autocast": (0.0167, 0.0914)},
+}
+"""{(H, W): {path: (mean, 99th percentile) end-point change [px] against plain fp32}} on real pairs, measured
+with the bundled SEA-RAFT-S (docs/benchmarks/bf16_accuracy.json, which a test keeps equal to this table). A
+synthetic pair does not rank the paths as real frames do (the probe moves least for the context encoder in
+bf16 but its stem, real frames second least), so where these exist they decide."""
 CACHE_FILE = "engine_tuning.json"
 
 
@@ -71,8 +85,10 @@ def candidates(precision: str) -> list[EnginePath]:
     if precision != "bf16":
         raise ValueError(f"tune: precision must be 'fp32' or 'bf16', got {precision!r}")
     context_bf16 = tuple(sorted(FP32_STAGES - {"context"}))
+    stem_fp32 = tuple(sorted((FP32_STAGES - {"context"}) | {"context_stem"}))
     return [EnginePath("engine bf16, context fp32", "bf16", True),
             EnginePath("engine bf16, context bf16", "bf16", True, context_bf16),
+            EnginePath("engine bf16, context bf16 but its stem", "bf16", True, stem_fp32),
             EnginePath("plain bf16 autocast", "bf16", False)] + fp32
 
 
@@ -87,6 +103,8 @@ class Measurement:
     """Mean end-point change of its flow against plain fp32 (pixels)."""
     epe_p99: float
     admissible: bool
+    basis: str = "probe"
+    """What the verdict rests on: "real pairs at HxW" (`REAL_PAIR_EPE`), "probe x4", or "fp32"."""
 
 
 @dataclass
@@ -112,7 +130,8 @@ class Choice:
             return EnginePath(d["name"], d["precision"], bool(d["fused"]), tuple(d["fp32_stages"]))
 
         measurements = [Measurement(path(m["path"]), float(m["seconds"]), float(m["epe_mean"]), float(m["epe_p99"]),
-                                    bool(m["admissible"])) for m in data.get("measurements", [])]
+                                    bool(m["admissible"]), str(m.get("basis", "probe")))
+                        for m in data.get("measurements", [])]
         return Choice(path(data["path"]), str(data["key"]), measurements, cached=True)
 
 
@@ -199,9 +218,30 @@ Timer = Callable[[EnginePath, Callable[[], object]], float]
 the best of a few `cuvo.report.timing.time_calls`; fake in tests)."""
 
 
+def real_pair_epe(path: EnginePath, size: tuple[int, int]) -> tuple[tuple[int, int], tuple[float, float]] | None:
+    """(measured size, (mean, p99)) of `path` on real pairs at the measured size nearest `size` (by pixel
+    count), or None where it was not measured."""
+    measured = [s for s, paths in REAL_PAIR_EPE.items() if path.name in paths]
+    if not measured:
+        return None
+    pixels = size[0] * size[1]
+    nearest = min(measured, key=lambda s: abs(math.log(s[0] * s[1] / pixels)))
+    return nearest, REAL_PAIR_EPE[nearest][path.name]
+
+
+def _admissible(path: EnginePath, size, epe_mean: float, epe_p99: float, flow_variant: str) -> tuple[bool, str]:
+    """Whether `path` keeps the flow within the budget, and on what that verdict rests."""
+    real = real_pair_epe(path, size) if flow_variant == "S" else None
+    if real is not None:
+        (h, w), (mean, p99) = real
+        return mean <= BUDGET_MEAN_PX and p99 <= BUDGET_P99_PX, f"real pairs at {h}x{w}"
+    return (PROBE_FACTOR * epe_mean <= BUDGET_MEAN_PX and PROBE_FACTOR * epe_p99 <= BUDGET_P99_PX,
+            f"probe x{PROBE_FACTOR:g}")
+
+
 def measure(model, precision: str, size: tuple[int, int], iters: int, timer: Timer) -> list[Measurement]:
-    """Every candidate path on the probe pair: its sequence-mode time by `timer` and its flow change against
-    plain fp32."""
+    """Every candidate path on the probe pair: its sequence-mode time by `timer`, its flow change against
+    plain fp32, and whether it is admissible (`_admissible`)."""
     device = next(model.parameters()).device
     first, second = probe_pair(size, device)
     out = []
@@ -212,8 +252,9 @@ def measure(model, precision: str, size: tuple[int, int], iters: int, timer: Tim
             epe = (flow.float() - reference.float()).norm(dim=1).flatten()
             epe_mean, epe_p99 = float(epe.mean()), float(torch.quantile(epe, 0.99))
             seconds = timer(path, step)
-            out.append(Measurement(path, float(seconds), epe_mean, epe_p99,
-                                   PROBE_FACTOR * epe_mean <= BUDGET_MEAN_PX and PROBE_FACTOR * epe_p99 <= BUDGET_P99_PX))
+            exact = path.precision == "fp32"  # equal to the reference up to float rounding
+            ok, basis = (True, "fp32") if exact else _admissible(path, size, epe_mean, epe_p99, model.config.name)
+            out.append(Measurement(path, float(seconds), epe_mean, epe_p99, ok, basis))
     return out
 
 
@@ -263,12 +304,11 @@ def tune(model, precision: str, size: tuple[int, int], iters: int, timer: Timer,
 def format_report(choice: Choice) -> str:
     """The measurements as a table, the chosen path marked, and why."""
     lines = [f"engine tuning: {choice.key}" + (" (cached)" if choice.cached else ""),
-             f"  {'path':28s} {'s/frame':>9s} {'EPE mean':>9s} {'EPE p99':>8s}  within budget"]
+             f"  {'path':38s} {'s/frame':>9s} {'probe EPE mean':>15s} {'p99':>7s}  within budget (by)"]
     for m in choice.measurements:
         mark = "<- chosen" if m.path == choice.path else ""
-        lines.append(f"  {m.path.name:28s} {m.seconds:9.3f} {m.epe_mean:9.4f} {m.epe_p99:8.4f}  "
-                     f"{'yes' if m.admissible else 'no ':3s} {mark}")
-    lines.append(f"  chosen: {choice.path.name} (the fastest path whose flow, on the probe pair scaled by "
-                 f"{PROBE_FACTOR:g} to real frames, moves at most {BUDGET_MEAN_PX} px on average and {BUDGET_P99_PX} px "
-                 "at the 99th percentile from plain fp32)")
+        lines.append(f"  {m.path.name:38s} {m.seconds:9.3f} {m.epe_mean:15.4f} {m.epe_p99:7.4f}  "
+                     f"{'yes' if m.admissible else 'no ':3s} ({m.basis}) {mark}")
+    lines.append(f"  chosen: {choice.path.name} (the fastest path whose flow moves at most {BUDGET_MEAN_PX} px on "
+                 f"average and {BUDGET_P99_PX} px at the 99th percentile from plain fp32)")
     return "\n".join(lines)
