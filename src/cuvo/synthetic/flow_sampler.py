@@ -112,6 +112,19 @@ def sample_motion(rng: np.random.Generator, motion: str) -> np.ndarray:
     return T
 
 
+def check_focal_range(focal_range) -> tuple[float, float] | None:
+    """`focal_range` as (lo, hi) floats, or None; raises ValueError unless 0 < lo <= hi < 100."""
+    if focal_range is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in focal_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"focal_range must be (lo, hi), got {focal_range!r}") from None
+    if not 0 < lo <= hi < 100:
+        raise ValueError(f"focal_range must be (lo, hi) with 0 < lo <= hi < 100, got {focal_range}")
+    return lo, hi
+
+
 def sample_intrinsics(rng: np.random.Generator, H: int, W: int,
                       focal_range: tuple[float, float] | None = None) -> np.ndarray:
     """(4,) fx, fy, cx, cy: fx / (W/2) from U(0.7, 1.5), or log-uniform in `focal_range` (module docstring)."""
@@ -187,12 +200,7 @@ class FlowSampler(Dataset):
         self.seed = int(seed)
         self.motion = motion
         self.intrinsics = None if intrinsics is None else np.asarray(intrinsics, np.float64).reshape(4)
-        if focal_range is not None:
-            lo, hi = (float(v) for v in focal_range)
-            if not 0 < lo <= hi < 100:
-                raise ValueError(f"focal_range must be (lo, hi) with 0 < lo <= hi < 100, got {focal_range}")
-            focal_range = (lo, hi)
-        self.focal_range = focal_range
+        self.focal_range = check_focal_range(focal_range)
         self.occlusion = bool(occlusion)
         self.max_boxes = int(max_boxes)
         self._u = torch.arange(W, dtype=torch.float32)

@@ -52,13 +52,12 @@ class SyntheticSequencePairs(Dataset):
             raise UserError(f"synthetic_sequences needs at least one sequence of more than {gap} frames")
         self.count, self.frames, self.size, self.seed, self.gap = int(count), int(frames), tuple(size), int(seed), gap
         self.motion = "handheld" if motion == "default" else motion
-        focal_range = options.pop("focal_range", None)
-        if focal_range is not None:
-            lo, hi = (float(v) for v in focal_range)
-            if not 0 < lo <= hi < 100:
-                raise UserError(f"focal_range must be [lo, hi] with 0 < lo <= hi < 100, got {focal_range}")
-            focal_range = (lo, hi)
-        self.focal_range = focal_range
+        from cuvo.synthetic.flow_sampler import check_focal_range
+
+        try:
+            self.focal_range = check_focal_range(options.pop("focal_range", None))
+        except ValueError as exc:
+            raise UserError(f"synthetic_sequences options: {exc}") from None
         self.options = options
         self.load_images = load_images
         self.image_dtype = image_dtype
@@ -71,10 +70,11 @@ class SyntheticSequencePairs(Dataset):
 
             H, W = self.size
             options = dict(self.options)
-            if self.focal_range is not None:
+            if self.focal_range is not None:  # one camera per sequence, drawn from (seed + k)
+                from cuvo.synthetic.flow_sampler import sample_intrinsics
+
                 rng = np.random.default_rng(np.random.SeedSequence([self.seed + k, 1]))
-                options["fx"] = options["fy"] = float(
-                    W / 2 * np.exp(rng.uniform(np.log(self.focal_range[0]), np.log(self.focal_range[1]))))
+                options["fx"] = options["fy"] = float(sample_intrinsics(rng, H, W, self.focal_range)[0])
             style = MIXED_STYLES[k % len(MIXED_STYLES)] if self.motion == "mixed" else self.motion
             cfg = SynthConfig(frames=self.frames, seed=self.seed + k, style=style, width=W, height=H, **options)
             self._cache[k] = render_sequence(cfg)
