@@ -105,7 +105,7 @@ def targets(clip_tables: dict) -> dict:
 
 
 def selection_score(tables: dict, model_row: str) -> dict:
-    """The rule that chooses between candidate models, fixed before the candidates are scored: first the number
+    """The rule that chooses between candidate models, to be fixed before the candidates are scored: first the number
     of `targets` met on the real clips (more is better), then the score S = the mean over every validation
     sequence (real clips and rendered worlds) of (ATE / ATE_classical + rot / rot_classical) / 2, with ATE under
     `ATE_KEY` and the per-frame RPE rotation (`ROT_KEY`); lower is better, 1 is the classical VO's level.
